@@ -1,0 +1,89 @@
+"""The `drakecap` command line: parses arguments, calls one stage, and turns
+every user mistake into one line on stderr and a non-zero exit."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from drakecap import __version__
+from drakecap.errors import DrakecapError
+
+
+def _ik(args) -> None:
+    from drakecap.kinematics import run_ik
+
+    result = run_ik(markers_path=args.markers, static_path=args.static, mass=args.mass,
+                    height=args.height, out_dir=args.out, model=args.model,
+                    solver=args.solver, quiet=args.quiet)
+    rms = result.report["marker_rms_m"]
+    print(f"IK of {result.report['frames']} frames at {result.report['frames_per_second']:.0f} "
+          f"frames/s: marker RMS {100 * rms['mean']:.2f} cm mean, {100 * rms['max']:.2f} cm max; "
+          f"results in {args.out}")
+
+
+def _convert_osim(args) -> None:
+    from drakecap.models.osim import convert_osim
+
+    skeleton = convert_osim(args.osim, marker_set=args.markers, ik_setup=args.ik_setup,
+                            scale_setup=args.scale_setup, height=args.height,
+                            locked_for_ik=tuple(args.lock or ()))
+    path = skeleton.save(args.out)
+    notes = [f"  {j.name}: {j.note}" for j in skeleton.joints if j.note]
+    notes += [f"  {b.name}: {b.note}" for b in skeleton.bodies if b.note]
+    print(f"{len(skeleton.bodies)} bodies, {len(skeleton.coordinates)} coordinates, "
+          f"{len(skeleton.markers)} markers -> {path}")
+    if notes:
+        print("\n".join(["approximations:", *notes]))
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="drakecap", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"drakecap {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    ik = commands.add_parser("ik", help="scale the model and run marker inverse kinematics")
+    ik.add_argument("markers", help="marker trial (.trc or .c3d)")
+    ik.add_argument("--static", help="static trial for scaling (.trc or .c3d)")
+    ik.add_argument("--mass", type=float, required=True, help="subject mass (kg)")
+    ik.add_argument("--height", type=float, help="subject height (m); needed without --static")
+    ik.add_argument("--model", default="LaiUhlrich2022",
+                    help="shipped model name or model definition (default: LaiUhlrich2022)")
+    ik.add_argument("--solver", default="gauss-newton", choices=["gauss-newton", "snopt"],
+                    help="IK solver (default: gauss-newton)")
+    ik.add_argument("-o", "--out", required=True, help="output folder")
+    ik.add_argument("--quiet", action="store_true", help="no progress bar")
+    ik.set_defaults(run=_ik)
+
+    convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
+    convert.add_argument("osim", help="OpenSim model (.osim)")
+    convert.add_argument("--markers", help="OpenSim marker set (.xml)")
+    convert.add_argument("--ik-setup", help="OpenSim IK set-up (.xml), for marker weights")
+    convert.add_argument("--scale-setup", help="OpenSim Scale set-up (.xml), for measurements")
+    convert.add_argument("--height", type=float, default=1.70,
+                         help="standing height the model represents (m, default 1.70)")
+    convert.add_argument("--lock", action="append", metavar="COORDINATE",
+                         help="coordinate that IK holds at its default (repeatable)")
+    convert.add_argument("-o", "--out", required=True, help="output .yaml file or folder")
+    convert.set_defaults(run=_convert_osim)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="drakecap: %(message)s")
+    try:
+        args.run(args)
+    except DrakecapError as error:
+        print(f"drakecap: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("drakecap: interrupted; finished outputs are kept, nothing partial was written",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

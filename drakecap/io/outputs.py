@@ -1,0 +1,48 @@
+"""Output folders that never hold half-written results.
+
+Each stage writes into a hidden staging folder inside OUT/ and, only once
+everything is written, moves its files into OUT/ (replacing older ones);
+on failure or Ctrl-C the staging folder is removed and OUT/ is unchanged.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+
+@contextlib.contextmanager
+def staged_output(out_dir: str | Path):
+    """Yields a staging folder whose contents land in `out_dir` on success."""
+    out_dir = Path(out_dir)
+    created = not out_dir.exists()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".staging-", dir=out_dir))
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        if created and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise
+    for entry in sorted(staging.iterdir()):
+        target = out_dir / entry.name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        os.replace(entry, target)
+    staging.rmdir()
+
+
+def write_json(path: str | Path, data: dict) -> None:
+    Path(path).write_text(json.dumps(data, indent=2, allow_nan=False, default=_plain) + "\n")
+
+
+def _plain(value):
+    """numpy scalars and arrays -> JSON values."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")

@@ -1,0 +1,156 @@
+"""The kinematics stage: scale a model to the subject and run marker IK.
+
+Input: a marker trial (.trc or .c3d), optionally a static trial, the subject's
+mass and height. Output (`KinematicsResult.save`): `model/model.yaml` (the
+scaled, reloadable model), `kinematics.mot` (OpenSim coordinates, degrees)
+and `ik_report.json`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from drakecap.errors import DrakecapError
+from drakecap.io.c3d import read_c3d
+from drakecap.io.opensim_files import MarkerData, TimeSeries, read_storage, read_trc, write_storage
+from drakecap.io.outputs import staged_output, write_json
+from drakecap.models.library import DEFAULT_MODEL, load_model
+from drakecap.models.plant import build_plant
+from drakecap.models.skeleton import Skeleton
+from drakecap.solvers.ik import IKSolution, marker_targets, solve_trial
+from drakecap.solvers.scaling import ScalingReport, check_subject, scale_to_subject
+
+MODEL_DIR = "model"
+KINEMATICS_FILE = "kinematics.mot"
+REPORT_FILE = "ik_report.json"
+
+
+@dataclass
+class KinematicsResult:
+    """The stage's output: the scaled model and the IK solution."""
+
+    skeleton: Skeleton
+    solution: IKSolution
+    report: dict
+
+    def save(self, out_dir: str | Path) -> None:
+        out_dir = Path(out_dir)
+        self.skeleton.save(out_dir / MODEL_DIR)
+        write_kinematics(out_dir / KINEMATICS_FILE, self.skeleton, self.solution.time,
+                         self.solution.coordinates)
+        write_json(out_dir / REPORT_FILE, self.report)
+
+    @classmethod
+    def load(cls, out_dir: str | Path) -> "KinematicsResult":
+        """Reloads the model and coordinates (marker errors are in the report)."""
+        out_dir = Path(out_dir)
+        skeleton = Skeleton.load(out_dir / MODEL_DIR)
+        time_s, coordinates = read_kinematics(out_dir / KINEMATICS_FILE, skeleton)
+        report = json.loads((out_dir / REPORT_FILE).read_text())
+        solution = IKSolution(time_s, [c.name for c in skeleton.coordinates], coordinates,
+                              list(report["markers"]), np.full((len(time_s), 0), np.nan))
+        return cls(skeleton, solution, report)
+
+
+def rotational_names(skeleton: Skeleton) -> set[str]:
+    return {c.name for c in skeleton.coordinates if c.kind == "rotational"}
+
+
+def write_kinematics(path, skeleton: Skeleton, time_s: np.ndarray, coordinates: np.ndarray) -> None:
+    """(T, N) coordinates (rad, m) -> .mot in degrees, OpenSim's layout."""
+    series = TimeSeries(time=time_s, labels=[c.name for c in skeleton.coordinates],
+                        values=coordinates, name="Coordinates")
+    write_storage(path, series, rotational=rotational_names(skeleton), in_degrees=True)
+
+
+def read_kinematics(path, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """.mot -> time (T,), coordinates (T, N) in skeleton order (rad, m);
+    coordinates the file lacks take their default value."""
+    series = read_storage(path, rotational=rotational_names(skeleton))
+    coordinates = np.tile([c.default for c in skeleton.coordinates], (len(series.time), 1))
+    found = 0
+    for i, c in enumerate(skeleton.coordinates):
+        if c.name in series.labels:
+            coordinates[:, i] = series.column(c.name)
+            found += 1
+    if found == 0:
+        raise DrakecapError(f"{path}: none of the model's coordinates are in the file")
+    return series.time, coordinates
+
+
+def read_markers(path: str | Path) -> MarkerData:
+    suffix = Path(path).suffix.lower()
+    if suffix == ".trc":
+        return read_trc(path)
+    if suffix == ".c3d":
+        return read_c3d(path)[0]
+    raise DrakecapError(f"{path}: marker files must be .trc or .c3d")
+
+
+def run_ik(*, markers_path: str | Path, out_dir: str | Path, mass: float,
+           height: float | None = None, static_path: str | Path | None = None,
+           model: str = DEFAULT_MODEL, solver: str = "gauss-newton",
+           quiet: bool = False) -> KinematicsResult:
+    """Scales the model (static trial, or height and mass) and runs IK."""
+    check_subject(mass, height)
+    trial = read_markers(markers_path)
+    static = read_markers(static_path) if static_path is not None else None
+    generic = load_model(model)
+    skeleton, scaling = scale_to_subject(
+        generic, mass=mass, height=height,
+        static_names=static.names if static else None,
+        static_p_GM=static.p_GM if static else None,
+        static_time=static.time if static else None)
+    sp = build_plant(skeleton)
+    targets = marker_targets(sp, trial.names, trial.p_GM, trial.time)
+    start = time.perf_counter()
+    with tqdm(total=len(trial.time), desc="IK", unit="frame", disable=quiet) as bar:
+        solution = solve_trial(sp, targets, solver=solver, progress=bar.update)
+    wall = time.perf_counter() - start
+    report = ik_report(solution, targets.weights, scaling, wall, solver,
+                       markers_path=str(markers_path), static_path=static_path)
+    result = KinematicsResult(skeleton, solution, report)
+    with staged_output(out_dir) as staging:
+        result.save(staging)
+    return result
+
+
+def _finite(value: float) -> float | None:
+    return None if not math.isfinite(value) else float(value)
+
+
+def ik_report(solution: IKSolution, weights: np.ndarray, scaling: ScalingReport, wall: float,
+              solver: str, **inputs) -> dict:
+    """Per-marker RMS and max error, per-frame RMS (m), timing, scaling."""
+    e = solution.marker_error
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)     # all-NaN columns
+        per_marker_rms = np.sqrt(np.nanmean(e ** 2, axis=0))
+        per_marker_max = np.nanmax(e, axis=0)
+        per_frame_rms = np.sqrt(np.nanmean(e ** 2, axis=1))
+    return {
+        "inputs": {k: (str(v) if v is not None else None) for k, v in inputs.items()},
+        "solver": solver,
+        "frames": int(len(solution.time)),
+        "wall_time_s": wall,
+        "frames_per_second": len(solution.time) / wall if wall > 0 else None,
+        "marker_rms_m": {"mean": _finite(np.nanmean(per_frame_rms)),
+                         "max": _finite(np.nanmax(per_frame_rms))},
+        "markers": {name: {"weight": float(w), "rms_m": _finite(r), "max_m": _finite(m)}
+                    for name, w, r, m in zip(solution.marker_names, weights, per_marker_rms,
+                                             per_marker_max)},
+        "per_frame_rms_m": [_finite(v) for v in per_frame_rms],
+        "scaling": {"mass_kg": scaling.mass, "height_m": scaling.height,
+                    "factors": scaling.factors, "measurements": scaling.measurements,
+                    "static_marker_rms_m": scaling.static_marker_rms,
+                    "static_pose": scaling.static_coordinates},
+    }
+

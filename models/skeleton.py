@@ -1,0 +1,243 @@
+"""The declarative skeleton definition: bodies, joints, coordinates, markers.
+
+A `Skeleton` is plain data (it round-trips through YAML) and knows nothing of
+Drake; `drakecap.models.plant.build_plant` turns it into a MultibodyPlant.
+
+Frames (Drake monogram notation):
+    G  OpenSim's ground (Y up). The plant welds it to Drake's world W (Z up).
+    P  a joint's parent body,  F  the joint frame fixed on P.
+    C  a joint's child body,   M  the joint frame fixed on C.
+    B  any body, Bcm its centre of mass.
+A joint's motion maps F onto M through its `motions`, applied in order, each
+about or along an axis expressed in the frame reached so far (OpenSim's
+body-fixed convention). Units: metres, kilograms, radians.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from drakecap.errors import DrakecapError
+
+SKELETON_FILE = "model.yaml"
+
+
+@dataclass
+class Pose:
+    """A rigid transform: `translation` (m) and Drake roll-pitch-yaw (rad).
+
+    Roll-pitch-yaw is Drake's `RollPitchYaw`: R = Rz(yaw) Ry(pitch) Rx(roll).
+    """
+
+    translation: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass
+class Geometry:
+    """A visual shape fixed on a body, in the body frame B.
+
+    kind "capsule": the segment `p_BA`-`p_BZ` with `radius`.
+    kind "ellipsoid": centred at `p_BA` with semi-axes `radii` along B's axes.
+    """
+
+    kind: str
+    p_BA: list[float]
+    p_BZ: list[float] | None = None
+    radius: float | None = None
+    radii: list[float] | None = None
+
+
+@dataclass
+class Body:
+    """A rigid body: mass (kg), `p_BBcm` (m), central inertia (kg m^2).
+
+    `inertia` is [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] about Bcm, expressed in B.
+    """
+
+    name: str
+    mass: float
+    p_BBcm: list[float]
+    inertia: list[float]
+    geometry: list[Geometry] = field(default_factory=list)
+    note: str = ""
+
+
+@dataclass
+class Motion:
+    """One elementary motion of a joint: "revolute" or "prismatic" along
+    `axis` (unit vector in the frame reached so far), driven by `coordinate`."""
+
+    kind: str
+    axis: list[float]
+    coordinate: str
+
+
+@dataclass
+class Joint:
+    name: str
+    parent: str
+    child: str
+    X_PF: Pose
+    X_CM: Pose
+    motions: list[Motion] = field(default_factory=list)
+    note: str = ""
+
+
+@dataclass
+class Coordinate:
+    """A generalised coordinate; `range` in rad or m, as `kind` says."""
+
+    name: str
+    kind: str
+    range: list[float]
+    default: float = 0.0
+    locked_for_ik: bool = False
+
+
+@dataclass
+class Marker:
+    """A marker at `p_BM` (m) on `body`; `weight` is its IK weight."""
+
+    name: str
+    body: str
+    p_BM: list[float]
+    weight: float = 1.0
+
+
+@dataclass
+class Measurement:
+    """A scaling measurement (OpenSim Scale tool): the mean ratio of
+    experimental to model distance over `marker_pairs` scales `bodies`
+    along `axes` (a subset of "XYZ")."""
+
+    name: str
+    marker_pairs: list[list[str]]
+    bodies: list[str]
+    axes: str
+
+
+@dataclass
+class StaticPoseTask:
+    """Targets for the static pose used to place markers: coordinate
+    values (rad or m) with weights, and per-marker weights."""
+
+    coordinate_targets: dict[str, list[float]] = field(default_factory=dict)
+    marker_weights: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class Skeleton:
+    """A whole model. `height` is the standing height (m) the geometry
+    represents; `scale_factors` records what scaling produced it."""
+
+    name: str
+    height: float
+    bodies: list[Body]
+    joints: list[Joint]
+    coordinates: list[Coordinate]
+    markers: list[Marker]
+    measurements: list[Measurement] = field(default_factory=list)
+    static_pose: StaticPoseTask = field(default_factory=StaticPoseTask)
+    scale_factors: dict[str, list[float]] = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def mass(self) -> float:
+        return float(sum(body.mass for body in self.bodies))
+
+    def body(self, name: str) -> Body:
+        return _by_name(self.bodies, name, "body")
+
+    def coordinate(self, name: str) -> Coordinate:
+        return _by_name(self.coordinates, name, "coordinate")
+
+    def marker(self, name: str) -> Marker:
+        return _by_name(self.markers, name, "marker")
+
+    def save(self, path: str | Path) -> Path:
+        """Writes the skeleton as YAML; a folder gets `model.yaml` inside."""
+        path = Path(path)
+        if path.suffix not in (".yaml", ".yml"):
+            path = path / SKELETON_FILE
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = yaml.dump(_to_plain(dataclasses.asdict(self)), Dumper=_FlowListDumper,
+                         sort_keys=False, width=100)
+        path.write_text(text)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Skeleton":
+        """Reads a skeleton YAML file, or `model.yaml` in a folder."""
+        path = Path(path)
+        if path.is_dir():
+            path = path / SKELETON_FILE
+        if not path.is_file():
+            raise DrakecapError(f"no model definition at {path}")
+        try:
+            data = yaml.safe_load(path.read_text())
+            return _skeleton_from_dict(data)
+        except (yaml.YAMLError, TypeError, KeyError) as error:
+            raise DrakecapError(f"{path} is not a valid model definition: {error}") from None
+
+
+def _by_name(items, name, what):
+    for item in items:
+        if item.name == name:
+            return item
+    raise DrakecapError(f"the model has no {what} named {name!r}")
+
+
+class _FlowListDumper(yaml.SafeDumper):
+    """Writes short lists of numbers or names on one line: [x, y, z]."""
+
+
+def _represent_list(dumper, items):
+    flow = all(not isinstance(item, (list, dict)) for item in items)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", items, flow_style=flow)
+
+
+_FlowListDumper.add_representer(list, _represent_list)
+
+
+def _to_plain(value):
+    """Makes numpy scalars and arrays YAML-safe Python values."""
+    if isinstance(value, dict):
+        return {key: _to_plain(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_to_plain(item) for item in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _skeleton_from_dict(data: dict) -> Skeleton:
+    def pose(d):
+        return Pose(**d)
+
+    bodies = [
+        Body(**{**b, "geometry": [Geometry(**g) for g in b.get("geometry", [])]})
+        for b in data["bodies"]
+    ]
+    joints = [
+        Joint(**{**j, "X_PF": pose(j["X_PF"]), "X_CM": pose(j["X_CM"]),
+                 "motions": [Motion(**m) for m in j.get("motions", [])]})
+        for j in data["joints"]
+    ]
+    return Skeleton(
+        name=data["name"],
+        height=data["height"],
+        bodies=bodies,
+        joints=joints,
+        coordinates=[Coordinate(**c) for c in data["coordinates"]],
+        markers=[Marker(**m) for m in data["markers"]],
+        measurements=[Measurement(**m) for m in data.get("measurements", [])],
+        static_pose=StaticPoseTask(**data.get("static_pose", {})),
+        scale_factors=data.get("scale_factors", {}),
+        source=data.get("source", ""),
+    )

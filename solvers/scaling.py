@@ -1,0 +1,194 @@
+"""Scaling a generic skeleton to a subject, as OpenSim's Scale tool does.
+
+1. Scale factors: each measurement's factor is the mean, over its marker
+   pairs, of the experimental distance (averaged over the static trial)
+   divided by the model's distance in the default pose; it scales its bodies
+   along its axes. Bodies no measurement covers take the height ratio.
+   Without a static trial, every body takes height / model height.
+2. The skeleton is scaled: every point fixed on a body (joint frames, mass
+   centre, markers, geometry) is multiplied per axis by that body's factors;
+   masses are multiplied by one factor so they sum to the subject's mass
+   (the mass distribution is kept); inertias follow the stretch of a body of
+   that mass (second moments S' = D S D, D = diag(factors)).
+3. Marker placement: IK of the static pose (the set-up's marker weights and
+   coordinate targets) on the time-averaged markers, then every marker
+   measured in the static trial is moved to where it was seen, in its body.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drakecap.errors import DrakecapError
+from drakecap.models.plant import R_WG_matrix, SkeletonPlant, build_plant
+from drakecap.models.skeleton import Skeleton
+from drakecap.solvers.ik import MarkerIK, marker_targets
+
+MASS_RANGE = (10.0, 300.0)      # kg
+HEIGHT_RANGE = (0.5, 2.5)       # m
+
+
+@dataclass
+class ScalingReport:
+    """What scaling found: factors per body, per measurement ratio, and the
+    static pose's marker RMS (m) before markers were moved."""
+
+    mass: float
+    height: float | None
+    factors: dict[str, list[float]]
+    measurements: dict[str, float] = field(default_factory=dict)
+    static_marker_rms: float | None = None
+    static_coordinates: dict[str, float] = field(default_factory=dict)
+
+
+def check_subject(mass: float, height: float | None) -> None:
+    if not MASS_RANGE[0] <= mass <= MASS_RANGE[1]:
+        raise DrakecapError(f"mass {mass:g} kg is outside {MASS_RANGE[0]:g}-{MASS_RANGE[1]:g} kg")
+    if height is not None and not HEIGHT_RANGE[0] <= height <= HEIGHT_RANGE[1]:
+        raise DrakecapError(f"height {height:g} m is outside "
+                            f"{HEIGHT_RANGE[0]:g}-{HEIGHT_RANGE[1]:g} m")
+
+
+def marker_distances(sp: SkeletonPlant, names: list[str]) -> dict[str, np.ndarray]:
+    """Model marker positions p_WM (3,) in the default pose, by name."""
+    plant = sp.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, sp.q_from_coordinates(sp.default_coordinates()))
+    positions = {}
+    for name in names:
+        marker = sp.skeleton.marker(name)
+        positions[name] = plant.CalcPointsPositions(
+            context, sp.body_frame(marker.body), np.array(marker.p_BM), plant.world_frame()).ravel()
+    return positions
+
+
+def measured_factors(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
+                     fallback: float) -> tuple[dict[str, list[float]], dict[str, float]]:
+    """Per-body scale factors from the skeleton's measurements.
+
+    p_GM: (T, M, 3) static-trial markers (m); a pair with a missing marker is
+    skipped, a measurement with no usable pair takes `fallback`.
+    """
+    sp = build_plant(skeleton)
+    needed = sorted({n for m in skeleton.measurements for pair in m.marker_pairs for n in pair})
+    model_names = {m.name for m in skeleton.markers}
+    model_p = marker_distances(sp, [n for n in needed if n in model_names])
+    factors = {body.name: [fallback] * 3 for body in skeleton.bodies}
+    ratios = {}
+    for measurement in skeleton.measurements:
+        values = []
+        for a, b in measurement.marker_pairs:
+            if a not in model_p or b not in model_p or a not in static_names or b not in static_names:
+                continue
+            d = np.linalg.norm(p_GM[:, static_names.index(a)] - p_GM[:, static_names.index(b)], axis=1)
+            if np.all(np.isnan(d)):
+                continue
+            values.append(np.nanmean(d) / np.linalg.norm(model_p[a] - model_p[b]))
+        ratio = float(np.mean(values)) if values else fallback
+        ratios[measurement.name] = ratio
+        for body in measurement.bodies:
+            if body not in factors:
+                continue
+            for axis in measurement.axes:
+                factors[body]["XYZ".index(axis)] = ratio
+    return factors, ratios
+
+
+def scale_skeleton(skeleton: Skeleton, factors: dict[str, list[float]], mass: float) -> Skeleton:
+    """A new skeleton with bodies stretched by `factors` and mass `mass` (kg)."""
+    scaled = copy.deepcopy(skeleton)
+    mass_ratio = mass / skeleton.mass
+    s = {name: np.asarray(f, dtype=float) for name, f in factors.items()}
+    one = np.ones(3)
+    for body in scaled.bodies:
+        f = s.get(body.name, one)
+        body.p_BBcm = (np.array(body.p_BBcm) * f).tolist()
+        body.inertia = _stretched_inertia(body.inertia, f, mass_ratio).tolist()
+        body.mass = body.mass * mass_ratio
+        for g in body.geometry:
+            g.p_BA = (np.array(g.p_BA) * f).tolist()
+            if g.p_BZ is not None:
+                g.p_BZ = (np.array(g.p_BZ) * f).tolist()
+            if g.radius is not None:
+                g.radius = float(g.radius * np.median(f))
+            if g.radii is not None:
+                g.radii = (np.array(g.radii) * f).tolist()
+    for joint in scaled.joints:
+        joint.X_PF.translation = (np.array(joint.X_PF.translation) * s.get(joint.parent, one)).tolist()
+        joint.X_CM.translation = (np.array(joint.X_CM.translation) * s.get(joint.child, one)).tolist()
+    for marker in scaled.markers:
+        marker.p_BM = (np.array(marker.p_BM) * s.get(marker.body, one)).tolist()
+    scaled.height = skeleton.height * _stature_factor(factors)
+    scaled.scale_factors = {name: list(map(float, f)) for name, f in factors.items()}
+    return scaled
+
+
+def _stature_factor(factors) -> float:
+    """Vertical (Y) factors of the segments that stack up to standing height."""
+    chain = [b for b in ("pelvis", "femur_r", "tibia_r", "torso") if b in factors]
+    if not chain:
+        return float(np.mean([f[1] for f in factors.values()]))
+    return float(np.mean([factors[b][1] for b in chain]))
+
+
+def _stretched_inertia(inertia6, f: np.ndarray, mass_ratio: float) -> np.ndarray:
+    Ixx, Iyy, Izz, Ixy, Ixz, Iyz = inertia6
+    I = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+    S = 0.5 * np.trace(I) * np.eye(3) - I          # second moments of mass
+    S = np.diag(f) @ S @ np.diag(f)
+    I = mass_ratio * (np.trace(S) * np.eye(3) - S)
+    return np.array([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
+
+
+def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
+                  time: np.ndarray) -> tuple[Skeleton, float, dict[str, float]]:
+    """Solves the static pose and moves the static trial's markers onto the
+    model where they were seen. -> (skeleton, marker RMS before, pose)."""
+    sp = build_plant(skeleton)
+    mean_p_GM = np.nanmean(p_GM, axis=0, keepdims=True)                 # (1, M, 3)
+    weights = skeleton.static_pose.marker_weights or None
+    targets = marker_targets(sp, static_names, mean_p_GM, time[:1], weights)
+    coordinate_targets = {name: tuple(v) for name, v in skeleton.static_pose.coordinate_targets.items()
+                          if name in sp.coordinate_names}
+    ik = MarkerIK(sp, targets.names, targets.weights, coordinate_targets)
+    p_WM = targets.p_WM[0]
+    q = ik.solve_frame(p_WM, ik.initial_guess(p_WM))[0]
+    errors = ik.marker_errors(q, p_WM)
+    rms = float(np.sqrt(np.mean(errors ** 2)))
+    plant, context = sp.plant, sp.plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    placed = copy.deepcopy(skeleton)
+    model_names = {m.name for m in placed.markers}
+    for j, name in enumerate(static_names):
+        if name not in model_names or np.isnan(mean_p_GM[0, j]).any():
+            continue
+        marker = placed.marker(name)
+        p_WM_seen = R_WG_matrix @ mean_p_GM[0, j]
+        X_WB = sp.body_frame(marker.body).CalcPoseInWorld(context)
+        marker.p_BM = (X_WB.inverse() @ p_WM_seen).tolist()
+    pose = dict(zip(sp.coordinate_names, map(float, sp.coordinates_from_q(q))))
+    return placed, rms, pose
+
+
+def scale_to_subject(skeleton: Skeleton, *, mass: float, height: float | None = None,
+                     static_names: list[str] | None = None, static_p_GM: np.ndarray | None = None,
+                     static_time: np.ndarray | None = None) -> tuple[Skeleton, ScalingReport]:
+    """Scales from a static trial when given, else from height and mass."""
+    check_subject(mass, height)
+    height_ratio = 1.0 if height is None else height / skeleton.height
+    if static_p_GM is None:
+        if height is None:
+            raise DrakecapError("scaling needs a static trial or the subject's height")
+        factors = {body.name: [height_ratio] * 3 for body in skeleton.bodies}
+        scaled = scale_skeleton(skeleton, factors, mass)
+        scaled.height = height
+        return scaled, ScalingReport(mass, height, factors)
+    factors, ratios = measured_factors(skeleton, static_names, static_p_GM, height_ratio)
+    scaled = scale_skeleton(skeleton, factors, mass)
+    if height is not None:
+        scaled.height = height
+    placed, rms, pose = place_markers(scaled, static_names, static_p_GM, static_time)
+    return placed, ScalingReport(mass, height, factors, ratios, rms, pose)
