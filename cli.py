@@ -35,7 +35,7 @@ def _convert_osim(args) -> None:
     print(f"{len(skeleton.bodies)} bodies, {len(skeleton.coordinates)} coordinates, "
           f"{len(skeleton.markers)} markers -> {path}")
     if notes:
-        print("\n".join(["approximations:", *notes]))
+        print("\n".join(["notes:", *notes]))
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -19,9 +19,9 @@ _MAX_RADIUS = 0.09
 def default_geometry(skeleton: Skeleton, body_name: str) -> list[Geometry]:
     """Capsule to the one child joint, ellipsoid around several or none."""
     body = skeleton.body(body_name)
-    # Welded light bodies (a patella) hang off a segment without extending it.
+    # Light bodies (a patella) hang off a segment without extending it.
     p_BJ = [np.array(j.X_PF.translation) for j in skeleton.joints
-            if j.parent == body_name and (j.motions or skeleton.body(j.child).mass >= 0.1)]
+            if j.parent == body_name and skeleton.body(j.child).mass >= 0.1]
     p_BJ = [p for p in p_BJ if np.linalg.norm(p) > 1e-3]
     if len(p_BJ) == 1:
         length = float(np.linalg.norm(p_BJ[0]))

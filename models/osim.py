@@ -7,23 +7,24 @@ Supported, and how:
   axes are Constant or LinearFunction (slope +-1, no offset on a rotation),
   one coordinate per axis. Translations are applied in F, then rotations in
   order, each about its axis in the frame reached so far (OpenSim's rule).
-- CustomJoint axes that are non-linear functions (Polynomial, SimmSpline,
-  NaturalCubicSpline, Multiplier) of one coordinate, such as the Walker knee:
-  Drake has no such joint, so the converter fits the revolute joint (axis
-  and pivot on the parent, zero pose on the child) that best reproduces the
-  child body over the coordinate's range, and records the error in the
-  joint's `note`.
+- CustomJoint axes that are other functions (Polynomial, SimmSpline,
+  NaturalCubicSpline, Multiplier, Linear with another slope) of one
+  coordinate, such as the Walker knee's off-axis rotations and translations:
+  each becomes its own 1-DOF Drake joint whose position is a spline of the
+  driving coordinate (`Motion.function`). The plant then has more positions
+  than the skeleton has coordinates; `SkeletonPlant.q_from_coordinates`
+  fills them in, so the kinematics are OpenSim's, not an approximation.
 - Coordinates driven by a CoordinateCouplerConstraint (the patella's
-  `knee_angle_r_beta`): the joint is welded at the pose the constraint gives
-  at the independent coordinate's default value. Its mass stays in the model.
+  `knee_angle_r_beta`): the coupler is composed into the spline, so the
+  patella moves with the knee angle.
 - Markers from the model's MarkerSet and from a marker-set file; IK weights
   from an IK set-up file; measurements and the static-pose tasks from a
   Scale set-up file.
 A Scale set-up marker pair that joins a right and a left body, in a measurement
 whose other pairs stay on one side, is taken for a typo and dropped (warned).
 Rejected with a message: BallJoint, FreeJoint, EllipsoidJoint, PlanarJoint and
-other joint types; coupled coordinates across axes; non-linear functions of
-two coordinates; constant non-zero rotations inside a CustomJoint.
+other joint types; an axis driven by two coordinates; constant non-zero
+rotations inside a CustomJoint.
 Muscles, contact geometry and meshes are not read.
 """
 
@@ -37,7 +38,6 @@ from typing import Callable
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from drakecap.errors import DrakecapError
@@ -47,12 +47,9 @@ from drakecap.models.skeleton import (
 
 log = logging.getLogger(__name__)
 GROUND = "ground"
-# Samples over a fitted coordinate's range, enough to resolve a quartic.
-_FIT_SAMPLES = 61
-# Child-body points whose positions the revolute fit matches (m, in the child
-# frame): the origin, and points spread like a segment's joints and markers.
-_FIT_POINTS_C = np.array([[0, 0, 0], [0, -0.2, 0], [0, -0.4, 0], [0.05, -0.2, 0],
-                          [0, -0.2, 0.05]], dtype=float)
+# Knots of the splines that carry coupled motions over their coordinate's
+# range: a quartic (the Walker knee's) is then interpolated to ~1e-9 m.
+_SPLINE_KNOTS = 61
 
 
 def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
@@ -65,12 +62,12 @@ def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
     """
     model = _parse(osim_path, "Model")
     coupled = _coupled_coordinates(model)
-    defaults = {c.get("name"): float(c.findtext("default_value", "0"))
-                for c in model.iter("Coordinate")}
+    ranges = {c.get("name"): tuple(_floats(c.findtext("range"), 2)) for c in model.iter("Coordinate")}
+    identity_used: set[str] = set()
     bodies = [_body(element) for element in _objects(model, "BodySet")]
     joints, coordinates = [], []
     for element in _objects(model, "JointSet"):
-        joint, joint_coordinates = _joint(element, coupled, defaults)
+        joint, joint_coordinates = _joint(element, coupled, ranges, identity_used)
         joints.append(joint)
         coordinates += [c for c in joint_coordinates if c.name not in coupled]
     for coordinate in coordinates:
@@ -254,9 +251,11 @@ def _function(element: ET.Element | None) -> tuple[Callable, tuple[float, float]
         spline = CubicSpline(x, y, bc_type="natural")
         return spline, None
     if tag == "MultiplierFunction":
-        inner, _ = _function(_first_function(element.find("function")))
+        inner, linear = _function(_first_function(element.find("function")))
         scale = float(element.findtext("scale"))
-        return (lambda x: scale * inner(x)), None
+        if linear is not None:
+            linear = (scale * linear[0], scale * linear[1])
+        return (lambda x: scale * inner(x)), linear
     raise DrakecapError(f"OpenSim function type <{tag}> is not supported")
 
 
@@ -361,150 +360,51 @@ def _axes(element: ET.Element) -> list[_Axis]:
     return [a for a in axes if a.kind == "translation"] + [a for a in axes if a.kind == "rotation"]
 
 
-def _X_FM(axes: list[_Axis], values: dict[str, float]) -> np.ndarray:
-    """The joint's F -> M transform at the given coordinate values."""
-    p_FM = np.zeros(3)
-    R_FM = np.eye(3)
-    for axis in axes:
-        x = np.array(values.get(axis.coordinate, 0.0), dtype=float)
-        amount = float(axis.function(x))
-        if axis.kind == "translation":
-            p_FM += amount * axis.axis
-        else:
-            R_FM = R_FM @ Rotation.from_rotvec(amount * axis.axis / np.linalg.norm(axis.axis)).as_matrix()
-    return _transform(R_FM, p_FM)
+def _joint(element: ET.Element, coupled: dict, ranges: dict[str, tuple[float, float]],
+           identity_used: set[str]) -> tuple[Joint, list[Coordinate]]:
+    """One OpenSim joint -> Joint with its elementary motions, in order:
+    translations along F's axes, then rotations (OpenSim's convention).
 
-
-def _joint(element: ET.Element, coupled: dict,
-           defaults: dict[str, float]) -> tuple[Joint, list[Coordinate]]:
+    A motion that is the coordinate itself (slope +-1, no offset) becomes a
+    plain Drake joint; any other function of one coordinate, including a
+    coupler-driven one, becomes a `Motion.function` spline over the driving
+    coordinate's range. Constant translations fold into the F frame.
+    """
     name = element.get("name")
     parent, X_PF, child, X_CM = _joint_frames(element)
-    axes = _axes(element)
-    used = [(e, n) for e, n in _coordinates(element)]
-    kinds = {a.coordinate: ("rotational" if a.kind == "rotation" else "translational")
-             for a in axes if a.coordinate}
-    coordinates = [_coordinate(e, kinds.get(n, "rotational")) for e, n in used]
-    driving = {a.coordinate for a in axes if a.coordinate}
-    if driving and driving <= set(coupled):
-        # Every coordinate of this joint follows another through a coupler:
-        # freeze it where the coupler puts it at the independent default.
-        values = {c: float(f(np.array(defaults.get(independent, 0.0))))
-                  for c, (independent, f) in coupled.items() if c in driving}
-        X_FM = _X_FM(axes, values)
-        joint = Joint(name, parent, child, _pose(X_PF @ X_FM), _pose(X_CM),
-                      note="welded: its coordinates are coupled to another joint's")
-        return joint, coordinates
-    nonlinear = [a for a in axes if a.coordinate and a.linear is None]
-    if nonlinear:
-        if len(driving) != 1:
-            raise DrakecapError(f"joint {name}: non-linear functions of several coordinates "
-                                "are not supported")
-        coordinate = coordinates[[c.name for c in coordinates].index(next(iter(driving)))]
-        return _fitted_revolute(name, parent, X_PF, child, X_CM, axes, coordinate), coordinates
-    return Joint(name, parent, child, *_linear_joint(name, X_PF, X_CM, axes)), coordinates
-
-
-def _linear_joint(name, X_PF, X_CM, axes) -> tuple[Pose, Pose, list[Motion]]:
-    motions = []
-    p_offset_F = np.zeros(3)
-    for axis in axes:
-        slope, offset = axis.linear
-        if axis.coordinate is None or slope == 0.0:
-            if axis.kind == "translation":
-                p_offset_F += offset * axis.axis
-            elif offset != 0.0:
+    motions, p_offset_F = [], np.zeros(3)
+    for axis in _axes(element):
+        driver, function, linear = axis.coordinate, axis.function, axis.linear
+        if driver in coupled:
+            driver, coupler = coupled[driver]
+            function, linear = (lambda x, f=function, c=coupler: f(c(x))), None
+        unit = axis.axis / np.linalg.norm(axis.axis)
+        kind = "revolute" if axis.kind == "rotation" else "prismatic"
+        if driver is None or (linear is not None and linear[0] == 0.0):
+            constant = float(function(np.array(0.0)))
+            if kind == "prismatic":
+                p_offset_F += constant * unit
+            elif constant != 0.0:
                 raise DrakecapError(f"joint {name}: a constant non-zero rotation is not supported")
             continue
-        if abs(abs(slope) - 1.0) > 1e-12 or (axis.kind == "rotation" and offset != 0.0):
-            raise DrakecapError(f"joint {name}: axis function {slope} q + {offset} is not supported "
-                                "(slope must be +-1, rotations without offset)")
-        if axis.kind == "translation":
-            p_offset_F += offset * axis.axis
-        direction = slope * axis.axis / np.linalg.norm(axis.axis)
-        motions.append(Motion("revolute" if axis.kind == "rotation" else "prismatic",
-                              direction.tolist(), axis.coordinate))
-    if np.any(p_offset_F) and any(m.kind == "prismatic" for m in motions):
-        raise DrakecapError(f"joint {name}: constant translations mixed with coordinate-driven "
-                            "ones are not supported")
+        is_identity = (linear is not None and abs(abs(linear[0]) - 1.0) < 1e-12
+                       and (linear[1] == 0.0 or kind == "prismatic"))
+        if is_identity and driver not in identity_used:
+            identity_used.add(driver)
+            p_offset_F += linear[1] * unit
+            motions.append(Motion(kind, (linear[0] * unit).tolist(), driver))
+            continue
+        x = np.linspace(*ranges[driver], _SPLINE_KNOTS)
+        motions.append(Motion(kind, unit.tolist(), driver,
+                              function={"x": x.tolist(), "y": np.asarray(function(x)).tolist()}))
+    if np.any(p_offset_F) and any(m.kind == "prismatic" and m.function is None for m in motions):
+        # F then moves with the prismatic coordinate: its constant part would
+        # change the coordinate's meaning.
+        raise DrakecapError(f"joint {name}: a translation offset on a coordinate-driven "
+                            "translation is not supported")
     X_PF = X_PF @ _transform(np.eye(3), p_offset_F)
-    return _pose(X_PF), _pose(X_CM), motions
+    kinds = {m.coordinate: ("rotational" if m.kind == "revolute" else "translational")
+             for m in motions if m.function is None}
+    coordinates = [_coordinate(e, kinds.get(n, "rotational")) for e, n in _coordinates(element)]
+    return Joint(name, parent, child, _pose(X_PF), _pose(X_CM), motions), coordinates
 
-
-def _fitted_revolute(name, parent, X_PF, child, X_CM, axes, coordinate: Coordinate) -> Joint:
-    """Best revolute joint for a joint whose axes are non-linear in one coordinate.
-
-    The revolute turns about unit axis u through point c (both in F) by the
-    coordinate's value, from a fitted zero pose X_FZ of the child frame:
-        X_FM(q) ~ T(c) Rot(u, q) T(-c) X_FZ.
-    Unknowns: u (3, normalised), c (3), X_FZ (rotation vector 3, translation 3),
-    chosen to match child-body points over the coordinate's range.
-    """
-    q = np.linspace(*coordinate.range, _FIT_SAMPLES)
-    X_MC = np.linalg.inv(X_CM)
-    X_FC_exact = np.array([_X_FM(axes, {coordinate.name: v}) @ X_MC for v in q])
-    points_F = np.einsum("kij,pj->kpi", X_FC_exact[:, :3, :3], _FIT_POINTS_C) + X_FC_exact[:, None, :3, 3]
-    first = next(a for a in axes if a.kind == "rotation" and a.coordinate)
-    X_FZ0 = _X_FM(axes, {coordinate.name: 0.0})
-
-    def unpack(x):
-        u = x[:3] / np.linalg.norm(x[:3])
-        return u, x[3:6], _transform(Rotation.from_rotvec(x[6:9]).as_matrix(), x[9:12])
-
-    def approx_X_FC(x, values):
-        u, c, X_FZ = unpack(x)
-        R = Rotation.from_rotvec(np.outer(values, u)).as_matrix()     # (K, 3, 3)
-        X = np.tile(np.eye(4), (len(values), 1, 1))
-        X[:, :3, :3] = R
-        X[:, :3, 3] = c - np.einsum("kij,j->ki", R, c)
-        return X @ X_FZ @ X_MC
-
-    def residuals(x):
-        X = approx_X_FC(x, q)
-        p = np.einsum("kij,pj->kpi", X[:, :3, :3], _FIT_POINTS_C) + X[:, None, :3, 3]
-        u_norm = np.linalg.norm(x[:3]) - 1.0
-        # c slides freely along u: pin its axial component softly.
-        axial = np.dot(x[3:6], x[:3] / np.linalg.norm(x[:3]))
-        return np.concatenate([(p - points_F).ravel(), [u_norm, 1e-3 * axial]])
-
-    x0 = np.concatenate([first.linear[0] * first.axis, np.zeros(3),
-                         Rotation.from_matrix(X_FZ0[:3, :3]).as_rotvec(), X_FZ0[:3, 3]])
-    x = least_squares(residuals, x0, xtol=1e-12, ftol=1e-12).x
-    u, c, X_FZ = unpack(x)
-    error = _origin_error(approx_X_FC(x, q), X_FC_exact)
-    X_PFnew = X_PF @ _transform(np.eye(3), c)
-    X_MnewC = _transform(np.eye(3), -c) @ X_FZ @ X_MC
-    note = (f"revolute fitted to OpenSim's coupled motion of {coordinate.name} over "
-            f"[{np.rad2deg(coordinate.range[0]):.0f}, {np.rad2deg(coordinate.range[1]):.0f}] deg: "
-            f"child-origin error RMS {1e3 * np.sqrt(np.mean(error ** 2)):.2f} mm, "
-            f"max {1e3 * error.max():.2f} mm")
-    return Joint(name, parent, child, _pose(X_PFnew), _pose(np.linalg.inv(X_MnewC)),
-                 motions=[Motion("revolute", u.tolist(), coordinate.name)], note=note)
-
-
-def _origin_error(X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(X_a[:, :3, 3] - X_b[:, :3, 3], axis=1)
-
-
-def knee_fit_error(osim_path: str | Path, joint_name: str, skeleton: Skeleton,
-                   q: np.ndarray) -> np.ndarray:
-    """Child-origin position error (m) of `skeleton`'s joint against the .osim's
-    exact coupled motion at coordinate values `q` (rad): the figure the model
-    docs quote for the Walker knee."""
-    model = _parse(osim_path, "Model")
-    element = next(e for e in _objects(model, "JointSet") if e.get("name") == joint_name)
-    _, X_PF, _, X_CM = _joint_frames(element)
-    axes = _axes(element)
-    joint = next(j for j in skeleton.joints if j.name == joint_name)
-    coordinate = joint.motions[0].coordinate
-    X_exact = np.array([X_PF @ _X_FM(axes, {coordinate: v}) @ np.linalg.inv(X_CM) for v in q])
-    X_PFfit = pose_matrix(joint.X_PF)
-    X_MCfit = np.linalg.inv(pose_matrix(joint.X_CM))
-    u = np.array(joint.motions[0].axis)
-    X_fit = np.array([X_PFfit @ _transform(Rotation.from_rotvec(v * u).as_matrix(), np.zeros(3))
-                      @ X_MCfit for v in q])
-    return _origin_error(X_fit, X_exact)
-
-
-def pose_matrix(pose: Pose) -> np.ndarray:
-    """Pose -> 4x4 transform (Drake roll-pitch-yaw)."""
-    return _transform(Rotation.from_euler("xyz", pose.rpy).as_matrix(), np.array(pose.translation))

@@ -1,9 +1,13 @@
 """Builds a Drake MultibodyPlant from a `Skeleton`.
 
-Every coordinate becomes one 1-DOF Drake joint (revolute or prismatic) named
-after the coordinate; a multi-DOF OpenSim joint becomes a chain of them
-through massless links, so the plant's positions are exactly the OpenSim
-coordinates (in Drake's tree order: use `SkeletonPlant.q_index`).
+Every elementary motion becomes one 1-DOF Drake joint (revolute or
+prismatic); a multi-DOF OpenSim joint is a chain of them through massless
+links. A motion that is its coordinate's value is a joint named after the
+coordinate; a coupled motion (`Motion.function`, the Walker knee's off-axis
+rotations and translations) is a joint named `<joint>_<i>` whose position
+the coordinate's spline sets. So the plant has nq >= N positions for the N
+coordinates: go through `q_from_coordinates` and `coupling_jacobian`
+(positions are in Drake's tree order, not the skeleton's).
 
 OpenSim's ground G (Y up) is a frame welded to Drake's world W (Z up):
 X_WG rotates +90 deg about x, so y_G = z_W and the floor is z_W = 0.
@@ -14,12 +18,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import (
     FixedOffsetFrame, PrismaticJoint, RevoluteJoint, RotationalInertia, SpatialInertia,
     WeldJoint)
 
+from drakecap.errors import DrakecapError
 from drakecap.models.skeleton import Pose, Skeleton
 
 GROUND_FRAME = "ground"
@@ -29,24 +35,46 @@ R_WG_matrix = R_WG.matrix()
 
 
 @dataclass
+class Coupling:
+    """Plant position `q_index` = spline(coordinate `coordinate_index`)."""
+
+    q_index: int
+    coordinate_index: int
+    spline: CubicSpline
+
+
+@dataclass
 class SkeletonPlant:
     """A finalized plant with the skeleton it came from.
 
     coordinate_names: the skeleton's coordinates, in skeleton order.
     q_index: (N,) int, plant position index of each coordinate.
+    couplings: the plant positions that splines of coordinates set.
     """
 
     plant: MultibodyPlant
     skeleton: Skeleton
     coordinate_names: list[str]
     q_index: np.ndarray
+    couplings: list[Coupling]
     scene_graph: object = None
 
     def q_from_coordinates(self, values: np.ndarray) -> np.ndarray:
         """(..., N) coordinates in skeleton order -> (..., nq) plant positions."""
+        values = np.asarray(values, dtype=float)
         q = np.zeros(values.shape[:-1] + (self.plant.num_positions(),))
         q[..., self.q_index] = values
+        for c in self.couplings:
+            q[..., c.q_index] = c.spline(values[..., c.coordinate_index])
         return q
+
+    def coupling_jacobian(self, values: np.ndarray) -> np.ndarray:
+        """dq/dvalues at (N,) coordinates: G (nq, N), so that v = G qdot_coordinates."""
+        G = np.zeros((self.plant.num_positions(), len(self.coordinate_names)))
+        G[self.q_index, np.arange(len(self.q_index))] = 1.0
+        for c in self.couplings:
+            G[c.q_index, c.coordinate_index] = c.spline(values[c.coordinate_index], 1)
+        return G
 
     def coordinates_from_q(self, q: np.ndarray) -> np.ndarray:
         """(..., nq) plant positions -> (..., N) coordinates in skeleton order."""
@@ -55,10 +83,26 @@ class SkeletonPlant:
     def default_coordinates(self) -> np.ndarray:
         return np.array([c.default for c in self.skeleton.coordinates])
 
+    def marker_positions(self, coordinates: np.ndarray, names: list[str] | None = None) -> np.ndarray:
+        """Forward kinematics of the model markers.
+
+        coordinates: (T, N) in skeleton order. Returns p_GM: (T, M, 3) m in
+        OpenSim's ground G (the frame .trc files use), markers in `names`
+        order (default: all the skeleton's markers).
+        """
+        markers = [self.skeleton.marker(n) for n in names] if names else self.skeleton.markers
+        context = self.plant.CreateDefaultContext()
+        G = self.plant.GetFrameByName(GROUND_FRAME)
+        p_GM = np.empty((len(coordinates), len(markers), 3))
+        for k, values in enumerate(coordinates):
+            self.plant.SetPositions(context, self.q_from_coordinates(values))
+            for j, marker in enumerate(markers):
+                p_GM[k, j] = self.plant.CalcPointsPositions(
+                    context, self.body_frame(marker.body), np.array(marker.p_BM), G).ravel()
+        return p_GM
+
     def body_frame(self, name: str):
-        if name == GROUND_FRAME:
-            return self.plant.GetFrameByName(GROUND_FRAME)
-        return self.plant.GetBodyByName(name).body_frame()
+        return _frame(self.plant, name)
 
 
 def transform(pose: Pose) -> RigidTransform:
@@ -87,8 +131,23 @@ def build_plant(skeleton: Skeleton, builder=None) -> SkeletonPlant:
         _register_visuals(plant, skeleton)
     plant.Finalize()
     names = [c.name for c in skeleton.coordinates]
+    missing = [n for n in names if not plant.HasJointNamed(n)]
+    if missing:
+        raise DrakecapError(f"coordinates {', '.join(missing)} drive no joint directly "
+                            "(each needs one motion that is its own value)")
     q_index = np.array([plant.GetJointByName(n).position_start() for n in names], dtype=int)
-    return SkeletonPlant(plant, skeleton, names, q_index, scene_graph)
+    couplings = [Coupling(plant.GetJointByName(joint_name).position_start(), names.index(coordinate),
+                          CubicSpline(function["x"], function["y"], bc_type="natural"))
+                 for joint_name, coordinate, function in _coupled_motions(skeleton)]
+    return SkeletonPlant(plant, skeleton, names, q_index, couplings, scene_graph)
+
+
+def _coupled_motions(skeleton):
+    """(Drake joint name, driving coordinate, function) of every coupled motion."""
+    for joint in skeleton.joints:
+        for i, motion in enumerate(joint.motions):
+            if motion.function is not None:
+                yield f"{joint.name}_{i}", motion.coordinate, motion.function
 
 
 def _spatial_inertia(body) -> SpatialInertia:
@@ -119,11 +178,17 @@ def _add_joint(plant, joint, coordinates) -> None:
             link = plant.AddRigidBody(f"{joint.name}_link{i}", SpatialInertia.Zero())
             frame_on_child = link.body_frame()
         kind = RevoluteJoint if motion.kind == "revolute" else PrismaticJoint
-        drake_joint = plant.AddJoint(kind(motion.coordinate, frame_on_parent, frame_on_child,
-                                          np.array(motion.axis)))
         coordinate = coordinates[motion.coordinate]
-        drake_joint.set_position_limits([coordinate.range[0]], [coordinate.range[1]])
-        drake_joint.set_default_positions([coordinate.default])
+        if motion.function is None:
+            drake_joint = plant.AddJoint(kind(motion.coordinate, frame_on_parent, frame_on_child,
+                                              np.array(motion.axis)))
+            drake_joint.set_position_limits([coordinate.range[0]], [coordinate.range[1]])
+            drake_joint.set_default_positions([coordinate.default])
+        else:
+            drake_joint = plant.AddJoint(kind(f"{joint.name}_{i}", frame_on_parent, frame_on_child,
+                                              np.array(motion.axis)))
+            spline = CubicSpline(motion.function["x"], motion.function["y"], bc_type="natural")
+            drake_joint.set_default_positions([float(spline(coordinate.default))])
         frame_on_parent = frame_on_child
 
 

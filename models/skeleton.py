@@ -71,11 +71,18 @@ class Body:
 @dataclass
 class Motion:
     """One elementary motion of a joint: "revolute" or "prismatic" along
-    `axis` (unit vector in the frame reached so far), driven by `coordinate`."""
+    `axis` (unit vector in the frame reached so far), driven by `coordinate`.
+
+    Without `function` the motion's amount is the coordinate's value. With
+    one, the amount is the natural cubic spline through `function["x"]`
+    (coordinate values) and `function["y"]` (rad or m): OpenSim's coupled
+    motions, such as the Walker knee's, kept exactly.
+    """
 
     kind: str
     axis: list[float]
     coordinate: str
+    function: dict[str, list[float]] | None = None
 
 
 @dataclass

@@ -1,10 +1,12 @@
 """Marker inverse kinematics on a Drake MultibodyPlant.
 
 The problem, per frame k, is Drake's `InverseKinematics` program
-    min_q  sum_i w_i |p_WQi(q) - p_WMi[k]|^2  +  sum_c w_c (q_c - q_c*)^2
+    min_q  sum_i w_i |p_WQi(q) - p_WMi[k]|^2  +  W sum_c w_c (q_c - q_c*)^2
     s.t.   q_lower <= q <= q_upper  (the plant's joint limits),
 with Q_i the model marker on its body, M_i the measured marker (missing ones
-left out of that frame), and locked coordinates held at their default.
+left out of that frame), locked coordinates held at their default, and
+optional coordinate targets q_c* (the static pose's), W = 2 sum_i w_i as in
+OpenSim.
 
 Two solver paths reach the same optimum (tests check it):
 - "gauss-newton" (default): the sum of squares solved as a bounded nonlinear
@@ -91,8 +93,14 @@ def marker_targets(sp: SkeletonPlant, names: list[str], p_GM: np.ndarray, time: 
 class MarkerIK:
     """Frame-by-frame marker IK for one plant and one marker set.
 
+    The unknowns are the skeleton's coordinates (N), not the plant's
+    positions: coupled positions follow through `q_from_coordinates`, and
+    the chain rule through `coupling_jacobian`.
     coordinate_targets: name -> (value, weight), soft pulls toward a value
-    (the static pose's knee straight, ankle neutral ...).
+    (the static pose's knee straight, ankle neutral ...). The weights mean
+    what they mean in OpenSim's set-up files: OpenSim (Simbody's Assembler)
+    minimises 1/2 sum w_i r_i^2 / sum w_i + sum w_c (q_c - q_c*)^2, so a
+    coordinate weight here counts 2 sum w_i times a marker weight.
     """
 
     def __init__(self, sp: SkeletonPlant, marker_names: list[str], weights: np.ndarray,
@@ -110,134 +118,143 @@ class MarkerIK:
         self.frames = [sp.body_frame(m.body) for m in markers]
         self.p_BQ = np.array([m.p_BM for m in markers])            # (M, 3)
         # Markers grouped by body: one kinematics call per body, not per marker.
-        self.groups = {}
+        groups = {}
         for i, m in enumerate(markers):
-            self.groups.setdefault(m.body, []).append(i)
-        self.groups = {body: (sp.body_frame(body), np.array(idx), self.p_BQ[idx].T)
-                       for body, idx in self.groups.items()}
-        nq = self.plant.num_positions()
-        q_default = sp.q_from_coordinates(sp.default_coordinates())
-        self.lower = self.plant.GetPositionLowerLimits().copy()
-        self.upper = self.plant.GetPositionUpperLimits().copy()
-        locked = [sp.q_index[i] for i, c in enumerate(skeleton.coordinates) if c.locked_for_ik]
-        self.free = np.setdiff1d(np.arange(nq), locked)
-        self.q_default = q_default
+            groups.setdefault(m.body, []).append(i)
+        self.groups = [(sp.body_frame(body), np.array(idx), self.p_BQ[idx].T)
+                       for body, idx in groups.items()]
+        coordinates = skeleton.coordinates
+        self.default = sp.default_coordinates()
+        self.lower = np.array([c.range[0] for c in coordinates])
+        self.upper = np.array([c.range[1] for c in coordinates])
+        self.free = np.array([i for i, c in enumerate(coordinates) if not c.locked_for_ik])
         targets = coordinate_targets or {}
-        self.target_index = np.array([sp.q_index[sp.coordinate_names.index(n)] for n in targets],
-                                     dtype=int)
+        self.target_index = np.array([sp.coordinate_names.index(n) for n in targets], dtype=int)
         self.target_value = np.array([v for v, _ in targets.values()])
-        self.target_sqrt_w = np.sqrt(np.array([w for _, w in targets.values()]))
+        self.target_sqrt_w = np.sqrt(2.0 * self.weights.sum() * np.array([w for _, w in targets.values()]))
         self.W = self.plant.world_frame()
 
     # --- residuals -------------------------------------------------------------
 
-    def _model_markers(self, q: np.ndarray, with_jacobian: bool):
-        """-> p_WQ (M, 3) and, if asked, Jq_v_WQ (M, 3, nq)."""
-        self.plant.SetPositions(self.context, q)
+    def _model_markers(self, values: np.ndarray, with_jacobian: bool):
+        """-> p_WQ (M, 3) and, if asked, J (M, 3, N): d p_WQ / d coordinates."""
+        self.plant.SetPositions(self.context, self.sp.q_from_coordinates(values))
         p_WQ = np.empty((len(self.p_BQ), 3))
-        J = np.empty((len(self.p_BQ), 3, len(q))) if with_jacobian else None
-        for frame, idx, p_BQ in self.groups.values():
+        J = None
+        if with_jacobian:
+            J_q = np.empty((len(self.p_BQ), 3, self.plant.num_positions()))
+        for frame, idx, p_BQ in self.groups:
             p_WQ[idx] = self.plant.CalcPointsPositions(self.context, frame, p_BQ, self.W).T
             if with_jacobian:
                 Jb = self.plant.CalcJacobianTranslationalVelocity(
                     self.context, JacobianWrtVariable.kQDot, frame, p_BQ, self.W, self.W)
-                J[idx] = Jb.reshape(len(idx), 3, -1)
+                J_q[idx] = Jb.reshape(len(idx), 3, -1)
+        if with_jacobian:
+            J = J_q @ self.sp.coupling_jacobian(values)
         return p_WQ, J
 
-    def _full_q(self, x: np.ndarray) -> np.ndarray:
-        q = self.q_default.copy()
-        q[self.free] = x
-        return q
+    def _values(self, x: np.ndarray) -> np.ndarray:
+        values = self.default.copy()
+        values[self.free] = x
+        return values
 
     def _residual(self, x, p_WM, valid):
-        p_WQ, _ = self._model_markers(self._full_q(x), False)
+        values = self._values(x)
+        p_WQ, _ = self._model_markers(values, False)
         r_markers = (self.sqrt_w[valid, None] * (p_WQ[valid] - p_WM[valid])).ravel()
-        q = self._full_q(x)
-        r_targets = self.target_sqrt_w * (q[self.target_index] - self.target_value)
+        r_targets = self.target_sqrt_w * (values[self.target_index] - self.target_value)
         return np.concatenate([r_markers, r_targets])
 
     def _jacobian(self, x, p_WM, valid):
-        q = self._full_q(x)
-        _, J = self._model_markers(q, True)
-        J_markers = (self.sqrt_w[valid, None, None] * J[valid]).reshape(-1, len(q))
-        J_targets = np.zeros((len(self.target_index), len(q)))
+        values = self._values(x)
+        _, J = self._model_markers(values, True)
+        J_markers = (self.sqrt_w[valid, None, None] * J[valid]).reshape(-1, len(values))
+        J_targets = np.zeros((len(self.target_index), len(values)))
         J_targets[np.arange(len(self.target_index)), self.target_index] = self.target_sqrt_w
         return np.vstack([J_markers, J_targets])[:, self.free]
 
     # --- solving ---------------------------------------------------------------
 
     def initial_guess(self, p_WM: np.ndarray) -> np.ndarray:
-        """A starting pose for a frame with no predecessor: the default pose
-        moved rigidly (Kabsch) onto the measured markers, as pelvis motion."""
-        q = self.q_default.copy()
+        """Coordinates for a frame with no predecessor: the default pose moved
+        rigidly (Kabsch) onto the measured markers, as root motion."""
+        values = self.default.copy()
         valid = ~np.isnan(p_WM).any(axis=1)
-        p_WQ, _ = self._model_markers(q, False)
+        p_WQ, _ = self._model_markers(values, False)
         R, t = _kabsch(p_WQ[valid], p_WM[valid], self.weights[valid])
-        pelvis = self.plant.GetBodyByName(self._root_body())
-        X_WP = self.plant.EvalBodyPoseInWorld(self.context, pelvis)
-        R_WP = R @ X_WP.rotation().matrix()
-        p_WP = R @ X_WP.translation() + t
-        R_GP = R_WG_matrix.T @ R_WP
-        p_GP = R_WG_matrix.T @ p_WP
-        return self._set_root(q, R_GP, p_GP)
+        root = next(j for j in self.sp.skeleton.joints if j.parent == "ground")
+        X_WP = self.plant.EvalBodyPoseInWorld(self.context, self.plant.GetBodyByName(root.child))
+        R_GP = R_WG_matrix.T @ R @ X_WP.rotation().matrix()
+        p_GP = R_WG_matrix.T @ (R @ X_WP.translation() + t)
+        return self._set_root(values, root, R_GP, p_GP)
 
-    def _root_body(self) -> str:
-        ground_joints = [j for j in self.sp.skeleton.joints if j.parent == "ground"]
-        return ground_joints[0].child
-
-    def _set_root(self, q, R_GP, p_GP):
-        """Writes a root pose into the root joint's coordinates, which must be
+    def _set_root(self, values, root, R_GP, p_GP):
+        """Writes a root pose into the root joint's coordinates, when they are
         three translations then three rotations (OpenSim's free joint)."""
-        joint = next(j for j in self.sp.skeleton.joints if j.parent == "ground")
-        kinds = [m.kind for m in joint.motions]
-        if kinds != ["prismatic"] * 3 + ["revolute"] * 3:
-            return q
-        sequence = "".join("XYZ"[int(np.argmax(np.abs(m.axis)))] for m in joint.motions[3:])
-        signs = [np.sign(m.axis[int(np.argmax(np.abs(m.axis)))]) for m in joint.motions]
-        angles = Rotation.from_matrix(R_GP).as_euler(sequence)
-        for motion, sign, value in zip(joint.motions, signs,
-                                       [*(p_GP[int(np.argmax(np.abs(m.axis)))]
-                                          for m in joint.motions[:3]), *angles]):
-            i = self.plant.GetJointByName(motion.coordinate).position_start()
-            q[i] = sign * value
-        return q
+        if [m.kind for m in root.motions] != ["prismatic"] * 3 + ["revolute"] * 3:
+            return values
+        axes = [int(np.argmax(np.abs(m.axis))) for m in root.motions]
+        angles = Rotation.from_matrix(R_GP).as_euler("".join("XYZ"[i] for i in axes[3:]))
+        amounts = [*(p_GP[i] for i in axes[:3]), *angles]
+        for motion, i, amount in zip(root.motions, axes, amounts):
+            values[self.sp.coordinate_names.index(motion.coordinate)] = np.sign(motion.axis[i]) * amount
+        return values
 
-    def solve_frame(self, p_WM: np.ndarray, q_guess: np.ndarray) -> tuple[np.ndarray, int]:
-        """One frame: p_WM (M, 3) with NaN rows for missing markers."""
+    def solve_frame(self, p_WM: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, int]:
+        """One frame: p_WM (M, 3) with NaN rows for missing markers; guess and
+        result are (N,) coordinates. -> (coordinates, function evaluations)."""
         valid = ~np.isnan(p_WM).any(axis=1)
         if valid.sum() < 3:
-            return q_guess.copy(), 0
+            return guess.copy(), 0
         if self.solver == "snopt":
-            return self._solve_snopt(p_WM, valid, q_guess)
+            return self._solve_snopt(p_WM, valid, guess), 0
         lower, upper = self.lower[self.free], self.upper[self.free]
-        x0 = np.clip(q_guess[self.free], lower + 1e-9, upper - 1e-9)
+        x0 = np.clip(guess[self.free], lower + 1e-9, upper - 1e-9)
         result = least_squares(self._residual, x0, jac=self._jacobian, bounds=(lower, upper),
                                args=(p_WM, valid), method="trf", x_scale=1.0,
                                ftol=1e-10, xtol=1e-10, gtol=1e-10, max_nfev=100)
-        return self._full_q(result.x), int(result.nfev)
+        return self._values(result.x), int(result.nfev)
 
-    def _solve_snopt(self, p_WM, valid, q_guess):
+    def _solve_snopt(self, p_WM, valid, guess):
+        """Drake's InverseKinematics program on the plant's positions, with the
+        coupled positions tied to their coordinates by equality constraints."""
         ik = InverseKinematics(self.plant, with_joint_limits=True)
         q_var = ik.q()
         for i in np.flatnonzero(valid):
             ik.AddPositionCost(frameA=self.W, p_AP=p_WM[i], frameB=self.frames[i],
                                p_BQ=self.p_BQ[i], C=self.weights[i] * np.eye(3))
         prog = ik.get_mutable_prog()
-        locked = np.setdiff1d(np.arange(len(q_guess)), self.free)
+        q_index = self.sp.q_index
+        for c in self.sp.couplings:
+            binding = prog.AddConstraint(_spline_coupling(c.spline), [0.0], [0.0],
+                                         [q_var[c.q_index], q_var[q_index[c.coordinate_index]]])
+            binding.evaluator().set_description(f"coupling[q{c.q_index}]")
+        locked = np.setdiff1d(np.arange(len(self.default)), self.free)
         if len(locked):
-            prog.AddBoundingBoxConstraint(self.q_default[locked], self.q_default[locked],
-                                          q_var[locked])
+            prog.AddBoundingBoxConstraint(self.default[locked], self.default[locked],
+                                          q_var[q_index[locked]])
         for i, value, sqrt_w in zip(self.target_index, self.target_value, self.target_sqrt_w):
             prog.AddQuadraticErrorCost(np.array([[sqrt_w ** 2]]), np.array([value]),
-                                       q_var[i:i + 1])
-        result = SnoptSolver().Solve(prog, np.clip(q_guess, self.lower, self.upper))
+                                       q_var[q_index[i]:q_index[i] + 1])
+        q_guess = self.sp.q_from_coordinates(np.clip(guess, self.lower, self.upper))
+        result = SnoptSolver().Solve(prog, q_guess)
         if not result.is_success():
             raise DrakecapError(f"SNOPT failed on an IK frame: {result.get_solution_result()}")
-        return result.GetSolution(q_var), 0
+        return self.sp.coordinates_from_q(result.GetSolution(q_var))
 
-    def marker_errors(self, q: np.ndarray, p_WM: np.ndarray) -> np.ndarray:
-        p_WQ, _ = self._model_markers(q, False)
+    def marker_errors(self, values: np.ndarray, p_WM: np.ndarray) -> np.ndarray:
+        p_WQ, _ = self._model_markers(values, False)
         return np.linalg.norm(p_WQ - p_WM, axis=1)
+
+
+def _spline_coupling(spline):
+    """Constraint q_coupled - spline(q_coordinate) = 0, in double or AutoDiff."""
+    def evaluate(z):
+        if z.dtype != object:
+            return np.array([z[0] - spline(z[1])])
+        value, slope = spline(z[1].value()), spline(z[1].value(), 1)
+        return np.array([z[0] - (value + slope * (z[1] - z[1].value()))])
+    return evaluate
 
 
 def solve_trial(sp: SkeletonPlant, targets: MarkerTargets, *, solver: str = "gauss-newton",
@@ -246,23 +263,21 @@ def solve_trial(sp: SkeletonPlant, targets: MarkerTargets, *, solver: str = "gau
     last. `progress` is an optional callable(frames_done) for a progress bar."""
     ik = MarkerIK(sp, targets.names, targets.weights, solver=solver)
     T = len(targets.time)
-    q = np.empty((T, sp.plant.num_positions()))
+    coordinates = np.tile(ik.default, (T, 1))
     errors = np.full((T, len(targets.names)), np.nan)
     iterations = np.zeros(T, dtype=int)
-    q_previous = None
+    previous = None
     for k in range(T):
         p_WM = targets.p_WM[k]
-        if q_previous is None:
-            if (~np.isnan(p_WM).any(axis=1)).sum() < 3:
-                q[k] = ik.q_default
-                continue
-            q_previous = ik.initial_guess(p_WM)
-        q[k], iterations[k] = ik.solve_frame(p_WM, q_previous)
-        errors[k] = ik.marker_errors(q[k], p_WM)
-        q_previous = q[k]
+        if previous is None and (~np.isnan(p_WM).any(axis=1)).sum() >= 3:
+            previous = ik.initial_guess(p_WM)
+        if previous is not None:
+            coordinates[k], iterations[k] = ik.solve_frame(p_WM, previous)
+            errors[k] = ik.marker_errors(coordinates[k], p_WM)
+            previous = coordinates[k]
         if progress is not None:
             progress(1)
-    return IKSolution(targets.time, list(sp.coordinate_names), sp.coordinates_from_q(q),
+    return IKSolution(targets.time, list(sp.coordinate_names), coordinates,
                       list(targets.names), errors, iterations)
 
 

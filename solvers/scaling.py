@@ -21,9 +21,10 @@ import copy
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from drakecap.errors import DrakecapError
-from drakecap.models.plant import R_WG_matrix, SkeletonPlant, build_plant
+from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.ik import MarkerIK, marker_targets
 
@@ -52,19 +53,6 @@ def check_subject(mass: float, height: float | None) -> None:
                             f"{HEIGHT_RANGE[0]:g}-{HEIGHT_RANGE[1]:g} m")
 
 
-def marker_distances(sp: SkeletonPlant, names: list[str]) -> dict[str, np.ndarray]:
-    """Model marker positions p_WM (3,) in the default pose, by name."""
-    plant = sp.plant
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, sp.q_from_coordinates(sp.default_coordinates()))
-    positions = {}
-    for name in names:
-        marker = sp.skeleton.marker(name)
-        positions[name] = plant.CalcPointsPositions(
-            context, sp.body_frame(marker.body), np.array(marker.p_BM), plant.world_frame()).ravel()
-    return positions
-
-
 def measured_factors(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
                      fallback: float) -> tuple[dict[str, list[float]], dict[str, float]]:
     """Per-body scale factors from the skeleton's measurements.
@@ -75,7 +63,9 @@ def measured_factors(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarr
     sp = build_plant(skeleton)
     needed = sorted({n for m in skeleton.measurements for pair in m.marker_pairs for n in pair})
     model_names = {m.name for m in skeleton.markers}
-    model_p = marker_distances(sp, [n for n in needed if n in model_names])
+    present = [n for n in needed if n in model_names]
+    p_GM_model = sp.marker_positions(sp.default_coordinates()[None], present)[0]
+    model_p = dict(zip(present, p_GM_model))
     factors = {body.name: [fallback] * 3 for body in skeleton.bodies}
     ratios = {}
     for measurement in skeleton.measurements:
@@ -117,13 +107,31 @@ def scale_skeleton(skeleton: Skeleton, factors: dict[str, list[float]], mass: fl
             if g.radii is not None:
                 g.radii = (np.array(g.radii) * f).tolist()
     for joint in scaled.joints:
-        joint.X_PF.translation = (np.array(joint.X_PF.translation) * s.get(joint.parent, one)).tolist()
+        f_parent = s.get(joint.parent, one)
+        joint.X_PF.translation = (np.array(joint.X_PF.translation) * f_parent).tolist()
         joint.X_CM.translation = (np.array(joint.X_CM.translation) * s.get(joint.child, one)).tolist()
+        _stretch_coupled_translations(joint, f_parent)
     for marker in scaled.markers:
         marker.p_BM = (np.array(marker.p_BM) * s.get(marker.body, one)).tolist()
     scaled.height = skeleton.height * _stature_factor(factors)
     scaled.scale_factors = {name: list(map(float, f)) for name, f in factors.items()}
     return scaled
+
+
+def _stretch_coupled_translations(joint, f_parent: np.ndarray) -> None:
+    """Coupled translations (the Walker knee's) move in F, fixed on the
+    parent: stretch them with the parent, D_F = R_PF^T diag(f) R_PF, which
+    may turn their axis when the factors differ. They precede the joint's
+    rotations, as OpenSim's do."""
+    R_PF = Rotation.from_euler("xyz", joint.X_PF.rpy).as_matrix()
+    D_F = R_PF.T @ np.diag(f_parent) @ R_PF
+    for motion in joint.motions:
+        if motion.kind != "prismatic" or motion.function is None:
+            continue
+        stretched = D_F @ np.array(motion.axis)
+        length = float(np.linalg.norm(stretched))
+        motion.axis = (stretched / length).tolist()
+        motion.function["y"] = (np.array(motion.function["y"]) * length).tolist()
 
 
 def _stature_factor(factors) -> float:
@@ -155,11 +163,11 @@ def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
                           if name in sp.coordinate_names}
     ik = MarkerIK(sp, targets.names, targets.weights, coordinate_targets)
     p_WM = targets.p_WM[0]
-    q = ik.solve_frame(p_WM, ik.initial_guess(p_WM))[0]
-    errors = ik.marker_errors(q, p_WM)
+    values = ik.solve_frame(p_WM, ik.initial_guess(p_WM))[0]
+    errors = ik.marker_errors(values, p_WM)
     rms = float(np.sqrt(np.mean(errors ** 2)))
     plant, context = sp.plant, sp.plant.CreateDefaultContext()
-    plant.SetPositions(context, q)
+    plant.SetPositions(context, sp.q_from_coordinates(values))
     placed = copy.deepcopy(skeleton)
     model_names = {m.name for m in placed.markers}
     for j, name in enumerate(static_names):
@@ -169,7 +177,7 @@ def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
         p_WM_seen = R_WG_matrix @ mean_p_GM[0, j]
         X_WB = sp.body_frame(marker.body).CalcPoseInWorld(context)
         marker.p_BM = (X_WB.inverse() @ p_WM_seen).tolist()
-    pose = dict(zip(sp.coordinate_names, map(float, sp.coordinates_from_q(q))))
+    pose = dict(zip(sp.coordinate_names, map(float, values)))
     return placed, rms, pose
 
 

@@ -1,0 +1,93 @@
+import numpy as np
+import pytest
+
+from drakecap.errors import DrakecapError
+from drakecap.solvers.ik import MarkerIK, marker_targets, solve_trial
+from helpers import synthetic_markers, synthetic_motion
+
+
+@pytest.fixture(scope="module")
+def noisy_trial(generic, generic_plant):
+    motion = synthetic_motion(generic, 40, seed=4)
+    markers = synthetic_markers(generic_plant, motion, noise=0.002, seed=5)
+    markers.p_GM[7, 3] = np.nan                   # a gap in one marker
+    markers.p_GM[20:25, 10] = np.nan
+    return motion, markers
+
+
+def _angle_error(a, b):
+    return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_ik_recovers_coordinates_exactly_from_clean_markers(generic, generic_plant):
+    motion = synthetic_motion(generic, 10, seed=7)
+    markers = synthetic_markers(generic_plant, motion)
+    solution = solve_trial(generic_plant, marker_targets(generic_plant, markers.names,
+                                                         markers.p_GM, markers.time))
+    rotational = [i for i, c in enumerate(generic.coordinates) if c.kind == "rotational"
+                  and not c.name.startswith(("pro_sup", "arm_rot"))]
+    error = _angle_error(solution.coordinates, motion)
+    assert np.rad2deg(error[:, rotational]).max() < 1e-3
+    assert np.nanmax(solution.marker_error) < 1e-6
+
+
+def test_ik_recovers_coordinates_from_noisy_forward_kinematics(generic, generic_plant, noisy_trial):
+    """2 mm marker noise, one marker with gaps: pelvis and leg angles within
+    1 deg on average and 4 deg at worst; pelvis position within 5 mm."""
+    motion, markers = noisy_trial
+    targets = marker_targets(generic_plant, markers.names, markers.p_GM, markers.time)
+    solution = solve_trial(generic_plant, targets)
+    names = solution.coordinate_names
+    error = _angle_error(solution.coordinates, motion)
+    legs = [i for i, n in enumerate(names) if n.split("_")[0] in ("hip", "knee", "ankle")
+            or n in ("pelvis_tilt", "pelvis_list", "pelvis_rotation")]
+    assert np.rad2deg(error[:, legs]).max() < 4.0
+    assert np.rad2deg(error[:, legs]).mean() < 1.0
+    translations = [names.index(n) for n in ("pelvis_tx", "pelvis_ty", "pelvis_tz")]
+    assert np.abs(solution.coordinates - motion)[:, translations].max() < 0.005
+    assert np.isnan(solution.marker_error[7, targets.names.index(markers.names[3])])
+    assert np.nanmean(solution.marker_error) < 0.004
+
+
+def test_gauss_newton_reaches_the_same_optimum_as_drake_snopt(generic_plant, noisy_trial):
+    _, markers = noisy_trial
+    targets = marker_targets(generic_plant, markers.names, markers.p_GM[:3], markers.time[:3])
+    fast = solve_trial(generic_plant, targets, solver="gauss-newton")
+    reference = solve_trial(generic_plant, targets, solver="snopt")
+    np.testing.assert_allclose(fast.coordinates, reference.coordinates, atol=np.deg2rad(0.05))
+    np.testing.assert_allclose(fast.marker_error, reference.marker_error, atol=1e-4)
+
+
+def test_ik_respects_joint_limits_and_locked_coordinates(generic, generic_plant, noisy_trial):
+    _, markers = noisy_trial
+    p = markers.p_GM[:1].copy()
+    knee = generic_plant.skeleton.marker("r_ankle")
+    p[0, markers.index("r_ankle")] += [0.0, 0.3, 0.0]   # asks for a hyper-extended knee
+    targets = marker_targets(generic_plant, markers.names, p, markers.time[:1])
+    solution = solve_trial(generic_plant, targets)
+    names = solution.coordinate_names
+    for i, c in enumerate(generic.coordinates):
+        assert c.range[0] - 1e-9 <= solution.coordinates[0, i] <= c.range[1] + 1e-9, c.name
+    assert solution.coordinates[0, names.index("mtp_angle_r")] == 0.0
+    assert knee.body == "tibia_r"
+
+
+def test_too_few_shared_markers_is_a_clear_error(generic_plant, noisy_trial):
+    _, markers = noisy_trial
+    with pytest.raises(DrakecapError, match="shares 2 weighted markers"):
+        marker_targets(generic_plant, ["C7", "r_knee", "nose"], markers.p_GM[:, :3], markers.time)
+
+
+def test_first_frame_is_found_whatever_the_heading(generic, generic_plant):
+    motion = synthetic_motion(generic, 1, seed=2)
+    for heading in (0.0, 2.5, -2.0):
+        motion[:, 2] = heading
+        markers = synthetic_markers(generic_plant, motion)
+        targets = marker_targets(generic_plant, markers.names, markers.p_GM, markers.time)
+        solution = solve_trial(generic_plant, targets)
+        assert np.nanmax(solution.marker_error) < 1e-4, heading
+
+
+def test_unknown_solver_is_rejected(generic_plant):
+    with pytest.raises(DrakecapError, match="unknown IK solver"):
+        MarkerIK(generic_plant, ["C7"], np.ones(1), solver="magic")

@@ -1,0 +1,77 @@
+import numpy as np
+import pytest
+
+from drakecap.errors import DrakecapError
+from drakecap.models.plant import build_plant
+from drakecap.solvers.scaling import measured_factors, scale_skeleton, scale_to_subject
+from helpers import synthetic_markers
+
+# One factor per measurement group, as the Scale set-up assigns them.
+TRUE = {"foot": 1.08, "tibia": 1.05, "femur": 0.95, "pelvis": 1.12, "torso": 0.94,
+        "humerus": 1.04, "radius": 0.93}
+
+
+GROUP = {"talus": "foot", "calcn": "foot", "toes": "foot", "patella": "femur",
+         "ulna": "radius", "hand": "radius"}
+
+
+def _true_factors(skeleton):
+    factors = {}
+    for body in skeleton.bodies:
+        segment = body.name[:-2] if body.name[-2:] in ("_r", "_l") else body.name
+        factors[body.name] = [TRUE[GROUP.get(segment, segment)]] * 3
+    return factors
+
+
+def test_recovers_known_scale_factors_from_a_synthetic_static_trial(generic):
+    truth = _true_factors(generic)
+    subject = scale_skeleton(generic, truth, mass=70.0)
+    sp = build_plant(subject)
+    static = synthetic_markers(sp, np.tile(sp.default_coordinates(), (5, 1)))
+    factors, _ = measured_factors(generic, static.names, static.p_GM, fallback=1.0)
+    for body, true in truth.items():
+        # Pairs that cross a joint mix two segments' factors: within 2.5 %.
+        np.testing.assert_allclose(factors[body], true, rtol=0.025, err_msg=body)
+    # Pairs within one segment (hip centre to knee) are exact.
+    np.testing.assert_allclose(factors["femur_r"], truth["femur_r"], rtol=1e-6)
+
+
+def test_scaling_keeps_the_mass_distribution_and_stretches_inertia(generic):
+    factors = {b.name: [1.1, 1.2, 0.9] for b in generic.bodies}
+    scaled = scale_skeleton(generic, factors, mass=60.0)
+    assert scaled.mass == pytest.approx(60.0)
+    ratios = [s.mass / g.mass for s, g in zip(scaled.bodies, generic.bodies)]
+    np.testing.assert_allclose(ratios, 60.0 / generic.mass)
+    uniform = scale_skeleton(generic, {b.name: [1.1] * 3 for b in generic.bodies}, mass=generic.mass)
+    femur, femur0 = uniform.body("femur_r"), generic.body("femur_r")
+    np.testing.assert_allclose(femur.inertia, np.array(femur0.inertia) * 1.1 ** 2)
+    np.testing.assert_allclose(femur.p_BBcm, np.array(femur0.p_BBcm) * 1.1)
+
+
+def test_height_and_mass_alone_scale_uniformly(generic):
+    scaled, report = scale_to_subject(generic, mass=80.0, height=1.87)
+    assert scaled.height == pytest.approx(1.87)
+    assert all(f == pytest.approx([1.87 / 1.70] * 3) for f in report.factors.values())
+    knee = next(j for j in scaled.joints if j.name == "walker_knee_r")
+    knee0 = next(j for j in generic.joints if j.name == "walker_knee_r")
+    np.testing.assert_allclose(knee.X_PF.translation, np.array(knee0.X_PF.translation) * 1.1)
+
+
+def test_marker_placement_moves_markers_to_where_they_were_seen(generic):
+    sp = build_plant(generic)
+    static = synthetic_markers(sp, np.tile(sp.default_coordinates(), (3, 1)))
+    shifted = static.p_GM.copy()
+    shifted[:, static.index("r_thigh1")] += [0.0, 0.0, 0.02]       # 2 cm off the generic spot
+    scaled, report = scale_to_subject(generic, mass=generic.mass, height=generic.height,
+                                      static_names=static.names, static_p_GM=shifted,
+                                      static_time=static.time)
+    placed = build_plant(scaled)
+    q_static = np.array([report.static_coordinates[n] for n in placed.coordinate_names])
+    p = placed.marker_positions(q_static[None], ["r_thigh1"])[0, 0]
+    np.testing.assert_allclose(p, shifted[0, static.index("r_thigh1")], atol=1e-9)
+
+
+@pytest.mark.parametrize("mass, height, message", [(5.0, 1.7, "mass"), (70.0, 3.1, "height")])
+def test_impossible_subjects_are_rejected(generic, mass, height, message):
+    with pytest.raises(DrakecapError, match=message):
+        scale_to_subject(generic, mass=mass, height=height)
