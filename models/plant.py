@@ -36,9 +36,10 @@ R_WG_matrix = R_WG.matrix()
 
 @dataclass
 class Coupling:
-    """Plant position `q_index` = spline(coordinate `coordinate_index`)."""
+    """Plant positions `q_indices` = spline(coordinate `coordinate_index`):
+    one vector-valued spline for all the motions one coordinate drives."""
 
-    q_index: int
+    q_indices: np.ndarray
     coordinate_index: int
     spline: CubicSpline
 
@@ -65,7 +66,7 @@ class SkeletonPlant:
         q = np.zeros(values.shape[:-1] + (self.plant.num_positions(),))
         q[..., self.q_index] = values
         for c in self.couplings:
-            q[..., c.q_index] = c.spline(values[..., c.coordinate_index])
+            q[..., c.q_indices] = c.spline(values[..., c.coordinate_index])
         return q
 
     def coupling_jacobian(self, values: np.ndarray) -> np.ndarray:
@@ -73,7 +74,7 @@ class SkeletonPlant:
         G = np.zeros((self.plant.num_positions(), len(self.coordinate_names)))
         G[self.q_index, np.arange(len(self.q_index))] = 1.0
         for c in self.couplings:
-            G[c.q_index, c.coordinate_index] = c.spline(values[c.coordinate_index], 1)
+            G[c.q_indices, c.coordinate_index] = c.spline(values[c.coordinate_index], 1)
         return G
 
     def coordinates_from_q(self, q: np.ndarray) -> np.ndarray:
@@ -136,18 +137,24 @@ def build_plant(skeleton: Skeleton, builder=None) -> SkeletonPlant:
         raise DrakecapError(f"coordinates {', '.join(missing)} drive no joint directly "
                             "(each needs one motion that is its own value)")
     q_index = np.array([plant.GetJointByName(n).position_start() for n in names], dtype=int)
-    couplings = [Coupling(plant.GetJointByName(joint_name).position_start(), names.index(coordinate),
-                          CubicSpline(function["x"], function["y"], bc_type="natural"))
-                 for joint_name, coordinate, function in _coupled_motions(skeleton)]
-    return SkeletonPlant(plant, skeleton, names, q_index, couplings, scene_graph)
+    return SkeletonPlant(plant, skeleton, names, q_index, _couplings(plant, skeleton, names),
+                         scene_graph)
 
 
-def _coupled_motions(skeleton):
-    """(Drake joint name, driving coordinate, function) of every coupled motion."""
+def _couplings(plant, skeleton, names) -> list[Coupling]:
+    """Coupled motions grouped by driving coordinate and knots, so that one
+    spline evaluation sets them all (this is IK's inner loop)."""
+    groups = {}
     for joint in skeleton.joints:
         for i, motion in enumerate(joint.motions):
-            if motion.function is not None:
-                yield f"{joint.name}_{i}", motion.coordinate, motion.function
+            if motion.function is None:
+                continue
+            key = (motion.coordinate, tuple(motion.function["x"]))
+            q = plant.GetJointByName(f"{joint.name}_{i}").position_start()
+            groups.setdefault(key, []).append((q, motion.function["y"]))
+    return [Coupling(np.array([q for q, _ in members]), names.index(coordinate),
+                     CubicSpline(x, np.array([y for _, y in members]).T, bc_type="natural"))
+            for (coordinate, x), members in groups.items()]
 
 
 def _spatial_inertia(body) -> SpatialInertia:

@@ -212,7 +212,7 @@ class MarkerIK:
         x0 = np.clip(guess[self.free], lower + 1e-9, upper - 1e-9)
         result = least_squares(self._residual, x0, jac=self._jacobian, bounds=(lower, upper),
                                args=(p_WM, valid), method="trf", x_scale=1.0,
-                               ftol=1e-10, xtol=1e-10, gtol=1e-10, max_nfev=100)
+                               ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=100)
         return self._values(result.x), int(result.nfev)
 
     def _solve_snopt(self, p_WM, valid, guess):
@@ -226,9 +226,10 @@ class MarkerIK:
         prog = ik.get_mutable_prog()
         q_index = self.sp.q_index
         for c in self.sp.couplings:
-            binding = prog.AddConstraint(_spline_coupling(c.spline), [0.0], [0.0],
-                                         [q_var[c.q_index], q_var[q_index[c.coordinate_index]]])
-            binding.evaluator().set_description(f"coupling[q{c.q_index}]")
+            driver = q_var[q_index[c.coordinate_index]]
+            binding = prog.AddConstraint(_spline_coupling(c.spline), np.zeros(len(c.q_indices)),
+                                         np.zeros(len(c.q_indices)), [*q_var[c.q_indices], driver])
+            binding.evaluator().set_description(f"coupling[{self.sp.coordinate_names[c.coordinate_index]}]")
         locked = np.setdiff1d(np.arange(len(self.default)), self.free)
         if len(locked):
             prog.AddBoundingBoxConstraint(self.default[locked], self.default[locked],
@@ -248,12 +249,15 @@ class MarkerIK:
 
 
 def _spline_coupling(spline):
-    """Constraint q_coupled - spline(q_coordinate) = 0, in double or AutoDiff."""
+    """Constraint q_coupled - spline(q_coordinate) = 0 for z = [q_coupled..., q_coordinate],
+    in double or AutoDiff (the spline's value plus its slope times the
+    coordinate's AutoDiff perturbation)."""
     def evaluate(z):
+        coupled, driver = z[:-1], z[-1]
         if z.dtype != object:
-            return np.array([z[0] - spline(z[1])])
-        value, slope = spline(z[1].value()), spline(z[1].value(), 1)
-        return np.array([z[0] - (value + slope * (z[1] - z[1].value()))])
+            return coupled - spline(driver)
+        x = driver.value()
+        return coupled - (spline(x) + spline(x, 1) * (driver - x))
     return evaluate
 
 

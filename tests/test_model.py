@@ -113,7 +113,7 @@ def test_walker_knee_follows_opensim_over_0_to_120_deg():
 
 def test_coupled_motions_add_plant_positions_not_coordinates(generic, generic_plant):
     # Per knee: 2 off-axis rotations and 3 translations; per patella: 1 and 2.
-    assert len(generic_plant.couplings) == 16
+    assert sum(len(c.q_indices) for c in generic_plant.couplings) == 16
     assert generic_plant.plant.num_positions() == 33 + 16
     values = generic_plant.default_coordinates()
     knee = generic_plant.coordinate_names.index("knee_angle_r")
