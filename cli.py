@@ -23,6 +23,23 @@ def _ik(args) -> None:
           f"results in {args.out}")
 
 
+def _id(args) -> None:
+    from drakecap.kinetics import run_id
+
+    bodies = {}
+    for item in args.apply or ():
+        name, _, body = item.partition("=")
+        if not body:
+            raise DrakecapError(f"--apply takes LOAD=BODY, got {item!r}")
+        bodies[name] = body
+    cutoff = None if args.filter <= 0 else args.filter
+    kinetics = run_id(kinematics_path=args.kinematics, model=args.model, grf_path=args.grf,
+                      external_forces_path=args.external_forces, out_dir=args.out,
+                      cutoff_hz=cutoff, start=args.start, end=args.end, bodies=bodies,
+                      quiet=args.quiet)
+    print(f"inverse dynamics of {len(kinetics.time)} frames; results in {args.out}")
+
+
 def _convert_osim(args) -> None:
     from drakecap.models.osim import convert_osim
 
@@ -55,6 +72,23 @@ def _parser() -> argparse.ArgumentParser:
     ik.add_argument("-o", "--out", required=True, help="output folder")
     ik.add_argument("--quiet", action="store_true", help="no progress bar")
     ik.set_defaults(run=_ik)
+
+    inverse = commands.add_parser("id", help="inverse dynamics with measured force plates")
+    inverse.add_argument("kinematics", help="coordinates (.mot, OpenSim names)")
+    inverse.add_argument("--model", required=True,
+                         help="model folder or definition (drakecap ik's OUT/model) or shipped name")
+    inverse.add_argument("--grf", required=True, help="force-plate data (.mot/.sto)")
+    inverse.add_argument("--external-forces", required=True,
+                         help="OpenSim ExternalLoads .xml naming the --grf columns")
+    inverse.add_argument("--apply", action="append", metavar="LOAD=BODY",
+                         help="apply the named load to another body (repeatable)")
+    inverse.add_argument("--filter", type=float, default=6.0,
+                         help="kinematics low-pass cutoff (Hz, default 6; 0 for none)")
+    inverse.add_argument("--start", type=float, help="first time (s)")
+    inverse.add_argument("--end", type=float, help="last time (s)")
+    inverse.add_argument("-o", "--out", required=True, help="output folder")
+    inverse.add_argument("--quiet", action="store_true", help="no progress bar")
+    inverse.set_defaults(run=_id)
 
     convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
     convert.add_argument("osim", help="OpenSim model (.osim)")

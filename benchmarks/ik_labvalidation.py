@@ -48,7 +48,8 @@ def _mae(ours_t, ours, ref_t, ref, name):
 
 def run_opensim(data: Path, trial: str, work: Path):
     """OpenSim 4.6 Scale (static1) and IK with OpenCap's set-up files.
-    -> (motion path, IK wall time s, frames) or None without opensim."""
+    -> (motion path, IK wall time s, frames, per-frame marker RMS m), or None
+    without opensim."""
     try:
         import opensim as osim
     except ImportError:
@@ -84,6 +85,7 @@ def run_opensim(data: Path, trial: str, work: Path):
         tool.getModelScaler().setOutputModelFileName(str(work / "opensim_scaled_only.osim"))
         tool.run()
     ik = osim.InverseKinematicsTool(str(models / "Setup_IK_Mocap.xml"))
+    ik.setName(f"opensim_{trial}")
     model = osim.Model(str(scaled))
     ik.setModel(model)
     trc = markers / f"{trial}.trc"
@@ -96,7 +98,9 @@ def run_opensim(data: Path, trial: str, work: Path):
     ik.setResultsDir(str(work))
     start = time.perf_counter()
     ik.run()
-    return motion, time.perf_counter() - start, data_trc.getNumFrames()
+    wall = time.perf_counter() - start
+    errors = read_storage(work / f"opensim_{trial}_ik_marker_errors.sto").column("marker_error_RMS")
+    return motion, wall, data_trc.getNumFrames(), errors
 
 
 def main() -> int:
@@ -126,10 +130,11 @@ def main() -> int:
               f"frames/s ({total:.1f} s with scaling and I/O)")
         peer = run_opensim(args.data, trial, work)
         if peer is not None:
-            motion, wall, frames = peer
+            motion, wall, frames, errors = peer
             os_t, os_ = _table(motion, rotational)
             os_fps = frames / wall
-            print(f"opensim : IK {os_fps:.0f} frames/s; speed ratio drakecap/opensim "
+            print(f"opensim : marker RMS mean {100 * errors.mean():.2f} cm, max {100 * errors.max():.2f} cm; "
+                  f"IK {os_fps:.0f} frames/s; speed ratio drakecap/opensim "
                   f"{report['frames_per_second'] / os_fps:.1f}x")
         else:
             print("opensim : not installed (pip install opensim==4.6) - no peer figures")

@@ -78,6 +78,7 @@ def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
     skeleton = Skeleton(name=model.get("name", Path(osim_path).stem), height=height,
                         bodies=bodies, joints=joints, coordinates=coordinates,
                         markers=list(markers.values()),
+                        gravity=_floats(model.findtext("gravity", "0 -9.80665 0"), 3).tolist(),
                         source=f"converted by drakecap from {Path(osim_path).name}")
     if ik_setup is not None:
         weights = _marker_weights(_parse(ik_setup, "InverseKinematicsTool"))

@@ -77,6 +77,16 @@ class SkeletonPlant:
             G[c.q_indices, c.coordinate_index] = c.spline(values[c.coordinate_index], 1)
         return G
 
+    def coupling_bias(self, values: np.ndarray, speeds: np.ndarray) -> np.ndarray:
+        """The velocity-product part of the coupled accelerations: with
+        q_c = f(x), qddot_c = f'(x) xddot + f''(x) xdot^2, this is (nq,) with
+        f''(x) xdot^2 at coupled positions, so vdot = G xddot + bias."""
+        bias = np.zeros(self.plant.num_positions())
+        for c in self.couplings:
+            x, xdot = values[c.coordinate_index], speeds[c.coordinate_index]
+            bias[c.q_indices] = c.spline(x, 2) * xdot ** 2
+        return bias
+
     def coordinates_from_q(self, q: np.ndarray) -> np.ndarray:
         """(..., nq) plant positions -> (..., N) coordinates in skeleton order."""
         return q[..., self.q_index]
@@ -123,6 +133,7 @@ def build_plant(skeleton: Skeleton, builder=None) -> SkeletonPlant:
     else:
         plant = MultibodyPlant(time_step=0.0)
     plant.AddFrame(FixedOffsetFrame(GROUND_FRAME, plant.world_frame(), RigidTransform(R_WG)))
+    plant.mutable_gravity_field().set_gravity_vector(R_WG_matrix @ np.array(skeleton.gravity))
     for body in skeleton.bodies:
         plant.AddRigidBody(body.name, _spatial_inertia(body))
     coordinates = {c.name: c for c in skeleton.coordinates}

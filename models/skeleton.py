@@ -141,7 +141,8 @@ class StaticPoseTask:
 @dataclass
 class Skeleton:
     """A whole model. `height` is the standing height (m) the geometry
-    represents; `scale_factors` records what scaling produced it."""
+    represents; `gravity` (m/s^2) is expressed in ground G; `scale_factors`
+    records what scaling produced it."""
 
     name: str
     height: float
@@ -151,6 +152,7 @@ class Skeleton:
     markers: list[Marker]
     measurements: list[Measurement] = field(default_factory=list)
     static_pose: StaticPoseTask = field(default_factory=StaticPoseTask)
+    gravity: list[float] = field(default_factory=lambda: [0.0, -9.80665, 0.0])
     scale_factors: dict[str, list[float]] = field(default_factory=dict)
     source: str = ""
 
@@ -245,6 +247,7 @@ def _skeleton_from_dict(data: dict) -> Skeleton:
         markers=[Marker(**m) for m in data["markers"]],
         measurements=[Measurement(**m) for m in data.get("measurements", [])],
         static_pose=StaticPoseTask(**data.get("static_pose", {})),
+        gravity=data.get("gravity", [0.0, -9.80665, 0.0]),
         scale_factors=data.get("scale_factors", {}),
         source=data.get("source", ""),
     )

@@ -1566,5 +1566,6 @@ static_pose:
     L_elbow_lat: 1.0
     L_wrist_radius: 5.0
     L_wrist_ulna: 5.0
+gravity: [0.0, -9.80665, 0.0]
 scale_factors: {}
 source: converted by drakecap from LaiUhlrich2022.osim
