@@ -12,7 +12,6 @@ speed of each.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
@@ -20,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common import lab_validation_arguments
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.kinematics import read_kinematics, rotational_names
 from drakecap.kinetics import run_id, smooth_derivatives
@@ -66,13 +66,8 @@ def _opensim_id(osim_model: Path, kinematics: Path, loads: Path, work: Path, tri
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1] / "../shared/data")
-    parser.add_argument("--trials", nargs="+", default=["walking1", "squats1", "STS1"])
-    args = parser.parse_args()
-    subject = args.data / "mocap/labvalidation_subject4"
-    if not subject.is_dir():
-        print(f"no lab-validation data at {subject}: nothing to benchmark")
+    args, subject = lab_validation_arguments(__doc__.splitlines()[0])
+    if subject is None:
         return 1
     try:
         import opensim  # noqa: F401

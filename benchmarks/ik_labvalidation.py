@@ -11,7 +11,6 @@ against OpenSim's IK; then the speed ratio.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
@@ -19,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common import lab_validation_arguments
 from drakecap.io.opensim_files import read_storage
 from drakecap.kinematics import run_ik
 from drakecap.models.library import load_model
@@ -104,13 +104,8 @@ def run_opensim(data: Path, trial: str, work: Path):
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1] / "../shared/data")
-    parser.add_argument("--trials", nargs="+", default=["walking1", "squats1", "STS1"])
-    args = parser.parse_args()
-    subject = args.data / "mocap/labvalidation_subject4"
-    if not subject.is_dir():
-        print(f"no lab-validation data at {subject}: nothing to benchmark")
+    args, subject = lab_validation_arguments(__doc__.splitlines()[0])
+    if subject is None:
         return 1
     rotational = {c.name for c in load_model().coordinates if c.kind == "rotational"}
     work = Path(tempfile.mkdtemp(prefix="ik_bench_"))

@@ -41,6 +41,7 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from drakecap.errors import DrakecapError
+from drakecap.io.xml_files import parse_xml
 from drakecap.models.geometry import default_geometry
 from drakecap.models.skeleton import (
     Body, Coordinate, Joint, Marker, Measurement, Motion, Pose, Skeleton, StaticPoseTask)
@@ -96,13 +97,7 @@ def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
 # --- XML helpers -------------------------------------------------------------
 
 def _parse(path, tag) -> ET.Element:
-    path = Path(path)
-    if not path.is_file():
-        raise DrakecapError(f"no such file: {path}")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as error:
-        raise DrakecapError(f"{path}: not valid XML ({error})") from None
+    root = parse_xml(path)
     element = root if root.tag == tag else root.find(f".//{tag}")
     if element is None:
         raise DrakecapError(f"{path}: no <{tag}> element")

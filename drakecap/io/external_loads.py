@@ -6,7 +6,6 @@ Only loads expressed in ground (what force plates give) are supported.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import numpy as np
 
 from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import TimeSeries
+from drakecap.io.xml_files import parse_xml
 
 
 @dataclass
@@ -37,12 +37,7 @@ def read_external_loads(xml_path: str | Path, grf: TimeSeries,
     every plate on one foot).
     """
     path = Path(xml_path)
-    if not path.is_file():
-        raise DrakecapError(f"no such file: {path}")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as error:
-        raise DrakecapError(f"{path}: not valid XML ({error})") from None
+    root = parse_xml(path)
     loads = []
     for element in root.iter("ExternalForce"):
         name = element.get("name")

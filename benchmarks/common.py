@@ -1,0 +1,21 @@
+"""What the lab-validation benchmarks share: their command line."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+
+
+def lab_validation_arguments(description: str) -> tuple[argparse.Namespace, Path | None]:
+    """--data and --trials; -> (arguments, the subject folder or None if absent)."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--trials", nargs="+", default=["walking1", "squats1", "STS1"])
+    args = parser.parse_args()
+    subject = args.data / "mocap/labvalidation_subject4"
+    if not subject.is_dir():
+        print(f"no lab-validation data at {subject}: nothing to benchmark")
+        return args, None
+    return args, subject
