@@ -44,7 +44,7 @@ def _convert_osim(args) -> None:
     from drakecap.models.osim import convert_osim
 
     skeleton = convert_osim(args.osim, marker_set=args.markers, ik_setup=args.ik_setup,
-                            scale_setup=args.scale_setup, height=args.height,
+                            scale_setup=args.scale_setup, contact=args.contact, height=args.height,
                             locked_for_ik=tuple(args.lock or ()))
     path = skeleton.save(args.out)
     notes = [f"  {j.name}: {j.note}" for j in skeleton.joints if j.note]
@@ -95,6 +95,7 @@ def _parser() -> argparse.ArgumentParser:
     convert.add_argument("--markers", help="OpenSim marker set (.xml)")
     convert.add_argument("--ik-setup", help="OpenSim IK set-up (.xml), for marker weights")
     convert.add_argument("--scale-setup", help="OpenSim Scale set-up (.xml), for measurements")
+    convert.add_argument("--contact", help="foot contact spheres (.yaml with a contact: section)")
     convert.add_argument("--height", type=float, default=1.70,
                          help="standing height the model represents (m, default 1.70)")
     convert.add_argument("--lock", action="append", metavar="COORDINATE",

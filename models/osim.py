@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import yaml
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
@@ -44,7 +45,8 @@ from drakecap.errors import DrakecapError
 from drakecap.io.xml_files import parse_xml
 from drakecap.models.geometry import default_geometry
 from drakecap.models.skeleton import (
-    Body, Coordinate, Joint, Marker, Measurement, Motion, Pose, Skeleton, StaticPoseTask)
+    Body, ContactModel, Coordinate, Joint, Marker, Measurement, Motion, Pose, Skeleton,
+    StaticPoseTask, contact_model_from_dict)
 
 log = logging.getLogger(__name__)
 GROUND = "ground"
@@ -55,11 +57,14 @@ _SPLINE_KNOTS = 61
 
 def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
                  ik_setup: str | Path | None = None, scale_setup: str | Path | None = None,
-                 height: float = 1.70, locked_for_ik: tuple[str, ...] = ()) -> Skeleton:
+                 contact: str | Path | None = None, height: float = 1.70,
+                 locked_for_ik: tuple[str, ...] = ()) -> Skeleton:
     """Reads an .osim model (and optional set-up files) into a `Skeleton`.
 
-    `height` is the standing height (m) of the person the model represents;
-    `locked_for_ik` names coordinates that IK holds at their default.
+    `contact` is a YAML file with a `contact:` section (foot spheres and
+    their parameters, as `opencap_foot_contact.yaml`); `height` is the
+    standing height (m) of the person the model represents; `locked_for_ik`
+    names coordinates that IK holds at their default.
     """
     model = _parse(osim_path, "Model")
     coupled = _coupled_coordinates(model)
@@ -89,9 +94,27 @@ def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
         tool = _parse(scale_setup, "ScaleTool")
         skeleton.measurements = _same_side_pairs(_measurements(tool), skeleton)
         skeleton.static_pose = _static_pose(tool.find("MarkerPlacer"))
+    if contact is not None:
+        skeleton.contact = _contact(contact, skeleton)
     for body in skeleton.bodies:
         body.geometry = default_geometry(skeleton, body.name)
     return skeleton
+
+
+def _contact(path, skeleton: Skeleton) -> ContactModel:
+    path = Path(path)
+    if not path.is_file():
+        raise DrakecapError(f"no such file: {path}")
+    try:
+        model = contact_model_from_dict(yaml.safe_load(path.read_text())["contact"])
+    except (yaml.YAMLError, KeyError, TypeError) as error:
+        raise DrakecapError(f"{path}: not a contact definition ({error})") from None
+    bodies = {b.name for b in skeleton.bodies}
+    for sphere in model.spheres:
+        if sphere.body not in bodies:
+            raise DrakecapError(f"{path}: sphere {sphere.name} is on {sphere.body!r}, "
+                                "which the model lacks")
+    return model
 
 
 # --- XML helpers -------------------------------------------------------------

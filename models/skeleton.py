@@ -139,6 +139,30 @@ class StaticPoseTask:
 
 
 @dataclass
+class ContactSphere:
+    """A foot-ground contact sphere fixed on `body` at p_BS (m) with `radius` (m)."""
+
+    name: str
+    body: str
+    p_BS: list[float]
+    radius: float
+
+
+@dataclass
+class ContactModel:
+    """Smooth Hunt-Crossley spheres against the floor: stiffness N/m,
+    dissipation s/m, friction coefficients, transition velocity m/s."""
+
+    spheres: list[ContactSphere] = field(default_factory=list)
+    stiffness: float = 1e6
+    dissipation: float = 2.0
+    static_friction: float = 0.8
+    dynamic_friction: float = 0.8
+    viscous_friction: float = 0.5
+    transition_velocity: float = 0.2
+
+
+@dataclass
 class Skeleton:
     """A whole model. `height` is the standing height (m) the geometry
     represents; `gravity` (m/s^2) is expressed in ground G; `scale_factors`
@@ -153,6 +177,7 @@ class Skeleton:
     measurements: list[Measurement] = field(default_factory=list)
     static_pose: StaticPoseTask = field(default_factory=StaticPoseTask)
     gravity: list[float] = field(default_factory=lambda: [0.0, -9.80665, 0.0])
+    contact: ContactModel = field(default_factory=ContactModel)
     scale_factors: dict[str, list[float]] = field(default_factory=dict)
     source: str = ""
 
@@ -248,6 +273,13 @@ def _skeleton_from_dict(data: dict) -> Skeleton:
         measurements=[Measurement(**m) for m in data.get("measurements", [])],
         static_pose=StaticPoseTask(**data.get("static_pose", {})),
         gravity=data.get("gravity", [0.0, -9.80665, 0.0]),
+        contact=contact_model_from_dict(data.get("contact", {})),
         scale_factors=data.get("scale_factors", {}),
         source=data.get("source", ""),
     )
+
+
+def contact_model_from_dict(data: dict) -> ContactModel:
+    spheres = [ContactSphere(**sphere) for sphere in data.get("spheres", [])]
+    parameters = {key: float(value) for key, value in data.items() if key != "spheres"}
+    return ContactModel(spheres=spheres, **parameters)

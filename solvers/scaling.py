@@ -113,6 +113,10 @@ def scale_skeleton(skeleton: Skeleton, factors: dict[str, list[float]], mass: fl
         _stretch_coupled_translations(joint, f_parent)
     for marker in scaled.markers:
         marker.p_BM = (np.array(marker.p_BM) * s.get(marker.body, one)).tolist()
+    for sphere in scaled.contact.spheres:
+        # OpenCap moves the spheres with the foot's length and width, not its height.
+        f = s.get(sphere.body, one) * np.array([1.0, 0.0, 1.0]) + np.array([0.0, 1.0, 0.0])
+        sphere.p_BS = (np.array(sphere.p_BS) * f).tolist()
     scaled.height = skeleton.height * _stature_factor(factors)
     scaled.scale_factors = {name: list(map(float, f)) for name, f in factors.items()}
     return scaled

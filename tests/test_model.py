@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,8 @@ from drakecap.models.osim import convert_osim
 from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.models.skeleton import Skeleton
 from helpers import MODELS, needs_shared
+
+CONTACT = Path(__file__).resolve().parents[1] / "models" / "data" / "opencap_foot_contact.yaml"
 
 LAI_COORDINATES = [
     "pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty", "pelvis_tz",
@@ -23,7 +27,7 @@ def _convert_shared():
                         marker_set=MODELS / "LaiUhlrich2022_markers_mocap.xml",
                         ik_setup=MODELS / "Setup_IK_Mocap.xml",
                         scale_setup=MODELS / "Setup_scaling_LaiUhlrich2022_Mocap.xml",
-                        locked_for_ik=("mtp_angle_r", "mtp_angle_l"))
+                        contact=CONTACT, locked_for_ik=("mtp_angle_r", "mtp_angle_l"))
 
 
 def test_shipped_model_has_the_33_opensim_coordinates(generic, generic_plant):

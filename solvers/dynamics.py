@@ -1,0 +1,320 @@
+"""The tracking optimal-control problem: a dynamically consistent motion, with
+compliant foot contact and no residual forces, that follows measured kinematics.
+
+Problem (described apart from its solver, as OpenSim Moco does), on K knots
+t_k with spacing h; unknowns per knot z_k = [x_k, xd_k, xdd_k, u_k]:
+    min  1/2 sum_k h ( w_q |s (x_k - x*_k)|^2 + w_v |xd_k - xd*_k|^2
+                       + w_a |xdd_k - xdd*_k|^2 + w_u |u_k|^2 )
+    s.t. dynamics_k:  G^T tau(x_k, xd_k, xdd_k, F_contact) - B u_k = 0   (every knot)
+         links_k:     x_{k+1} - x_k = h/2 (xd_k + xd_{k+1}),
+                      xd_{k+1} - xd_k = h/2 (xdd_k + xdd_{k+1})      (implicit trapezoid)
+with s scaling translations so that 1 cm weighs as 1 deg, and B putting
+torques on every coordinate but the pelvis' six, whose residual forces are
+thereby held at zero (a hard constraint). Each constraint touches its own
+knot's variables (links: two neighbours') only.
+
+Solvers (`SolverOptions.solver`):
+- "gauss-newton" (default): an SQP whose Hessian is the cost's, which is
+  exact (the cost is a sum of squares of linear terms), with the
+  constraints' curvature dropped; each step solves the sparse KKT system,
+  unknowns ordered knot by knot, by LU with natural ordering; an l1 merit
+  line search. Measured (shared DRAKE-NOTES probes, and the benchmark):
+  10-20 iterations, seconds per trial.
+- "ipopt": the same transcription as a Drake MathematicalProgram (per-knot
+  constraints with AutoDiff gradients from the same Jacobians) solved by
+  Drake's IpoptSolver, which only has a limited-memory Hessian: measured
+  0.25-0.4 s per iteration and not converged after 1000 iterations on a
+  squat, hence not the default.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sparse
+from scipy.sparse.linalg import splu
+
+from drakecap.errors import DrakecapError
+from drakecap.models.plant import SkeletonPlant
+from drakecap.models.skeleton import ContactModel
+from drakecap.solvers.knot_dynamics import KnotDynamics
+
+GRAVITY = 9.80665
+TRANSLATION_SCALE = np.deg2rad(1.0) / 0.01     # 1 cm of pelvis translation counts as 1 deg
+
+
+@dataclass
+class TrackingWeights:
+    """Cost weights: coordinates per rad^2, speeds per (rad/s)^2,
+    accelerations per (rad/s^2)^2, effort per (Nm)^2; all per second."""
+
+    coordinates: float = 1e4
+    speeds: float = 10.0
+    accelerations: float = 1e-2
+    effort: float = 1e-3
+    # Multipliers of the three tracking weights by coordinate name; the mtp
+    # joints, locked in IK, are left nearly free so the toes can bend.
+    coordinate_factors: dict[str, float] = field(
+        default_factory=lambda: {"mtp_angle_r": 1e-4, "mtp_angle_l": 1e-4})
+
+
+@dataclass
+class TrackingProblem:
+    """What to solve: the plant, the reference on the knots, the contact."""
+
+    sp: SkeletonPlant
+    time: np.ndarray                 # (K,) s, evenly spaced
+    x_ref: np.ndarray                # (K, N) coordinates (rad, m)
+    xd_ref: np.ndarray               # (K, N)
+    xdd_ref: np.ndarray              # (K, N)
+    contact: ContactModel
+    weights: TrackingWeights = field(default_factory=TrackingWeights)
+    unactuated: tuple[str, ...] = ("pelvis_tilt", "pelvis_list", "pelvis_rotation",
+                                   "pelvis_tx", "pelvis_ty", "pelvis_tz")
+
+
+@dataclass
+class SolverOptions:
+    solver: str = "gauss-newton"
+    max_iterations: int = 60
+    tolerance: float = 1e-6          # on the scaled constraint violation and step
+    progress: object = None          # callable(iteration, violation) for a progress bar
+
+
+@dataclass
+class DynamicsSolution:
+    """x, xd, xdd: (K, N); u: (K, Na) Nm on `actuated` coordinates; sphere
+    forces f_W (K, S, 3) N at p_WC (K, S, 3) m; residual (K, N) N or Nm."""
+
+    time: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    xdd: np.ndarray
+    u: np.ndarray
+    actuated: np.ndarray
+    f_W: np.ndarray
+    p_WC: np.ndarray
+    residual: np.ndarray
+    converged: bool
+    iterations: int
+    wall_time_s: float
+    history: list[dict] = field(default_factory=list)
+
+
+class Transcription:
+    """The problem on its knots: variable layout, cost, constraints."""
+
+    def __init__(self, problem: TrackingProblem):
+        self.problem = problem
+        sp = problem.sp
+        self.n = n = len(sp.coordinate_names)
+        self.actuated = np.array([i for i, name in enumerate(sp.coordinate_names)
+                                  if name not in problem.unactuated])
+        self.na = len(self.actuated)
+        self.m = 3 * n + self.na
+        self.K = len(problem.time)
+        steps = np.diff(problem.time)
+        if self.K < 3 or np.ptp(steps) > 1e-6 * steps.mean():
+            raise DrakecapError("the dynamics needs at least 3 evenly spaced knots")
+        self.h = float(steps.mean())
+        self.knot = KnotDynamics(sp, problem.contact, self.actuated)
+        self.dynamics_scale = 1.0 / (sp.skeleton.mass * GRAVITY)
+        w = problem.weights
+        scale = np.array([TRANSLATION_SCALE if c.kind == "translational" else 1.0
+                          for c in sp.skeleton.coordinates])
+        factor = np.sqrt([w.coordinate_factors.get(name, 1.0) for name in sp.coordinate_names])
+        self.w = np.concatenate([np.sqrt(w.coordinates) * scale * factor,
+                                 np.sqrt(w.speeds) * factor, np.sqrt(w.accelerations) * factor,
+                                 np.full(self.na, np.sqrt(w.effort))])
+        self.z_ref = np.hstack([problem.x_ref, problem.xd_ref, problem.xdd_ref,
+                                np.zeros((self.K, self.na))]).ravel()
+
+    # --- layout ------------------------------------------------------------------
+
+    def split(self, z: np.ndarray):
+        Z = z.reshape(self.K, self.m)
+        n = self.n
+        return Z[:, :n], Z[:, n:2 * n], Z[:, 2 * n:3 * n], Z[:, 3 * n:]
+
+    # --- cost --------------------------------------------------------------------
+
+    def cost(self, z):
+        r = np.sqrt(self.h) * np.tile(self.w, self.K) * (z - self.z_ref)
+        return 0.5 * float(r @ r)
+
+    def cost_gradient_hessian(self, z):
+        H = self.h * np.tile(self.w, self.K) ** 2
+        return H * (z - self.z_ref), H
+
+    # --- constraints -------------------------------------------------------------
+
+    def evaluate_knots(self, z):
+        x, xd, xdd, u = self.split(z)
+        return [self.knot.evaluate(x[k], xd[k], xdd[k], u[k]) for k in range(self.K)]
+
+    def links(self, z):
+        """(K-1, 2N): the trapezoidal links, divided by h (units of speed)."""
+        x, xd, xdd, _ = self.split(z)
+        position = (x[1:] - x[:-1]) / self.h - 0.5 * (xd[1:] + xd[:-1])
+        speed = (xd[1:] - xd[:-1]) / self.h - 0.5 * (xdd[1:] + xdd[:-1])
+        return np.hstack([position, speed])
+
+    def violation(self, knots, z) -> np.ndarray:
+        dynamics = np.concatenate([o.residual for o in knots]) * self.dynamics_scale
+        return np.concatenate([dynamics, self.links(z).ravel()])
+
+
+def solve(problem: TrackingProblem, options: SolverOptions | None = None) -> DynamicsSolution:
+    """Solves the tracking problem from the reference as initial guess."""
+    options = options or SolverOptions()
+    transcription = Transcription(problem)
+    start = time.perf_counter()
+    if options.solver == "gauss-newton":
+        z, converged, iterations, history = _gauss_newton_sqp(transcription, options)
+    elif options.solver == "ipopt":
+        z, converged, iterations, history = _ipopt(transcription, options)
+    else:
+        raise DrakecapError(f"unknown dynamics solver {options.solver!r} (gauss-newton, ipopt)")
+    wall = time.perf_counter() - start
+    knots = transcription.evaluate_knots(z)
+    x, xd, xdd, u = transcription.split(z)
+    return DynamicsSolution(
+        time=problem.time, x=x.copy(), xd=xd.copy(), xdd=xdd.copy(), u=u.copy(),
+        actuated=transcription.actuated,
+        f_W=np.array([o.f_W for o in knots]), p_WC=np.array([o.p_WC for o in knots]),
+        residual=np.array([o.residual for o in knots]), converged=converged,
+        iterations=iterations, wall_time_s=wall, history=history)
+
+
+def initial_guess(t: Transcription) -> np.ndarray:
+    """The reference, with torques from inverse dynamics of the reference
+    under the contact model (the pelvis rows are what the solver must remove)."""
+    z = t.z_ref.copy()
+    x, xd, xdd, u = t.split(z)
+    for k in range(t.K):
+        u[k] = t.knot.evaluate(x[k], xd[k], xdd[k], np.zeros(t.na)).residual[t.actuated]
+    return z
+
+
+def _kkt_matrix(t: Transcription, knots, hessian, regularisation):
+    """Sparse KKT [[H, A^T], [A, 0]] with unknowns ordered per knot:
+    z_k, then its dynamics multipliers, then its links' multipliers."""
+    n, m, K = t.n, t.m, t.K
+    block = m + n + 2 * n
+    size = K * block - 2 * n
+    rows, cols, vals = [], [], []
+
+    def add(r0, c0, matrix):
+        matrix = sparse.coo_matrix(matrix)
+        rows.append(matrix.row + r0)
+        cols.append(matrix.col + c0)
+        vals.append(matrix.data)
+
+    I, O = np.eye(n), np.zeros((n, n))
+    Ou = np.zeros((n, t.na))
+    # d links_k / d z_k and d links_k / d z_{k+1}; rows: positions, then speeds.
+    A_this = np.block([[-I / t.h, -0.5 * I, O, Ou], [O, -I / t.h, -0.5 * I, Ou]])
+    A_next = np.block([[I / t.h, -0.5 * I, O, Ou], [O, I / t.h, -0.5 * I, Ou]])
+    for k in range(K):
+        base = k * block
+        add(base, base, sparse.diags(hessian[k * m:(k + 1) * m] + regularisation))
+        D = knots[k].jacobian * t.dynamics_scale
+        add(base + m, base, D)
+        add(base, base + m, D.T)
+        add(base + m, base + m, sparse.diags(np.full(n, -1e-12)))
+        if k < K - 1:
+            link_row = base + m + n
+            add(link_row, base, A_this)
+            add(base, link_row, A_this.T)
+            add(link_row, base + block, A_next)
+            add(base + block, link_row, A_next.T)
+            add(link_row, link_row, sparse.diags(np.full(2 * n, -1e-12)))
+    kkt = sparse.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                            shape=(size, size))
+    return kkt, block
+
+
+def _gauss_newton_sqp(t: Transcription, options: SolverOptions):
+    z = initial_guess(t)
+    knots = t.evaluate_knots(z)
+    merit_weight = 1.0
+    history = []
+    n, m, K = t.n, t.m, t.K
+    for iteration in range(1, options.max_iterations + 1):
+        c = t.violation(knots, z)
+        g, H = t.cost_gradient_hessian(z)
+        kkt, block = _kkt_matrix(t, knots, H, 1e-8)
+        rhs = np.zeros(kkt.shape[0])
+        links = c[K * n:].reshape(K - 1, 2 * n)
+        dynamics = c[:K * n].reshape(K, n)
+        for k in range(K):
+            rhs[k * block:k * block + m] = -g[k * m:(k + 1) * m]
+            rhs[k * block + m:k * block + m + n] = -dynamics[k]
+            if k < K - 1:
+                rhs[k * block + m + n:k * block + m + 3 * n] = -links[k]
+        solution = splu(kkt, permc_spec="NATURAL", diag_pivot_thresh=0.0).solve(rhs)
+        dz = np.concatenate([solution[k * block:k * block + m] for k in range(K)])
+        multipliers = np.concatenate([solution[k * block + m:(k + 1) * block]
+                                      for k in range(K)])
+        merit_weight = max(merit_weight, 1.1 * np.abs(multipliers).max())
+        merit = t.cost(z) + merit_weight * np.abs(c).sum()
+        slope = g @ dz - merit_weight * np.abs(c).sum()
+        step = 1.0
+        while True:
+            z_try = z + step * dz
+            knots_try = t.evaluate_knots(z_try)
+            c_try = t.violation(knots_try, z_try)
+            merit_try = t.cost(z_try) + merit_weight * np.abs(c_try).sum()
+            if merit_try <= merit + 1e-4 * step * slope or step < 1e-3:
+                break
+            step *= 0.5
+        z, knots = z_try, knots_try
+        violation = float(np.abs(c_try).max())
+        step_size = float(np.abs(step * dz).max())
+        cost = t.cost(z)
+        history.append({"iteration": iteration, "violation": violation, "step": step,
+                        "step_size": step_size, "cost": cost})
+        if options.progress is not None:
+            options.progress(iteration, violation)
+        cost_change = abs(history[-2]["cost"] - cost) / max(cost, 1e-12) if len(history) > 1 else 1.0
+        if violation < options.tolerance and (step_size < 1e-4 or cost_change < 1e-4):
+            return z, True, iteration, history
+    return z, False, options.max_iterations, history
+
+
+def _ipopt(t: Transcription, options: SolverOptions):
+    """The same transcription as a Drake MathematicalProgram, solved by IPOPT."""
+    from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+    from pydrake.solvers import IpoptSolver, MathematicalProgram, SolverOptions as DrakeOptions
+
+    prog = MathematicalProgram()
+    n, m, K = t.n, t.m, t.K
+    Z = prog.NewContinuousVariables(K, m, "z")
+    for k in range(K):
+        prog.AddQuadraticErrorCost(np.diag(0.5 * t.h * t.w ** 2), t.z_ref[k * m:(k + 1) * m], Z[k])
+
+        def dynamics(z, knot=t.knot, scale=t.dynamics_scale):
+            if z.dtype != object:
+                output = knot.evaluate(z[:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:])
+                return output.residual * scale
+            value, gradient = ExtractValue(z).ravel(), ExtractGradient(z)
+            output = knot.evaluate(value[:n], value[n:2 * n], value[2 * n:3 * n], value[3 * n:])
+            return InitializeAutoDiff(output.residual * scale,
+                                      output.jacobian * scale @ gradient).ravel()
+
+        binding = prog.AddConstraint(dynamics, np.zeros(n), np.zeros(n), Z[k])
+        binding.evaluator().set_description(f"dynamics[k={k}]")
+        if k < K - 1:
+            x0, xd0, xdd0 = Z[k, :n], Z[k, n:2 * n], Z[k, 2 * n:3 * n]
+            x1, xd1, xdd1 = Z[k + 1, :n], Z[k + 1, n:2 * n], Z[k + 1, 2 * n:3 * n]
+            prog.AddLinearEqualityConstraint(x1 - x0 - 0.5 * t.h * (xd0 + xd1), np.zeros(n))
+            prog.AddLinearEqualityConstraint(xd1 - xd0 - 0.5 * t.h * (xdd0 + xdd1), np.zeros(n))
+    solver_options = DrakeOptions()
+    solver_options.SetOption(IpoptSolver().solver_id(), "max_iter", options.max_iterations)
+    solver_options.SetOption(IpoptSolver().solver_id(), "tol", options.tolerance)
+    result = IpoptSolver().Solve(prog, initial_guess(t), solver_options)
+    z = result.GetSolution(Z).ravel()
+    return z, bool(result.is_success()), options.max_iterations, [
+        {"solver": "ipopt", "status": str(result.get_solution_result())}]
