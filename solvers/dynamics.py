@@ -20,11 +20,13 @@ Solvers (`SolverOptions.solver`):
   unknowns ordered knot by knot, by LU with natural ordering; an l1 merit
   line search. Measured (shared DRAKE-NOTES probes, and the benchmark):
   10-20 iterations, seconds per trial.
-- "ipopt": the same transcription as a Drake MathematicalProgram (per-knot
-  constraints with AutoDiff gradients from the same Jacobians) solved by
-  Drake's IpoptSolver, which only has a limited-memory Hessian: measured
-  0.25-0.4 s per iteration and not converged after 1000 iterations on a
-  squat, hence not the default.
+- "ipopt": the same transcription as a Drake MathematicalProgram
+  (`mathematical_program`: per-knot constraints with AutoDiff gradients from
+  the same Jacobians) solved by Drake's IpoptSolver, which only has a
+  limited-memory Hessian. It solves a box resting on four spheres
+  (tests/test_dynamics.py) to the Gauss-Newton answer; on the skeleton the
+  probes in the issue saw 0.25-0.4 s per iteration and no convergence after
+  1000 iterations on a squat. Hence not the default.
 """
 
 from __future__ import annotations
@@ -111,7 +113,7 @@ class Transcription:
         sp = problem.sp
         self.n = n = len(sp.coordinate_names)
         self.actuated = np.array([i for i, name in enumerate(sp.coordinate_names)
-                                  if name not in problem.unactuated])
+                                  if name not in problem.unactuated], dtype=int)
         self.na = len(self.actuated)
         self.m = 3 * n + self.na
         self.K = len(problem.time)
@@ -198,6 +200,16 @@ def initial_guess(t: Transcription) -> np.ndarray:
     return z
 
 
+def _link_jacobians(t: Transcription) -> tuple[np.ndarray, np.ndarray]:
+    """d links_k / d z_k and d links_k / d z_{k+1} (constant: the links are
+    linear); rows: positions, then speeds."""
+    n = t.n
+    I, O, Ou = np.eye(n), np.zeros((n, n)), np.zeros((n, t.na))
+    A_this = np.block([[-I / t.h, -0.5 * I, O, Ou], [O, -I / t.h, -0.5 * I, Ou]])
+    A_next = np.block([[I / t.h, -0.5 * I, O, Ou], [O, I / t.h, -0.5 * I, Ou]])
+    return A_this, A_next
+
+
 def _kkt_matrix(t: Transcription, knots, hessian, regularisation):
     """Sparse KKT [[H, A^T], [A, 0]] with unknowns ordered per knot:
     z_k, then its dynamics multipliers, then its links' multipliers."""
@@ -212,11 +224,7 @@ def _kkt_matrix(t: Transcription, knots, hessian, regularisation):
         cols.append(matrix.col + c0)
         vals.append(matrix.data)
 
-    I, O = np.eye(n), np.zeros((n, n))
-    Ou = np.zeros((n, t.na))
-    # d links_k / d z_k and d links_k / d z_{k+1}; rows: positions, then speeds.
-    A_this = np.block([[-I / t.h, -0.5 * I, O, Ou], [O, -I / t.h, -0.5 * I, Ou]])
-    A_next = np.block([[I / t.h, -0.5 * I, O, Ou], [O, I / t.h, -0.5 * I, Ou]])
+    A_this, A_next = _link_jacobians(t)
     for k in range(K):
         base = k * block
         add(base, base, sparse.diags(hessian[k * m:(k + 1) * m] + regularisation))
@@ -242,10 +250,14 @@ def _gauss_newton_sqp(t: Transcription, options: SolverOptions):
     merit_weight = 1.0
     history = []
     n, m, K = t.n, t.m, t.K
+    # A proximal term (Levenberg-Marquardt style) stands in for the dropped
+    # constraint curvature: raised when the line search cuts the step,
+    # lowered when full steps are taken.
+    proximal = 1e-6
     for iteration in range(1, options.max_iterations + 1):
         c = t.violation(knots, z)
         g, H = t.cost_gradient_hessian(z)
-        kkt, block = _kkt_matrix(t, knots, H, 1e-8)
+        kkt, block = _kkt_matrix(t, knots, H, proximal)
         rhs = np.zeros(kkt.shape[0])
         links = c[K * n:].reshape(K - 1, 2 * n)
         dynamics = c[:K * n].reshape(K, n)
@@ -271,6 +283,7 @@ def _gauss_newton_sqp(t: Transcription, options: SolverOptions):
                 break
             step *= 0.5
         z, knots = z_try, knots_try
+        proximal = max(proximal / 10.0, 1e-8) if step == 1.0 else min(proximal * 10.0, 1e2)
         violation = float(np.abs(c_try).max())
         step_size = float(np.abs(step * dz).max())
         cost = t.cost(z)
@@ -284,37 +297,48 @@ def _gauss_newton_sqp(t: Transcription, options: SolverOptions):
     return z, False, options.max_iterations, history
 
 
-def _ipopt(t: Transcription, options: SolverOptions):
-    """The same transcription as a Drake MathematicalProgram, solved by IPOPT."""
+def mathematical_program(t: Transcription):
+    """The transcription as a Drake MathematicalProgram: per-knot quadratic
+    costs, per-knot dynamics constraints (AutoDiff gradients from the knot's
+    Jacobian) and linear trapezoidal links. -> (prog, Z) with Z (K, m) the
+    decision variables in `Transcription.split` layout."""
     from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-    from pydrake.solvers import IpoptSolver, MathematicalProgram, SolverOptions as DrakeOptions
+    from pydrake.solvers import MathematicalProgram
 
     prog = MathematicalProgram()
     n, m, K = t.n, t.m, t.K
-    Z = prog.NewContinuousVariables(K, m, "z")
+    # One block per knot, so the program's decision vector is knot-major like z.
+    Z = np.array([prog.NewContinuousVariables(m, f"z{k}") for k in range(K)])
+    links = np.hstack(_link_jacobians(t))
+
+    def dynamics(z):
+        value = ExtractValue(z).ravel() if z.dtype == object else z
+        output = t.knot.evaluate(value[:n], value[n:2 * n], value[2 * n:3 * n], value[3 * n:])
+        if z.dtype != object:
+            return output.residual * t.dynamics_scale
+        return InitializeAutoDiff(output.residual * t.dynamics_scale,
+                                  output.jacobian * t.dynamics_scale @ ExtractGradient(z)).ravel()
+
     for k in range(K):
         prog.AddQuadraticErrorCost(np.diag(0.5 * t.h * t.w ** 2), t.z_ref[k * m:(k + 1) * m], Z[k])
-
-        def dynamics(z, knot=t.knot, scale=t.dynamics_scale):
-            if z.dtype != object:
-                output = knot.evaluate(z[:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:])
-                return output.residual * scale
-            value, gradient = ExtractValue(z).ravel(), ExtractGradient(z)
-            output = knot.evaluate(value[:n], value[n:2 * n], value[2 * n:3 * n], value[3 * n:])
-            return InitializeAutoDiff(output.residual * scale,
-                                      output.jacobian * scale @ gradient).ravel()
-
         binding = prog.AddConstraint(dynamics, np.zeros(n), np.zeros(n), Z[k])
         binding.evaluator().set_description(f"dynamics[k={k}]")
         if k < K - 1:
-            x0, xd0, xdd0 = Z[k, :n], Z[k, n:2 * n], Z[k, 2 * n:3 * n]
-            x1, xd1, xdd1 = Z[k + 1, :n], Z[k + 1, n:2 * n], Z[k + 1, 2 * n:3 * n]
-            prog.AddLinearEqualityConstraint(x1 - x0 - 0.5 * t.h * (xd0 + xd1), np.zeros(n))
-            prog.AddLinearEqualityConstraint(xd1 - xd0 - 0.5 * t.h * (xdd0 + xdd1), np.zeros(n))
+            link = prog.AddLinearEqualityConstraint(links, np.zeros(2 * n),
+                                                    np.concatenate([Z[k], Z[k + 1]]))
+            link.evaluator().set_description(f"links[k={k}]")
+    return prog, Z
+
+
+def _ipopt(t: Transcription, options: SolverOptions):
+    from pydrake.solvers import IpoptSolver, SolverOptions as DrakeOptions
+
+    prog, Z = mathematical_program(t)
     solver_options = DrakeOptions()
     solver_options.SetOption(IpoptSolver().solver_id(), "max_iter", options.max_iterations)
     solver_options.SetOption(IpoptSolver().solver_id(), "tol", options.tolerance)
     result = IpoptSolver().Solve(prog, initial_guess(t), solver_options)
     z = result.GetSolution(Z).ravel()
-    return z, bool(result.is_success()), options.max_iterations, [
+    # Drake does not report IPOPT's iteration count; -1 says so.
+    return z, bool(result.is_success()), -1, [
         {"solver": "ipopt", "status": str(result.get_solution_result())}]

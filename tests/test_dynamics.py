@@ -1,0 +1,102 @@
+"""The tracking problem with compliant contact: cases whose answers are known."""
+
+import numpy as np
+import pytest
+
+from drakecap.errors import DrakecapError
+from drakecap.models.skeleton import ContactModel, ContactSphere
+from drakecap.solvers.contact import sphere_force
+from drakecap.solvers.dynamics import (
+    SolverOptions, TrackingProblem, TrackingWeights, Transcription, initial_guess,
+    mathematical_program, solve)
+from drakecap.solvers.knot_dynamics import KnotDynamics
+from test_inverse_dynamics import G, _box_model
+
+
+@pytest.fixture(scope="module")
+def box_on_spheres(tmp_path_factory):
+    """The 10 kg box, unactuated, on four 2 cm spheres at its bottom corners."""
+    sp = _box_model(tmp_path_factory.mktemp("box"))
+    sp.skeleton.contact = ContactModel(spheres=[
+        ContactSphere(f"c{i}", "box", [sx * 0.1, -0.1, sz * 0.1], 0.02)
+        for i, (sx, sz) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)])])
+    return sp
+
+
+def _resting_problem(sp, knots=11):
+    time = np.linspace(0.0, 0.1, knots)
+    x = np.zeros((knots, 6))
+    x[:, sp.coordinate_names.index("ty")] = 0.1 + 0.02 - 0.004      # spheres 4 mm into the floor
+    return TrackingProblem(sp, time, x, np.zeros_like(x), np.zeros_like(x), sp.skeleton.contact,
+                           TrackingWeights(accelerations=1e2), unactuated=tuple(sp.coordinate_names))
+
+
+def test_a_resting_box_is_held_by_its_weight_with_no_residual(box_on_spheres):
+    solution = solve(_resting_problem(box_on_spheres))
+    assert solution.converged and solution.iterations < 10
+    vertical = solution.f_W[:, :, 2].sum(axis=1)
+    np.testing.assert_allclose(vertical, 10 * G, rtol=1e-4)
+    assert np.abs(solution.residual).max() < 1e-6
+    assert np.abs(solution.f_W[:, :, :2]).max() < 1e-3                # no friction at rest
+
+
+def test_ipopt_solves_the_same_program(box_on_spheres):
+    """The MathematicalProgram handed to IPOPT has the Gauss-Newton solution
+    as a feasible point with the same cost, and IPOPT finds it too."""
+    problem = _resting_problem(box_on_spheres, knots=5)
+    solution = solve(problem)
+    transcription = Transcription(problem)
+    prog, Z = mathematical_program(transcription)
+    z = np.hstack([solution.x, solution.xd, solution.xdd, solution.u]).ravel()
+    for binding in prog.GetAllConstraints():
+        values = prog.EvalBinding(binding, z)
+        assert np.abs(values - binding.evaluator().lower_bound()).max() < 1e-6
+    costs = sum(prog.EvalBinding(b, z)[0] for b in prog.GetAllCosts())
+    assert costs == pytest.approx(transcription.cost(z), rel=1e-9)
+    by_ipopt = solve(problem, SolverOptions(solver="ipopt", max_iterations=300))
+    assert by_ipopt.converged
+    np.testing.assert_allclose(by_ipopt.x, solution.x, atol=1e-5)
+
+
+def test_knot_jacobian_matches_finite_differences(generic_plant):
+    contact = generic_plant.skeleton.contact
+    actuated = np.array([i for i, n in enumerate(generic_plant.coordinate_names)
+                         if not n.startswith("pelvis")])
+    knot = KnotDynamics(generic_plant, contact, actuated)
+    n = len(generic_plant.coordinate_names)
+    rng = np.random.default_rng(0)
+    x = generic_plant.default_coordinates() + rng.normal(0, 0.1, n)
+    x[generic_plant.coordinate_names.index("knee_angle_r")] = 0.6   # on the knee splines
+    x[generic_plant.coordinate_names.index("pelvis_ty")] = 0.93     # feet in the floor
+    z = np.concatenate([x, rng.normal(0, 0.5, n), rng.normal(0, 1, n), rng.normal(0, 5, len(actuated))])
+
+    def residual(z):
+        return knot.evaluate(z[:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]).residual
+
+    analytic = knot.evaluate(z[:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:])
+    assert analytic.f_W[:, 2].max() > 100                           # some spheres are loaded
+    numeric = np.column_stack([(residual(z + e) - residual(z - e)) / 2e-6
+                               for e in np.eye(len(z)) * 1e-6])
+    np.testing.assert_allclose(analytic.jacobian, numeric, atol=1e-4 * np.abs(numeric).max())
+
+
+def test_sphere_force_is_hertzian_and_vanishes_off_the_floor(generic):
+    contact = generic.contact
+    still = np.zeros(3)
+    above, _ = sphere_force(np.array([0, 0, 0.05]), still, 0.032, contact)
+    assert np.abs(above).max() < 1e-2                              # the smoothing's few mN
+    f1, p1 = sphere_force(np.array([0, 0, 0.032 - 0.02]), still, 0.032, contact)
+    f2, _ = sphere_force(np.array([0, 0, 0.032 - 0.04]), still, 0.032, contact)
+    # Hertz, depth^(3/2), once the depth is well past the smoothing constant.
+    assert f2[2] / f1[2] == pytest.approx(2 ** 1.5, rel=0.02)
+    assert p1[2] == pytest.approx(-0.01)                           # halfway into the floor
+    sliding, _ = sphere_force(np.array([0, 0, 0.028]), np.array([1.0, 0, 0]), 0.032, contact)
+    assert sliding[0] < 0 and abs(sliding[0]) == pytest.approx(
+        sliding[2] * (contact.dynamic_friction + contact.viscous_friction), rel=0.05)
+
+
+def test_uneven_knots_are_rejected(box_on_spheres):
+    problem = _resting_problem(box_on_spheres)
+    problem.time = problem.time ** 2
+    with pytest.raises(DrakecapError, match="evenly spaced"):
+        solve(problem, SolverOptions())
