@@ -40,6 +40,17 @@ def _id(args) -> None:
     print(f"inverse dynamics of {len(kinetics.time)} frames; results in {args.out}")
 
 
+def _dynamics(args) -> None:
+    from drakecap.simulation import run_dynamics
+
+    report = run_dynamics(kinematics_path=args.kinematics, model=args.model,
+                          activity=args.activity, out_dir=args.out, start=args.start,
+                          end=args.end, solver=args.solver, quiet=args.quiet)
+    solver = report["solver"]
+    print(f"tracking simulation of {solver['knots']} knots converged in {solver['iterations']} "
+          f"iterations ({solver['wall_time_s']:.0f} s); results in {args.out}")
+
+
 def _convert_osim(args) -> None:
     from drakecap.models.osim import convert_osim
 
@@ -89,6 +100,19 @@ def _parser() -> argparse.ArgumentParser:
     inverse.add_argument("-o", "--out", required=True, help="output folder")
     inverse.add_argument("--quiet", action="store_true", help="no progress bar")
     inverse.set_defaults(run=_id)
+
+    dynamics = commands.add_parser("dynamics", help="kinetics without force plates: a tracking "
+                                   "simulation with compliant foot contact")
+    dynamics.add_argument("kinematics", help="coordinates (.mot), e.g. drakecap ik's kinematics.mot")
+    dynamics.add_argument("--model", required=True, help="scaled model (drakecap ik's OUT/model)")
+    dynamics.add_argument("--activity", default="other",
+                          help="walking, squats, sts, other, or a settings .yaml (default other)")
+    dynamics.add_argument("--start", type=float, help="first time (s)")
+    dynamics.add_argument("--end", type=float, help="last time (s)")
+    dynamics.add_argument("--solver", default="gauss-newton", choices=["gauss-newton", "ipopt"])
+    dynamics.add_argument("-o", "--out", required=True, help="output folder")
+    dynamics.add_argument("--quiet", action="store_true", help="no progress bar")
+    dynamics.set_defaults(run=_dynamics)
 
     convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
     convert.add_argument("osim", help="OpenSim model (.osim)")

@@ -18,8 +18,10 @@ Solvers (`SolverOptions.solver`):
   exact (the cost is a sum of squares of linear terms), with the
   constraints' curvature dropped; each step solves the sparse KKT system,
   unknowns ordered knot by knot, by LU with natural ordering; an l1 merit
-  line search. Measured (shared DRAKE-NOTES probes, and the benchmark):
-  10-20 iterations, seconds per trial.
+  line search (residuals only, in double) and a proximal term that grows
+  when the step is cut. Measured by benchmarks/dynamics_labvalidation.py on
+  2 cores: one squat (101 knots) 23 iterations, 23 s; one rise (46 knots)
+  8 iterations, 4 s; one gait cycle (121 knots) 56 iterations, 86 s.
 - "ipopt": the same transcription as a Drake MathematicalProgram
   (`mathematical_program`: per-knot constraints with AutoDiff gradients from
   the same Jacobians) solved by Drake's IpoptSolver, which only has a
@@ -59,7 +61,7 @@ class TrackingWeights:
     # Multipliers of the three tracking weights by coordinate name; the mtp
     # joints, locked in IK, are left nearly free so the toes can bend.
     coordinate_factors: dict[str, float] = field(
-        default_factory=lambda: {"mtp_angle_r": 1e-4, "mtp_angle_l": 1e-4})
+        default_factory=lambda: {"mtp_angle_r": 1e-2, "mtp_angle_l": 1e-2})
 
 
 @dataclass
@@ -152,9 +154,9 @@ class Transcription:
 
     # --- constraints -------------------------------------------------------------
 
-    def evaluate_knots(self, z):
+    def evaluate_knots(self, z, jacobian: bool = True):
         x, xd, xdd, u = self.split(z)
-        return [self.knot.evaluate(x[k], xd[k], xdd[k], u[k]) for k in range(self.K)]
+        return [self.knot.evaluate(x[k], xd[k], xdd[k], u[k], jacobian) for k in range(self.K)]
 
     def links(self, z):
         """(K-1, 2N): the trapezoidal links, divided by h (units of speed)."""
@@ -188,6 +190,37 @@ def solve(problem: TrackingProblem, options: SolverOptions | None = None) -> Dyn
         f_W=np.array([o.f_W for o in knots]), p_WC=np.array([o.p_WC for o in knots]),
         residual=np.array([o.residual for o in knots]), converged=converged,
         iterations=iterations, wall_time_s=wall, history=history)
+
+
+def lift_toes(sp: SkeletonPlant, x: np.ndarray, allowed_depth: float = 0.005) -> np.ndarray:
+    """Reference coordinates (K, N) with the mtp angles that keep the toe
+    spheres at most `allowed_depth` (m) in the floor: IK holds mtp at 0, and
+    a rigid foot pivoting on its toes would push them deep into the floor."""
+    plant, skeleton = sp.plant, sp.skeleton
+    context = plant.CreateDefaultContext()
+    W = plant.world_frame()
+    x = x.copy()
+    for coordinate in skeleton.coordinates:
+        if not coordinate.name.startswith("mtp_angle"):
+            continue
+        i = sp.coordinate_names.index(coordinate.name)
+        toes = next(j.child for j in skeleton.joints
+                    if any(m.coordinate == coordinate.name for m in j.motions))
+        spheres = [s for s in skeleton.contact.spheres if s.body == toes]
+        if not spheres:
+            continue
+        angles = np.linspace(*coordinate.range, 61)
+        for k in range(len(x)):
+            scores = []
+            for angle in angles:
+                x[k, i] = angle
+                plant.SetPositions(context, sp.q_from_coordinates(x[k]))
+                lowest = min(plant.CalcPointsPositions(context, sp.body_frame(s.body),
+                                                       np.array(s.p_BS), W)[2, 0] - s.radius
+                             for s in spheres)
+                scores.append(max(0.0, -lowest - allowed_depth) ** 2 + 1e-6 * angle ** 2)
+            x[k, i] = angles[int(np.argmin(scores))]
+    return x
 
 
 def initial_guess(t: Transcription) -> np.ndarray:
@@ -276,13 +309,13 @@ def _gauss_newton_sqp(t: Transcription, options: SolverOptions):
         step = 1.0
         while True:
             z_try = z + step * dz
-            knots_try = t.evaluate_knots(z_try)
-            c_try = t.violation(knots_try, z_try)
+            c_try = t.violation(t.evaluate_knots(z_try, jacobian=False), z_try)
             merit_try = t.cost(z_try) + merit_weight * np.abs(c_try).sum()
             if merit_try <= merit + 1e-4 * step * slope or step < 1e-3:
                 break
             step *= 0.5
-        z, knots = z_try, knots_try
+        z = z_try
+        knots = t.evaluate_knots(z)
         proximal = max(proximal / 10.0, 1e-8) if step == 1.0 else min(proximal * 10.0, 1e2)
         violation = float(np.abs(c_try).max())
         step_size = float(np.abs(step * dz).max())

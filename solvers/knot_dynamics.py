@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.multibody.math import SpatialForce_
-from pydrake.multibody.tree import MultibodyForces_
+from pydrake.multibody.math import SpatialForce, SpatialForce_
+from pydrake.multibody.tree import MultibodyForces, MultibodyForces_
 
 from drakecap.models.plant import SkeletonPlant
 from drakecap.models.skeleton import ContactModel
@@ -46,7 +46,6 @@ class KnotDynamics:
         self.context = self.plant.CreateDefaultContext()
         self.context_ad = self.plant_ad.CreateDefaultContext()
         self.contact = contact
-        self.sphere_bodies = [self.plant_ad.GetBodyByName(s.body) for s in contact.spheres]
         self.n = len(sp.coordinate_names)
         self.actuated = np.asarray(actuated)                 # coordinate indices with a torque
         self.B = np.zeros((self.n, len(self.actuated)))
@@ -66,12 +65,22 @@ class KnotDynamics:
             dvdot_dxd[i, d] = 2.0 * second * xd[d]
         return dv_dx, dvdot_dx, dvdot_dxd
 
-    def evaluate(self, x, xd, xdd, u) -> KnotOutput:
+    def evaluate(self, x, xd, xdd, u, jacobian: bool = True) -> KnotOutput:
+        """The residual and, unless `jacobian` is False (line searches), its
+        Jacobian; without it only double arithmetic runs (about 20x faster)."""
         sp, n = self.sp, self.n
         q = sp.q_from_coordinates(x)
         G = sp.coupling_jacobian(x)
         v = G @ xd
         vdot = G @ xdd + sp.coupling_bias(x, xd)
+        if not jacobian:
+            plant, context = self.plant, self.context
+            plant.SetPositionsAndVelocities(context, np.concatenate([q, v]))
+            forces = MultibodyForces(plant)
+            plant.CalcForceElementsContribution(context, forces)
+            f_W, p_WC = self._add_contact(plant, context, forces, SpatialForce)
+            tau = plant.CalcInverseDynamics(context, vdot, forces)
+            return KnotOutput(G.T @ tau - self.B @ u, None, f_W, p_WC)
         dv_dx, dvdot_dx, dvdot_dxd = self._coupling_derivatives(x, xd, xdd)
         zeros = np.zeros_like(G)
         qv_ad = InitializeAutoDiff(np.concatenate([q, v]),
@@ -81,7 +90,7 @@ class KnotDynamics:
         plant.SetPositionsAndVelocities(context, qv_ad.ravel())
         forces = MultibodyForces_[AutoDiffXd](plant)
         plant.CalcForceElementsContribution(context, forces)
-        f_W, p_WC = self._add_contact(forces)
+        f_W, p_WC = self._add_contact(plant, context, forces, SpatialForce_[AutoDiffXd])
         tau = plant.CalcInverseDynamics(context, vdot_ad, forces)
         tau_value, tau_gradient = ExtractValue(tau).ravel(), ExtractGradient(tau)
         residual = G.T @ tau_value - self.B @ u
@@ -92,21 +101,23 @@ class KnotDynamics:
         self.plant.SetPositions(self.context, q)
         mass = G.T @ self.plant.CalcMassMatrix(self.context) @ G
         jacobian = np.hstack([d_residual, mass, -self.B])
-        return KnotOutput(residual, jacobian, ExtractValue(f_W), ExtractValue(p_WC))
+        return KnotOutput(residual, jacobian, ExtractValue(f_W).reshape(-1, 3),
+                          ExtractValue(p_WC).reshape(-1, 3))
 
-    def _add_contact(self, forces):
-        plant, context = self.plant_ad, self.context_ad
+    def _add_contact(self, plant, context, forces, spatial_force):
+        """Adds every sphere's floor force to `forces` (double or AutoDiff plant)."""
         W = plant.world_frame()
         f_all, p_all = [], []
-        zero = np.array([AutoDiffXd(0.0)] * 3)
-        for sphere, body in zip(self.contact.spheres, self.sphere_bodies):
+        for sphere in self.contact.spheres:
+            body = plant.GetBodyByName(sphere.body)
             X_WB = body.EvalPoseInWorld(context)
             V_WB = body.EvalSpatialVelocityInWorld(context)
             p_BS_W = X_WB.rotation().multiply(np.array(sphere.p_BS, dtype=float))
             p_WS = X_WB.translation() + p_BS_W
             v_WS = V_WB.translational() + np.cross(V_WB.rotational(), p_BS_W)
             f_W, p_WC = sphere_force(p_WS, v_WS, sphere.radius, self.contact)
-            body.AddInForce(context, p_WC - X_WB.translation(), SpatialForce_[AutoDiffXd](zero, f_W),
+            no_torque = 0.0 * f_W                      # of f_W's scalar type
+            body.AddInForce(context, p_WC - X_WB.translation(), spatial_force(no_torque, f_W),
                             W, forces)
             f_all.append(f_W)
             p_all.append(p_WC)

@@ -1,0 +1,96 @@
+"""Per-activity settings (`configs/<activity>.yaml`), loaded into typed
+dataclasses and validated: an unknown key, a missing key or a wrong type is
+a one-line error naming the file and the key."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import yaml
+
+from drakecap.errors import DrakecapError
+
+ACTIVITIES = ("walking", "squats", "sts", "other")
+
+
+@dataclass
+class DynamicsWeights:
+    coordinates: float
+    speeds: float
+    accelerations: float
+    effort: float
+
+
+@dataclass
+class DynamicsConfig:
+    knots_per_second: float
+    filter_hz: float
+    max_iterations: int
+    weights: DynamicsWeights
+    coordinate_factors: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class ActivityConfig:
+    dynamics: DynamicsConfig
+
+
+def load_config(activity_or_path: str) -> ActivityConfig:
+    """The shipped settings of an activity, or a settings file."""
+    if activity_or_path in ACTIVITIES:
+        source = resources.files("drakecap.configs") / f"{activity_or_path}.yaml"
+        with resources.as_file(source) as path:
+            return _load(path)
+    path = Path(activity_or_path)
+    if not path.is_file():
+        raise DrakecapError(f"{activity_or_path!r} is neither an activity "
+                            f"({', '.join(ACTIVITIES)}) nor a settings file")
+    return _load(path)
+
+
+def _load(path: Path) -> ActivityConfig:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise DrakecapError(f"{path}: not valid YAML ({error})") from None
+    return _build(ActivityConfig, data, f"{path}")
+
+
+def _build(cls, data, where: str):
+    """data (from YAML) -> an instance of dataclass `cls`, checked field by field."""
+    if not isinstance(data, dict):
+        raise DrakecapError(f"{where}: expected a mapping, found {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise DrakecapError(f"{where}: unknown key {unknown[0]!r} "
+                            f"(known: {', '.join(fields)})")
+    values = {}
+    for name, f in fields.items():
+        key = f"{where}: {name}"
+        if name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise DrakecapError(f"{key} is missing")
+            continue
+        values[name] = _value(hints[name], data[name], key)
+    return cls(**values)
+
+
+def _value(hint, value, key):
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, key)
+    if typing.get_origin(hint) is dict:
+        if not isinstance(value, dict):
+            raise DrakecapError(f"{key} must be a mapping")
+        _, value_type = typing.get_args(hint)
+        return {str(k): _value(value_type, v, f"{key}.{k}") for k, v in value.items()}
+    if hint is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if hint is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    raise DrakecapError(f"{key} must be {hint.__name__}, found {value!r}")

@@ -1,0 +1,206 @@
+"""The kinetics stage without force plates (`drakecap dynamics`): a tracking
+simulation with compliant foot contact.
+
+Input: kinematics (.mot), the scaled model (with its contact spheres), an
+activity's settings. Output: `grf.mot` (per foot, OpenSim's layout),
+`joint_moments.sto`, `kinematics_sim.mot` and `dynamics_report.json` with
+the solver's figures and the clinical outcomes (knee adduction moment peaks
+for walking, mean knee extension moment while rising for sit-to-stand).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+from tqdm import tqdm
+
+from drakecap.config import load_config
+from drakecap.errors import DrakecapError
+from drakecap.io.opensim_files import TimeSeries, write_storage
+from drakecap.io.outputs import staged_output, write_json
+from drakecap.kinematics import read_kinematics, write_kinematics
+from drakecap.kinetics import GRAVITY, MOMENTS_FILE, Kinetics, smooth_derivatives
+from drakecap.models.library import load_model
+from drakecap.models.plant import R_WG_matrix, build_plant
+from drakecap.solvers.dynamics import (
+    DynamicsSolution, SolverOptions, TrackingProblem, TrackingWeights, lift_toes, solve)
+
+GRF_FILE = "grf.mot"
+SIMULATED_KINEMATICS_FILE = "kinematics_sim.mot"
+REPORT_FILE = "dynamics_report.json"
+STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
+
+
+def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_dir: str | Path,
+                 start: float | None = None, end: float | None = None, solver: str = "gauss-newton",
+                 quiet: bool = False) -> dict:
+    """Solves the tracking problem on [start, end] and writes its results."""
+    config = load_config(activity).dynamics
+    skeleton = load_model(model)
+    if not skeleton.contact.spheres:
+        raise DrakecapError(f"the model {model!r} has no contact spheres (convert-osim --contact)")
+    sp = build_plant(skeleton)
+    time_s, values = read_kinematics(kinematics_path, skeleton)
+    start = time_s[0] if start is None else start
+    end = time_s[-1] if end is None else end
+    if not time_s[0] - 1e-9 <= start < end <= time_s[-1] + 1e-9:
+        raise DrakecapError(f"the window {start:g}-{end:g} s is not inside the kinematics "
+                            f"({time_s[0]:g}-{time_s[-1]:g} s)")
+    filtered, _, _ = smooth_derivatives(time_s, values, config.filter_hz)
+    knots = np.linspace(start, end, max(3, int(round((end - start) * config.knots_per_second)) + 1))
+    x_ref = lift_toes(sp, make_interp_spline(time_s, filtered, k=5)(knots))
+    spline = make_interp_spline(knots, x_ref, k=5)
+    weights = TrackingWeights(**vars(config.weights), coordinate_factors=config.coordinate_factors)
+    problem = TrackingProblem(sp, knots, x_ref, spline(knots, 1), spline(knots, 2),
+                              skeleton.contact, weights)
+    with tqdm(total=config.max_iterations, desc="dynamics", unit="it", disable=quiet) as bar:
+        def progress(iteration, violation):
+            bar.update(1)
+            bar.set_postfix(violation=f"{violation:.1e}")
+        solution = solve(problem, SolverOptions(solver=solver, max_iterations=config.max_iterations,
+                                                progress=progress))
+    report = _report(problem, solution, activity, kinematics_path, model)
+    if not solution.converged:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / REPORT_FILE, report)
+        raise DrakecapError(f"the tracking problem did not converge in {config.max_iterations} "
+                            f"iterations (constraint violation "
+                            f"{solution.history[-1]['violation']:.1e}); no results written, "
+                            f"see {out / REPORT_FILE}")
+    with staged_output(out_dir) as staging:
+        write_storage(staging / GRF_FILE, ground_reactions(solution, [s.body for s in skeleton.contact.spheres]))
+        _kinetics(problem, solution).save(staging / MOMENTS_FILE, skeleton.height)
+        write_kinematics(staging / SIMULATED_KINEMATICS_FILE, skeleton, solution.time, solution.x)
+        write_json(staging / REPORT_FILE, report)
+    return report
+
+
+def _kinetics(problem: TrackingProblem, solution: DynamicsSolution) -> Kinetics:
+    """Actuator torques on their coordinates, residuals (zero) on the pelvis."""
+    forces = solution.residual.copy()
+    forces[:, solution.actuated] += solution.u
+    return Kinetics(problem.sp.skeleton, solution.time, forces)
+
+
+def foot_loads(solution: DynamicsSolution, bodies: list[str], side: str):
+    """One foot's resultant: force f_W (K, 3), centre of pressure p_WP (K, 3)
+    on the floor, free moment about the vertical (K,)."""
+    on_foot = np.array([body.endswith(f"_{side}") for body in bodies])
+    f = solution.f_W[:, on_foot]                        # (K, S, 3)
+    p = solution.p_WC[:, on_foot]
+    force = f.sum(axis=1)
+    vertical = np.maximum(force[:, 2], 1e-9)
+    cop = np.einsum("ks,ksi->ki", f[:, :, 2], p) / vertical[:, None]
+    cop[:, 2] = 0.0
+    arm = p - cop[:, None, :]
+    free = (arm[:, :, 0] * f[:, :, 1] - arm[:, :, 1] * f[:, :, 0]).sum(axis=1)
+    return force, cop, free
+
+
+def ground_reactions(solution: DynamicsSolution, bodies: list[str]) -> TimeSeries:
+    """Per foot, in OpenSim's ground (Y up) and GRF layout."""
+    labels, columns = [], []
+    for side in ("r", "l"):
+        force, cop, free = foot_loads(solution, bodies, side)
+        torque = np.column_stack([np.zeros_like(free), np.zeros_like(free), free])
+        for name, array in (("ground_force_{s}_v", force), ("ground_force_{s}_p", cop),
+                            ("ground_torque_{s}_", torque)):
+            labels += [name.format(s=side) + axis for axis in "xyz"]
+            columns.append(array @ R_WG_matrix)           # W -> G: v_G = R_WG^T v_W
+    return TimeSeries(solution.time, labels, np.hstack(columns), name="GRF")
+
+
+def _report(problem, solution, activity, kinematics_path, model) -> dict:
+    skeleton = problem.sp.skeleton
+    names = problem.sp.coordinate_names
+    error = solution.x - problem.x_ref
+    scale = [100.0 if c.kind == "translational" else np.rad2deg(1.0) for c in skeleton.coordinates]
+    residual = solution.residual[:, [names.index(n) for n in problem.unactuated]]
+    report = {
+        "inputs": {"kinematics": str(kinematics_path), "model": str(model), "activity": activity},
+        "solver": {"converged": solution.converged, "iterations": solution.iterations,
+                   "wall_time_s": solution.wall_time_s, "knots": int(len(solution.time)),
+                   "final_violation": solution.history[-1].get("violation") if solution.history else None},
+        "tracking_rms": {n: float(np.sqrt(np.mean(error[:, i] ** 2)) * scale[i])
+                         for i, n in enumerate(names)},
+        "tracking_rms_units": "deg for rotations, cm for translations",
+        "pelvis_residual_max": {"force_N": float(np.abs(residual[:, 3:]).max()),
+                                "moment_Nm": float(np.abs(residual[:, :3]).max())},
+    }
+    report["outcomes"] = _outcomes(problem, solution, activity)
+    return report
+
+
+def _outcomes(problem, solution, activity) -> dict:
+    kinetics = _kinetics(problem, solution)
+    skeleton = problem.sp.skeleton
+    bodies = [s.body for s in skeleton.contact.spheres]
+    outcomes = {}
+    if activity == "walking":
+        outcomes["knee_adduction_moment_pct_bw_ht"] = {
+            side: _kam_peaks(problem, solution, bodies, side) for side in ("r", "l")}
+    if activity == "sts":
+        names = problem.sp.coordinate_names
+        rise = rising_phase(solution.xd[:, names.index("pelvis_ty")])
+        outcomes["rising_phase_s"] = [float(solution.time[rise][0]), float(solution.time[rise][-1])] \
+            if rise.any() else None
+        outcomes["knee_extension_moment_mean_Nm"] = {
+            side: float(-kinetics.column(f"knee_angle_{side}")[rise].mean()) if rise.any() else None
+            for side in ("r", "l")}
+    return outcomes
+
+
+def knee_adduction_moment(sp, x: np.ndarray, force_W: np.ndarray, cop_W: np.ndarray,
+                          free: np.ndarray, side: str) -> np.ndarray:
+    """External knee adduction moment (K,) in %BW*ht: the foot's ground
+    reaction (force_W, cop_W (K, 3), free moment (K,)) about the knee centre
+    (tibia origin) on the tibia's anterior axis, with coordinates x (K, N).
+    Segment inertia below the knee is left out, as is usual for the KAM."""
+    plant, context = sp.plant, sp.plant.CreateDefaultContext()
+    tibia = sp.body_frame(f"tibia_{side}")
+    kam = np.zeros(len(x))
+    for k, values in enumerate(x):
+        plant.SetPositions(context, sp.q_from_coordinates(values))
+        X_WT = tibia.CalcPoseInWorld(context)
+        moment_W = np.cross(cop_W[k] - X_WT.translation(), force_W[k]) + np.array([0, 0, free[k]])
+        # Adduction turns the distal tibia medially: +x for the right leg, -x for the left.
+        kam[k] = (1.0 if side == "r" else -1.0) * moment_W @ X_WT.rotation().matrix()[:, 0]
+    skeleton = sp.skeleton
+    return kam * 100.0 / (skeleton.mass * GRAVITY * skeleton.height)
+
+
+def stance_peaks(series: np.ndarray, vertical_force: np.ndarray) -> dict:
+    """Largest values in the first and second halves of the stance."""
+    stance = np.flatnonzero(vertical_force > STANCE_FORCE)
+    if len(stance) < 4:
+        return {"first_peak": None, "second_peak": None}
+    half = len(stance) // 2
+    return {"first_peak": float(series[stance[:half]].max()),
+            "second_peak": float(series[stance[half:]].max())}
+
+
+def _kam_peaks(problem, solution, bodies, side) -> dict:
+    force, cop, free = foot_loads(solution, bodies, side)
+    kam = knee_adduction_moment(problem.sp, solution.x, force, cop, free, side)
+    return stance_peaks(kam, force[:, 2])
+
+
+def rising_phase(pelvis_speed: np.ndarray) -> np.ndarray:
+    """The frames around the fastest rise where the pelvis rises faster than
+    10 % of its peak upward speed."""
+    peak = int(np.argmax(pelvis_speed))
+    if pelvis_speed[peak] <= 0:
+        return np.zeros(len(pelvis_speed), dtype=bool)
+    fast = pelvis_speed > 0.1 * pelvis_speed[peak]
+    first, last = peak, peak
+    while first > 0 and fast[first - 1]:
+        first -= 1
+    while last < len(fast) - 1 and fast[last + 1]:
+        last += 1
+    phase = np.zeros(len(pelvis_speed), dtype=bool)
+    phase[first:last + 1] = True
+    return phase
+

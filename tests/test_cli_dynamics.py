@@ -1,0 +1,51 @@
+"""`drakecap dynamics` end to end on real mocap, and its bad-input messages."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drakecap.app.cli import main
+from drakecap.io.opensim_files import read_storage
+from helpers import SUBJECT4, needs_shared
+
+G = 9.80665
+
+
+@pytest.fixture(scope="module")
+def squat_kinematics(tmp_path_factory):
+    trial = needs_shared("mocap/labvalidation_subject4/MarkerData/squats1.trc")
+    out = tmp_path_factory.mktemp("squat")
+    assert main(["ik", str(trial), "--static", str(SUBJECT4 / "MarkerData/static1.trc"),
+                 "--mass", "60", "-o", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_squat_simulation_finds_the_force_plates_weight(squat_kinematics, tmp_path):
+    """Half a second of squatting, no plates given: the simulated feet carry
+    what the plates measured, and the pelvis needs no residual force."""
+    out = tmp_path / "dyn"
+    assert main(["dynamics", str(squat_kinematics / "kinematics.mot"), "--model",
+                 str(squat_kinematics / "model"), "--activity", "squats", "--start", "1.0",
+                 "--end", "1.5", "-o", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "dynamics_report.json", "grf.mot", "joint_moments.sto", "kinematics_sim.mot"]
+    report = json.loads((out / "dynamics_report.json").read_text())
+    assert report["solver"]["converged"]
+    assert report["pelvis_residual_max"]["force_N"] < 0.1
+    simulated = read_storage(out / "grf.mot")
+    plates = read_storage(SUBJECT4 / "ID/squats1_grf.mot")
+    total = simulated.column("ground_force_r_vy") + simulated.column("ground_force_l_vy")
+    measured = sum(np.interp(simulated.time, plates.time, plates.column(f"ground_force_{i}_vy"))
+                   for i in (1, 2))
+    assert np.mean(np.abs(total - measured)) / (60 * G) < 0.10
+
+
+def test_dynamics_bad_inputs(squat_kinematics, tmp_path, capsys):
+    base = ["dynamics", str(squat_kinematics / "kinematics.mot"), "--model",
+            str(squat_kinematics / "model"), "-o", str(tmp_path / "out"), "--quiet"]
+    assert main(base + ["--start", "50", "--end", "60"]) == 2
+    assert "window" in capsys.readouterr().err
+    assert main(base + ["--activity", "juggling"]) == 2
+    assert "neither an activity" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
