@@ -44,7 +44,8 @@ def _dynamics(args) -> None:
     from drakecap.simulation import run_dynamics
 
     report = run_dynamics(kinematics_path=args.kinematics, model=args.model,
-                          activity=args.activity, out_dir=args.out, start=args.start,
+                          activity=args.activity, config_path=args.config, out_dir=args.out,
+                          start=args.start,
                           end=args.end, solver=args.solver, quiet=args.quiet)
     solver = report["solver"]
     print(f"tracking simulation of {solver['knots']} knots converged in {solver['iterations']} "
@@ -105,8 +106,9 @@ def _parser() -> argparse.ArgumentParser:
                                    "simulation with compliant foot contact")
     dynamics.add_argument("kinematics", help="coordinates (.mot), e.g. drakecap ik's kinematics.mot")
     dynamics.add_argument("--model", required=True, help="scaled model (drakecap ik's OUT/model)")
-    dynamics.add_argument("--activity", default="other",
-                          help="walking, squats, sts, other, or a settings .yaml (default other)")
+    dynamics.add_argument("--activity", default="other", choices=["walking", "squats", "sts", "other"],
+                          help="selects the settings in configs/ and the outcomes (default other)")
+    dynamics.add_argument("--config", help="a settings .yaml to use instead of the activity's")
     dynamics.add_argument("--start", type=float, help="first time (s)")
     dynamics.add_argument("--end", type=float, help="last time (s)")
     dynamics.add_argument("--solver", default="gauss-newton", choices=["gauss-newton", "ipopt"])

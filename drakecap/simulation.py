@@ -16,7 +16,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 from tqdm import tqdm
 
-from drakecap.config import load_config
+from drakecap.config import ACTIVITIES, load_config
 from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import TimeSeries, write_storage
 from drakecap.io.outputs import staged_output, write_json
@@ -34,10 +34,15 @@ STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the 
 
 
 def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_dir: str | Path,
-                 start: float | None = None, end: float | None = None, solver: str = "gauss-newton",
-                 quiet: bool = False) -> dict:
-    """Solves the tracking problem on [start, end] and writes its results."""
-    config = load_config(activity).dynamics
+                 config_path: str | Path | None = None, start: float | None = None,
+                 end: float | None = None, solver: str = "gauss-newton", quiet: bool = False) -> dict:
+    """Solves the tracking problem on [start, end] and writes its results.
+
+    `activity` picks the outcomes reported and, unless `config_path` gives
+    another settings file, the shipped settings."""
+    if activity not in ACTIVITIES:
+        raise DrakecapError(f"unknown activity {activity!r} (choose from {', '.join(ACTIVITIES)})")
+    config = load_config(str(config_path) if config_path else activity).dynamics
     skeleton = load_model(model)
     if not skeleton.contact.spheres:
         raise DrakecapError(f"the model {model!r} has no contact spheres (convert-osim --contact)")

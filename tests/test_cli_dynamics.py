@@ -46,6 +46,7 @@ def test_dynamics_bad_inputs(squat_kinematics, tmp_path, capsys):
             str(squat_kinematics / "model"), "-o", str(tmp_path / "out"), "--quiet"]
     assert main(base + ["--start", "50", "--end", "60"]) == 2
     assert "window" in capsys.readouterr().err
-    assert main(base + ["--activity", "juggling"]) == 2
-    assert "neither an activity" in capsys.readouterr().err
+    missing = tmp_path / "missing.yaml"
+    assert main(base + ["--config", str(missing)]) == 2
+    assert "nor a settings file" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
