@@ -56,10 +56,11 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     filtered, _, _ = smooth_derivatives(time_s, values, config.filter_hz)
     knots = np.linspace(start, end, max(3, int(round((end - start) * config.knots_per_second)) + 1))
     x_ref = lift_toes(sp, make_interp_spline(time_s, filtered, k=5)(knots))
-    spline = make_interp_spline(knots, x_ref, k=5)
+    # The lifted mtp angles come from a per-frame search: low-pass them like
+    # the rest, or their steps would ask for huge toe accelerations.
+    x_ref, xd_ref, xdd_ref = smooth_derivatives(knots, x_ref, config.filter_hz)
     weights = TrackingWeights(**vars(config.weights), coordinate_factors=config.coordinate_factors)
-    problem = TrackingProblem(sp, knots, x_ref, spline(knots, 1), spline(knots, 2),
-                              skeleton.contact, weights)
+    problem = TrackingProblem(sp, knots, x_ref, xd_ref, xdd_ref, skeleton.contact, weights)
     with tqdm(total=config.max_iterations, desc="dynamics", unit="it", disable=quiet) as bar:
         def progress(iteration, violation):
             bar.update(1)
