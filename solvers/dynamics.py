@@ -20,8 +20,8 @@ Solvers (`SolverOptions.solver`):
   unknowns ordered knot by knot, by LU with natural ordering; an l1 merit
   line search (residuals only, in double) and a proximal term that grows
   when the step is cut. Measured by benchmarks/dynamics_labvalidation.py on
-  2 cores: one squat (101 knots) 23 iterations, 23 s; one rise (46 knots)
-  8 iterations, 4 s; one gait cycle (121 knots) 56 iterations, 86 s.
+  2 cores: one squat (101 knots) 25 iterations, 28 s; one rise (46 knots)
+  9 iterations, 5 s; walking1 (121 knots) 35 iterations, 48 s.
 - "ipopt": the same transcription as a Drake MathematicalProgram
   (`mathematical_program`: per-knot constraints with AutoDiff gradients from
   the same Jacobians) solved by Drake's IpoptSolver, which only has a
