@@ -55,7 +55,9 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
                             f"({time_s[0]:g}-{time_s[-1]:g} s)")
     filtered, _, _ = smooth_derivatives(time_s, values, config.filter_hz)
     knots = np.linspace(start, end, max(3, int(round((end - start) * config.knots_per_second)) + 1))
-    x_ref = lift_toes(sp, make_interp_spline(time_s, filtered, k=5)(knots))
+    x_ref = make_interp_spline(time_s, filtered, k=5)(knots)
+    _check_reference(sp, knots, x_ref)
+    x_ref = lift_toes(sp, x_ref)
     # The lifted mtp angles come from a per-frame search: low-pass them like
     # the rest, or their steps would ask for huge toe accelerations.
     x_ref, xd_ref, xdd_ref = smooth_derivatives(knots, x_ref, config.filter_hz)
@@ -82,6 +84,31 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
         write_kinematics(staging / SIMULATED_KINEMATICS_FILE, skeleton, solution.time, solution.x)
         write_json(staging / REPORT_FILE, report)
     return report
+
+
+def _check_reference(sp, knots: np.ndarray, x_ref: np.ndarray) -> None:
+    """The kinematics must stay inside the model's ranges (1 deg of slack)
+    and put a foot on the floor somewhere in the window."""
+    for i, coordinate in enumerate(sp.skeleton.coordinates):
+        low, high = coordinate.range
+        slack = np.deg2rad(1.0) if coordinate.kind == "rotational" else 0.01
+        outside = np.flatnonzero((x_ref[:, i] < low - slack) | (x_ref[:, i] > high + slack))
+        if len(outside):
+            k = outside[0]
+            unit, scale = ("deg", np.rad2deg(1.0)) if coordinate.kind == "rotational" else ("m", 1.0)
+            raise DrakecapError(
+                f"{coordinate.name} is {x_ref[k, i] * scale:.1f} {unit} at {knots[k]:.2f} s, outside "
+                f"the model's range {low * scale:.1f} to {high * scale:.1f} {unit}")
+    plant, context = sp.plant, sp.plant.CreateDefaultContext()
+    W = plant.world_frame()
+    for values in x_ref:
+        plant.SetPositions(context, sp.q_from_coordinates(values))
+        for sphere in sp.skeleton.contact.spheres:
+            p_WS = plant.CalcPointsPositions(context, sp.body_frame(sphere.body), np.array(sphere.p_BS), W)
+            if p_WS[2, 0] < sphere.radius + 0.01:
+                return
+    raise DrakecapError(f"no foot comes within 1 cm of the floor between {knots[0]:g} and "
+                        f"{knots[-1]:g} s: nothing to simulate against (is the floor at height 0?)")
 
 
 def _kinetics(problem: TrackingProblem, solution: DynamicsSolution) -> Kinetics:

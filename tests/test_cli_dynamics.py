@@ -50,3 +50,26 @@ def test_dynamics_bad_inputs(squat_kinematics, tmp_path, capsys):
     assert main(base + ["--config", str(missing)]) == 2
     assert "nor a settings file" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_dynamics_rejects_kinematics_out_of_range_or_off_the_floor(squat_kinematics, tmp_path, capsys):
+    text = (squat_kinematics / "kinematics.mot").read_text().splitlines()
+    header = text.index("endheader") + 1
+    labels = text[header].split("\t")
+    knee, height = labels.index("knee_angle_r"), labels.index("pelvis_ty")
+
+    def variant(name, column, value):
+        rows = [row.split("\t") for row in text[header + 1:]]
+        for row in rows:
+            row[column] = f"{value(float(row[column])):.6f}"
+        path = tmp_path / name
+        path.write_text("\n".join(text[:header + 1] + ["\t".join(row) for row in rows]) + "\n")
+        return path
+
+    for path, message in ((variant("bent.mot", knee, lambda v: 170.0), "knee_angle_r is 170.0 deg"),
+                          (variant("flying.mot", height, lambda v: v + 1.0), "no foot comes within")):
+        assert main(["dynamics", str(path), "--model", str(squat_kinematics / "model"),
+                     "--activity", "squats", "--start", "1.0", "--end", "1.2", "-o",
+                     str(tmp_path / "out"), "--quiet"]) == 2
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
