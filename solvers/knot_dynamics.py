@@ -68,7 +68,7 @@ class KnotDynamics:
     def evaluate(self, x, xd, xdd, u, jacobian: bool = True) -> KnotOutput:
         """The residual and, unless `jacobian` is False (line searches), its
         Jacobian; without it only double arithmetic runs (about 20x faster)."""
-        sp, n = self.sp, self.n
+        sp = self.sp
         q = sp.q_from_coordinates(x)
         G = sp.coupling_jacobian(x)
         v = G @ xd

@@ -7,8 +7,7 @@ from drakecap.errors import DrakecapError
 from drakecap.models.skeleton import ContactModel, ContactSphere
 from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.dynamics import (
-    SolverOptions, TrackingProblem, TrackingWeights, Transcription, initial_guess,
-    mathematical_program, solve)
+    SolverOptions, TrackingProblem, TrackingWeights, Transcription, mathematical_program, solve)
 from drakecap.solvers.knot_dynamics import KnotDynamics
 from test_inverse_dynamics import G, _box_model
 

@@ -48,18 +48,22 @@ def read_external_loads(xml_path: str | Path, grf: TimeSeries,
                                     f"supported ({key} is {frame!r})")
         body = (bodies or {}).get(name, element.findtext("applied_to_body").strip())
 
-        def columns(identifier_key, required=True):
-            identifier = (element.findtext(identifier_key) or "").strip()
-            if not identifier:
-                if required:
-                    raise DrakecapError(f"{path}: {name} has no {identifier_key}")
-                return np.zeros((len(grf.time), 3))
-            return np.column_stack([grf.column(identifier + axis) for axis in "xyz"])
-
         loads.append(ExternalLoad(name=name, body=body, time=grf.time,
-                                  force=columns("force_identifier"),
-                                  p_GP=columns("point_identifier"),
-                                  torque=columns("torque_identifier", required=False)))
+                                  force=_columns(element, "force_identifier", grf, path),
+                                  p_GP=_columns(element, "point_identifier", grf, path),
+                                  torque=_columns(element, "torque_identifier", grf, path,
+                                                  required=False)))
     if not loads:
         raise DrakecapError(f"{path}: no <ExternalForce> in the file")
     return loads
+
+
+def _columns(element, identifier_key: str, grf: TimeSeries, path: Path,
+             required: bool = True) -> np.ndarray:
+    """The (T, 3) columns `<identifier>x/y/z` that the load's element names."""
+    identifier = (element.findtext(identifier_key) or "").strip()
+    if not identifier:
+        if required:
+            raise DrakecapError(f"{path}: {element.get('name')} has no {identifier_key}")
+        return np.zeros((len(grf.time), 3))
+    return np.column_stack([grf.column(identifier + axis) for axis in "xyz"])
