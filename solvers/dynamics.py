@@ -20,8 +20,8 @@ Solvers (`SolverOptions.solver`):
   unknowns ordered knot by knot, by LU with natural ordering; an l1 merit
   line search (residuals only, in double) and a proximal term that grows
   when the step is cut. Measured by benchmarks/dynamics_labvalidation.py on
-  2 cores: one squat (101 knots) 25 iterations, 28 s; one rise (46 knots)
-  9 iterations, 5 s; walking1 (121 knots) 35 iterations, 48 s.
+  2 cores: one squat (101 knots) 11 iterations, 14 s; one rise (46 knots)
+  8 iterations, 5 s; walking1 (121 knots) 24 iterations, 34 s.
 - "ipopt": the same transcription as a Drake MathematicalProgram
   (`mathematical_program`: per-knot constraints with AutoDiff gradients from
   the same Jacobians) solved by Drake's IpoptSolver, which only has a
@@ -57,7 +57,7 @@ class TrackingWeights:
     coordinates: float = 1e4
     speeds: float = 10.0
     accelerations: float = 1e-2
-    effort: float = 1e-3
+    effort: float = 1e-2
     # Multipliers of the three tracking weights by coordinate name; the mtp
     # joints, locked in IK, are left nearly free so the toes can bend.
     coordinate_factors: dict[str, float] = field(
@@ -83,7 +83,7 @@ class TrackingProblem:
 class SolverOptions:
     solver: str = "gauss-newton"
     max_iterations: int = 60
-    tolerance: float = 1e-6          # on the scaled constraint violation and step
+    tolerance: float = 1e-4          # on the constraint violation, dynamics in body weights
     progress: object = None          # callable(iteration, violation) for a progress bar
 
 

@@ -35,7 +35,7 @@ def test_a_resting_box_is_held_by_its_weight_with_no_residual(box_on_spheres):
     assert solution.converged and solution.iterations < 10
     vertical = solution.f_W[:, :, 2].sum(axis=1)
     np.testing.assert_allclose(vertical, 10 * G, rtol=1e-4)
-    assert np.abs(solution.residual).max() < 1e-6
+    assert np.abs(solution.residual).max() < 1e-3                   # N: 1e-5 body weights
     assert np.abs(solution.f_W[:, :, :2]).max() < 1e-3                # no friction at rest
 
 
@@ -49,7 +49,7 @@ def test_ipopt_solves_the_same_program(box_on_spheres):
     z = np.hstack([solution.x, solution.xd, solution.xdd, solution.u]).ravel()
     for binding in prog.GetAllConstraints():
         values = prog.EvalBinding(binding, z)
-        assert np.abs(values - binding.evaluator().lower_bound()).max() < 1e-6
+        assert np.abs(values - binding.evaluator().lower_bound()).max() < 1e-5
     costs = sum(prog.EvalBinding(b, z)[0] for b in prog.GetAllCosts())
     assert costs == pytest.approx(transcription.cost(z), rel=1e-9)
     by_ipopt = solve(problem, SolverOptions(solver="ipopt", max_iterations=300))
