@@ -229,7 +229,7 @@ def initial_guess(t: Transcription) -> np.ndarray:
     z = t.z_ref.copy()
     x, xd, xdd, u = t.split(z)
     for k in range(t.K):
-        u[k] = t.knot.evaluate(x[k], xd[k], xdd[k], np.zeros(t.na)).residual[t.actuated]
+        u[k] = t.knot.evaluate(x[k], xd[k], xdd[k], np.zeros(t.na), jacobian=False).residual[t.actuated]
     return z
 
 

@@ -121,3 +121,11 @@ def test_kinematics_file_loads_in_opensim(subject_trial, tmp_path):
     table = osim.TimeSeriesTable(str(out / "kinematics.mot"))
     assert table.getNumRows() == 30 and "knee_angle_r" in list(table.getColumnLabels())
     assert table.getTableMetaDataAsString("inDegrees") == "yes"
+
+
+def test_c3d_trials_are_read_and_their_marker_names_checked(tmp_path, capsys):
+    c3d = needs_shared("mocap/c3d/walking2.c3d")
+    # This lab's marker set (RTH1, LPSI ...) is not OpenCap's: IK must say so, not guess.
+    assert main(["ik", str(c3d), "--mass", "70", "--height", "1.75", "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "weighted markers with the model" in err and not (tmp_path / "out").exists()
