@@ -3,6 +3,7 @@ dynamics:
   knots_per_second: 100        # mesh density of the tracking problem (OpenCap: 100/s gait, 50/s others)
   filter_hz: 8                # low-pass of the tracked kinematics (paper Table S1)
   max_iterations: 80
+  padding_s: 0.1              # s simulated on each side of the window, where the trial allows
   weights:
     coordinates: 10000.0      # per rad^2 per s (1 cm of pelvis translation counts as 1 deg)
     speeds: 10.0              # per (rad/s)^2 per s

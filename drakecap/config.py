@@ -32,6 +32,7 @@ class DynamicsConfig:
     max_iterations: int
     weights: DynamicsWeights
     coordinate_factors: dict[str, float] = field(default_factory=dict)
+    padding_s: float = 0.1
 
 
 @dataclass

@@ -10,6 +10,7 @@ for walking, mean knee extension moment while rising for sit-to-stand).
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +55,11 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
         raise DrakecapError(f"the window {start:g}-{end:g} s is not inside the kinematics "
                             f"({time_s[0]:g}-{time_s[-1]:g} s)")
     filtered, _, _ = smooth_derivatives(time_s, values, config.filter_hz)
-    knots = np.linspace(start, end, max(3, int(round((end - start) * config.knots_per_second)) + 1))
+    # Simulate a little past the window where the trial allows: the free
+    # first and last states carry transients that would land in the results.
+    first = max(time_s[0], start - config.padding_s)
+    last = min(time_s[-1], end + config.padding_s)
+    knots = np.linspace(first, last, max(3, int(round((last - first) * config.knots_per_second)) + 1))
     x_ref = make_interp_spline(time_s, filtered, k=5)(knots)
     _check_reference(sp, knots, x_ref)
     x_ref = lift_toes(sp, x_ref)
@@ -69,6 +74,7 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
             bar.set_postfix(violation=f"{violation:.1e}")
         solution = solve(problem, SolverOptions(solver=solver, max_iterations=config.max_iterations,
                                                 progress=progress))
+    problem, solution = _crop(problem, solution, start, end)
     report = _report(problem, solution, activity, kinematics_path, model)
     if not solution.converged:
         out = Path(out_dir)
@@ -84,6 +90,18 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
         write_kinematics(staging / SIMULATED_KINEMATICS_FILE, skeleton, solution.time, solution.x)
         write_json(staging / REPORT_FILE, report)
     return report
+
+
+def _crop(problem: TrackingProblem, solution: DynamicsSolution, start: float, end: float):
+    """The problem's reference and the solution on the knots inside [start, end]."""
+    inside = (problem.time >= start - 1e-9) & (problem.time <= end + 1e-9)
+    problem = dataclasses.replace(problem, time=problem.time[inside], x_ref=problem.x_ref[inside],
+                                  xd_ref=problem.xd_ref[inside], xdd_ref=problem.xdd_ref[inside])
+    solution = dataclasses.replace(
+        solution, time=solution.time[inside], x=solution.x[inside], xd=solution.xd[inside],
+        xdd=solution.xdd[inside], u=solution.u[inside], f_W=solution.f_W[inside],
+        p_WC=solution.p_WC[inside], residual=solution.residual[inside])
+    return problem, solution
 
 
 def _check_reference(sp, knots: np.ndarray, x_ref: np.ndarray) -> None:

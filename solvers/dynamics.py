@@ -20,8 +20,8 @@ Solvers (`SolverOptions.solver`):
   unknowns ordered knot by knot, by LU with natural ordering; an l1 merit
   line search (residuals only, in double) and a proximal term that grows
   when the step is cut. Measured by benchmarks/dynamics_labvalidation.py on
-  2 cores: one squat (101 knots) 11 iterations, 14 s; one rise (46 knots)
-  8 iterations, 5 s; walking1 (121 knots) 24 iterations, 34 s.
+  2 cores: one squat (2 s, 0.1 s padding) 11 iterations, 13 s; one rise
+  (0.9 s) 10 iterations, 6 s; walking1 (1.2 s) 18 iterations, 24 s.
 - "ipopt": the same transcription as a Drake MathematicalProgram
   (`mathematical_program`: per-knot constraints with AutoDiff gradients from
   the same Jacobians) solved by Drake's IpoptSolver, which only has a
