@@ -52,6 +52,31 @@ def _dynamics(args) -> None:
           f"iterations ({solver['wall_time_s']:.0f} s); results in {args.out}")
 
 
+def _setup(args) -> None:
+    from drakecap.pose.weights import setup
+
+    setup(wheel=args.wheel)
+
+
+def _keypoints(args) -> None:
+    from drakecap.keypoints import run_keypoints
+
+    person = None
+    if args.person:
+        try:
+            person = tuple(float(v) for v in args.person.split(","))
+            assert len(person) == 2
+        except (ValueError, AssertionError):
+            raise DrakecapError(f"--person takes X,Y in pixels, got {args.person!r}") from None
+    keypoints = run_keypoints(args.video, args.out, calibration=args.intrinsics, device=args.device,
+                              camera_name=args.camera_name, person=person, overlay=args.overlay,
+                              progress=not args.quiet)
+    info = keypoints.info
+    print(f"{int(keypoints.usable.sum())} of {len(keypoints.times)} frames usable; person: "
+          f"track {info['person']['chosen']['track']}, {info['person']['why']}; "
+          f"camera: {info['camera']}; results in {args.out}")
+
+
 def _convert_osim(args) -> None:
     from drakecap.models.osim import convert_osim
 
@@ -115,6 +140,25 @@ def _parser() -> argparse.ArgumentParser:
     dynamics.add_argument("-o", "--out", required=True, help="output folder")
     dynamics.add_argument("--quiet", action="store_true", help="no progress bar")
     dynamics.set_defaults(run=_dynamics)
+
+    setup = commands.add_parser("setup", help="fetch and convert the BlazePose weights (once)")
+    setup.add_argument("--wheel", help="a downloaded mediapipe==0.10.21 wheel, for offline machines")
+    setup.set_defaults(run=_setup)
+
+    keypoints = commands.add_parser("keypoints", help="video -> BlazePose landmarks of one person")
+    keypoints.add_argument("video", help="the video (any format OpenCV reads: .mov, .mp4, ...)")
+    keypoints.add_argument("--intrinsics", help="calibration file (OpenCV .yaml/.xml/.json, "
+                           "Pose2Sim/Sports2D .toml, Qualisys .qca)")
+    keypoints.add_argument("--camera-name", help="which camera of a multi-camera calibration "
+                           "(default: matched to the video's file name)")
+    keypoints.add_argument("--device", help="phone model for intrinsics without a calibration, "
+                           "e.g. iPhone13,3 or 'iPhone 12 Pro'")
+    keypoints.add_argument("--person", metavar="X,Y",
+                           help="follow the person nearest this pixel (default: who moves most)")
+    keypoints.add_argument("--overlay", action="store_true", help="also write OUT/overlay.mp4")
+    keypoints.add_argument("-o", "--out", required=True, help="output folder")
+    keypoints.add_argument("--quiet", action="store_true", help="no progress bars")
+    keypoints.set_defaults(run=_keypoints)
 
     convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
     convert.add_argument("osim", help="OpenSim model (.osim)")

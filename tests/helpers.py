@@ -45,3 +45,11 @@ def synthetic_markers(sp, motion, rate=100.0, noise=0.0, seed=0) -> MarkerData:
     p_GM += np.random.default_rng(seed).normal(0.0, noise, p_GM.shape)
     time = np.arange(len(motion)) / rate
     return MarkerData(time=time, names=[m.name for m in sp.skeleton.markers], p_GM=p_GM, rate=rate)
+
+
+def needs_blazepose():
+    """Skips unless the BlazePose weights are set up (`drakecap setup`, which .ci/run runs)."""
+    from drakecap.pose.weights import cache_dir, is_set_up
+
+    if not is_set_up():
+        pytest.skip(f"BlazePose weights not in {cache_dir()}: run `drakecap setup`")

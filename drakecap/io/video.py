@@ -1,0 +1,89 @@
+"""Reading videos with OpenCV: size, rate and rotation from the container, per-frame times.
+
+Phones store portrait clips as landscape frames plus a rotation tag; OpenCV's FFmpeg
+backend applies that tag, so frames come out as the user saw them, and `rotation`
+records what was applied. Variable-frame-rate files (most phone clips) get each
+frame's own time stamp rather than index / fps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from drakecap.errors import DrakecapError
+
+
+@dataclass
+class VideoInfo:
+    """What the container says. width, height: of the frames as delivered (rotation applied)."""
+
+    path: Path
+    width: int
+    height: int
+    fps: float
+    frame_count: int
+    rotation: int            # degrees the container asked for, already applied to the frames
+    codec: str
+
+
+def open_video(path) -> tuple[cv2.VideoCapture, VideoInfo]:
+    path = Path(path)
+    if not path.exists():
+        raise DrakecapError(f"{path}: no such file")
+    if path.is_dir():
+        raise DrakecapError(f"{path}: is a folder, not a video")
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise DrakecapError(f"{path}: not a video OpenCV can read")
+    fourcc = int(capture.get(cv2.CAP_PROP_FOURCC))
+    info = VideoInfo(
+        path=path,
+        width=int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+        height=int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+        fps=float(capture.get(cv2.CAP_PROP_FPS)),
+        frame_count=int(capture.get(cv2.CAP_PROP_FRAME_COUNT)),
+        rotation=int(capture.get(cv2.CAP_PROP_ORIENTATION_META)),
+        codec="".join(chr((fourcc >> 8 * i) & 0xFF) for i in range(4)).strip("\0"),
+    )
+    if info.rotation in (90, 270) and capture.get(cv2.CAP_PROP_ORIENTATION_AUTO):
+        info.width, info.height = info.height, info.width
+    if info.width <= 0 or info.height <= 0 or not np.isfinite(info.fps) or info.fps <= 0:
+        raise DrakecapError(f"{path}: no video stream (size {info.width}x{info.height}, {info.fps} fps)")
+    return capture, info
+
+
+def video_info(path) -> VideoInfo:
+    capture, info = open_video(path)
+    capture.release()
+    return info
+
+
+def frames(path, every: int = 1) -> Iterator[tuple[int, float, np.ndarray | None]]:
+    """(index, time in s, RGB frame) for every frame; the frame is None where index % every != 0
+    (those are decoded but not converted, which is most of the cost of skipping them)."""
+    capture, info = open_video(path)
+    index = 0
+    previous_time = -np.inf
+    try:
+        while capture.grab():
+            time = capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+            if not np.isfinite(time) or time <= previous_time:
+                time = index / info.fps                     # containers without usable stamps
+            previous_time = time
+            if index % every == 0:
+                ok, frame = capture.retrieve()
+                if not ok:
+                    raise DrakecapError(f"{info.path}: frame {index} could not be decoded")
+                yield index, time, cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+            else:
+                yield index, time, None
+            index += 1
+    finally:
+        capture.release()
+    if index == 0:
+        raise DrakecapError(f"{info.path}: the video has no frames that can be decoded")
