@@ -166,9 +166,14 @@ def read_calibration(path, name: str | None = None) -> Camera:
             return _from_qca(parse_xml(path), name, path)
         if suffixes.endswith(".json"):
             return _from_mapping(json.loads(text), path)
-        return _from_opencv_storage(path)
+        if text.lstrip().startswith(("%YAML", "<?xml", "<opencv_storage")):
+            return _from_opencv_storage(path)
+        data = yaml.safe_load(text)
+        if not isinstance(data, dict):
+            raise ValueError("no camera matrix")
+        return _from_mapping(data, path)
     except (KeyError, ValueError, TypeError, IndexError, tomllib.TOMLDecodeError,
-            json.JSONDecodeError) as error:
+            json.JSONDecodeError, yaml.YAMLError, cv2.error, SystemError) as error:
         raise DrakecapError(f"{path}: not a calibration drakecap can read ({error})") from None
 
 

@@ -22,7 +22,8 @@ from drakecap.io.keypoints_file import LANDMARK_NAMES, REASONS, Keypoints
 from drakecap.io.outputs import staged_output, write_json
 from drakecap.io.video import frames, video_info
 from drakecap.pose.blazepose import MIN_PRESENCE, BlazePose, RoiSmoother, roi_from_points
-from drakecap.pose.tracking import choose_track, is_following, link_tracks, pick_detection
+from drakecap.pose.tracking import (FOLLOW_GATE, choose_track, is_following, link_tracks,
+                                     pick_detection)
 
 SCAN_RATE_HZ = 5.0
 # Frame filter, after OpenCap Monocular: the person fills 15-95 % of the image height,
@@ -44,68 +45,89 @@ CONNECTIONS = (
 
 def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
                   camera_name: str | None = None, person: tuple[float, float] | None = None,
-                  overlay: bool = False, progress: bool = True) -> Keypoints:
+                  overlay: bool = False, progress: bool = True,
+                  model: BlazePose | None = None) -> Keypoints:
     """Writes OUT/keypoints.npz, OUT/camera.yaml, OUT/keypoints_report.json
-    (and OUT/overlay.mp4 with `overlay`); returns the keypoints."""
+    (and OUT/overlay.mp4 with `overlay`); returns the keypoints. `model`: a BlazePose to
+    reuse across videos (building one takes about a second)."""
     info = video_info(video)
     camera = camera_for_video(info.width, info.height, calibration, device,
                               camera_name or Path(video).stem)
-    model = BlazePose()
+    model = model or BlazePose()
 
     every = max(1, round(info.fps / SCAN_RATE_HZ))
-    scan = [(index, time, model.detect(rgb))
-            for index, time, rgb in tqdm(frames(video, every), total=info.frame_count,
-                                         desc="finding people", unit="frame", disable=not progress,
-                                         leave=False)
-            if rgb is not None]
-    tracks = link_tracks(scan)
+    # First pass as MediaPipe runs (whoever the detector finds first), scanning for people on
+    # the way; a second pass, guided by the chosen track, only where the first followed
+    # someone else (several people in view, or a --person hint).
+    landmarks, scan = _landmark_pass(video, info, model, None, every, progress)
+    tracks = link_tracks(scan, every)
     track, why = choose_track(tracks, len(scan), person)
     if track is None:
         raise DrakecapError(f"{video}: no person found in the video")
+    follow = track if len(tracks) > 1 else None
+    passes = 1
+    if follow is not None and not _followed(landmarks, follow):
+        landmarks, _ = _landmark_pass(video, info, model, follow, None, progress)
+        passes = 2
+    keypoints = _keypoints(landmarks, info)
+
+    decoded, expected = len(keypoints.times), info.frame_count
+    if expected > 0 and decoded < 0.9 * expected:
+        raise DrakecapError(f"{video}: only {decoded} of its {expected} frames decode; "
+                            f"the file looks truncated or damaged")
+    keypoints.info.update({
+        "video": str(Path(video).resolve()), "width": info.width, "height": info.height,
+        "fps": info.fps, "rotation_applied_deg": info.rotation, "codec": info.codec,
+        "frames_in_container": info.frame_count, "frames_decoded": decoded, "landmark_passes": passes,
+        "person": {"chosen": track.summary(len(scan)), "why": why,
+                   "candidates": [t.summary(len(scan)) for t in tracks]},
+        "filter": {name: int((keypoints.reason == i).sum()) for i, name in enumerate(REASONS)},
+        "camera": camera.source,
+    })
+    # Judged where the chosen person is in view: someone who walks through part of the
+    # clip is not "lost" for the rest of it.
+    in_view = ((keypoints.frame_index >= track.frames[0] - track.every)
+               & (keypoints.frame_index <= track.frames[-1] + track.every))
+    usable = keypoints.usable[in_view].mean()
+    keypoints.info["person"]["frames_in_view"] = int(in_view.sum())
+    if usable < MIN_USABLE_SHARE:
+        counts = ", ".join(f"{k}: {v}" for k, v in keypoints.info["filter"].items() if v)
+        raise DrakecapError(f"{video}: the person is usable in only {usable:.0%} of the frames "
+                            f"they are in view ({counts}); film the whole body, 15-95 % of the "
+                            f"image height")
 
     with staged_output(out_dir) as staging:
-        writer = _overlay_writer(staging / "overlay.mp4", info) if overlay else None
-        try:
-            keypoints = _landmark_pass(video, info, model, track, tracks, progress, writer)
-        finally:
-            if writer is not None:
-                writer.release()
-        keypoints.info.update({
-            "video": str(Path(video).resolve()), "width": info.width, "height": info.height,
-            "fps": info.fps, "rotation_applied_deg": info.rotation, "codec": info.codec,
-            "frames_in_container": info.frame_count, "frames_decoded": int(len(keypoints.times)),
-            "person": {"chosen": track.summary(len(scan)), "why": why,
-                       "candidates": [t.summary(len(scan)) for t in tracks]},
-            "filter": {name: int((keypoints.reason == i).sum()) for i, name in enumerate(REASONS)},
-            "camera": camera.source,
-        })
-        # Judged where the chosen person is in view: someone who walks through part of the
-        # clip is not "lost" for the rest of it.
-        in_view = ((keypoints.frame_index >= track.frames[0] - every)
-                   & (keypoints.frame_index <= track.frames[-1] + every))
-        usable = keypoints.usable[in_view].mean()
-        keypoints.info["person"]["frames_in_view"] = int(in_view.sum())
-        if usable < MIN_USABLE_SHARE:
-            counts = ", ".join(f"{k}: {v}" for k, v in keypoints.info["filter"].items() if v)
-            raise DrakecapError(f"{video}: the person is usable in only {usable:.0%} of the frames "
-                                f"they are in view "
-                                f"({counts}); film the whole body, 15-95 % of the image height")
         keypoints.save(staging / "keypoints.npz")
         camera.save(staging / "camera.yaml")
         write_json(staging / "keypoints_report.json", keypoints.info)
+        if overlay:
+            _write_overlay(video, info, keypoints.pixels, staging / "overlay.mp4", progress)
     return keypoints
 
 
-def _landmark_pass(video, info, model: BlazePose, track, tracks, progress, writer) -> Keypoints:
-    follow = track if len(tracks) > 1 else None
-    times, indices, pixels, world, presence = [], [], [], [], []
+def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress):
+    """One pass of the landmark tracker -> (per-frame arrays, scan).
+
+    follow: the track to stay with (None: the detector's first person, as MediaPipe);
+    scan_every: also run the detector every so many frames and return what it found,
+    [(frame, time, detections)], reusing those detections where the tracker needs one.
+    """
+    times, indices, pixels, world, presence, scan = [], [], [], [], [], []
     roi, smoother, last_centre = None, RoiSmoother(), None
     for index, time, rgb in tqdm(frames(video), total=info.frame_count, desc="pose", unit="frame",
                                  disable=not progress, leave=False):
+        detections = None
+        if scan_every and index % scan_every == 0:
+            detections = model.detect(rgb)
+            scan.append((index, time, detections))
         pose = None
-        for _ in range(2):      # a lost or swapped person is re-detected in the same frame
+        # Guided by a track, nobody is looked for where the scan saw the person out of view.
+        in_view = follow is None or follow.frames[0] - follow.every <= index <= follow.frames[-1] + follow.every
+        for _ in range(2 if in_view else 0):   # a lost or swapped person is re-detected at once
             if roi is None:
-                detection = pick_detection(model.detect(rgb), follow, index, last_centre)
+                if detections is None:
+                    detections = model.detect(rgb)
+                detection = pick_detection(detections, follow, index, last_centre)
                 if detection is None:
                     break
                 roi = model.roi_from_detection(detection)
@@ -128,14 +150,26 @@ def _landmark_pass(video, info, model: BlazePose, track, tracks, progress, write
             last_centre = pose.auxiliary[0]
             filtered = smoother(pose.auxiliary)
             roi = roi_from_points(filtered[0], filtered[1])
-        if writer is not None:
-            writer.write(_draw(rgb, pixels[-1]))
-    pixels, world = np.array(pixels), np.array(world)
+    arrays = dict(times=np.array(times), indices=np.array(indices), pixels=np.array(pixels),
+                  world=np.array(world), presence=np.array(presence, np.float32))
+    return arrays, scan
+
+
+def _followed(landmarks: dict, track) -> bool:
+    """Whether a pass stayed with `track` wherever the scan saw it."""
+    hips = landmarks["pixels"][:, 23:25, :2].mean(axis=1)
+    row = {frame: i for i, frame in enumerate(landmarks["indices"])}
+    return all(np.linalg.norm(hips[row[frame]] - centre) <= FOLLOW_GATE * track.size
+               for frame, centre in zip(track.frames, track.centres))
+
+
+def _keypoints(landmarks: dict, info) -> Keypoints:
+    pixels = landmarks["pixels"]
     box = np.column_stack([np.min(pixels[:, :, 0], 1), np.min(pixels[:, :, 1], 1),
                            np.max(pixels[:, :, 0], 1), np.max(pixels[:, :, 1], 1)])
     reason = frame_quality(pixels, box, info.width, info.height)
-    return Keypoints(np.array(times), np.array(indices), pixels, world, box,
-                     np.array(presence, np.float32), reason == 0, reason)
+    return Keypoints(landmarks["times"], landmarks["indices"], pixels, landmarks["world"], box,
+                     landmarks["presence"], reason == 0, reason)
 
 
 def frame_quality(pixels: np.ndarray, box: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -154,12 +188,17 @@ def frame_quality(pixels: np.ndarray, box: np.ndarray, width: int, height: int) 
     return reason
 
 
-def _overlay_writer(path: Path, info) -> cv2.VideoWriter:
+def _write_overlay(video, info, pixels: np.ndarray, path: Path, progress: bool):
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), info.fps,
                              (info.width, info.height))
     if not writer.isOpened():
         raise DrakecapError(f"{path}: OpenCV cannot write an MP4 here")
-    return writer
+    try:
+        for row, (_, _, rgb) in enumerate(tqdm(frames(video), total=len(pixels), desc="overlay",
+                                               unit="frame", disable=not progress, leave=False)):
+            writer.write(_draw(rgb, pixels[row]))
+    finally:
+        writer.release()
 
 
 def _draw(rgb: np.ndarray, landmarks: np.ndarray) -> np.ndarray:

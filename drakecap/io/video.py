@@ -8,14 +8,19 @@ frame's own time stamp rather than index / fps.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
-import cv2
 import numpy as np
 
 from drakecap.errors import DrakecapError
+
+# FFmpeg's own complaints about damaged files would land on the user's terminal; the
+# errors raised here say the same in one line.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+import cv2  # noqa: E402  (reads the setting above when it loads FFmpeg)
 
 
 @dataclass

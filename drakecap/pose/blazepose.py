@@ -189,9 +189,8 @@ def refine_on_heatmap(points: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
         confidence = _sigmoid(heatmap[r0:r1, c0:c1, k])
         total = confidence.sum()
         if confidence.max() >= 0.5 and total > 0:
-            grid_r, grid_c = np.mgrid[r0:r1, c0:c1]
-            refined[k] = ((grid_c * confidence).sum() / cols / total,
-                          (grid_r * confidence).sum() / rows / total)
+            refined[k] = ((confidence.sum(0) @ np.arange(c0, c1)) / cols / total,
+                          (confidence.sum(1) @ np.arange(r0, r1)) / rows / total)
     return refined
 
 
@@ -249,6 +248,10 @@ class BlazePose:
                 detector, torch.zeros(1, DETECTOR_SIZE, DETECTOR_SIZE, 3), check_trace=False))
             self.landmarker = torch.jit.freeze(torch.jit.trace(
                 landmarker, torch.zeros(1, LANDMARK_SIZE, LANDMARK_SIZE, 3), check_trace=False))
+            # The JIT optimises on its first calls: make them here, not on the user's first frames.
+            for _ in range(2):
+                self.detector(torch.zeros(1, DETECTOR_SIZE, DETECTOR_SIZE, 3))
+                self.landmarker(torch.zeros(1, LANDMARK_SIZE, LANDMARK_SIZE, 3))
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         """All people the detector finds in an RGB image, best first."""

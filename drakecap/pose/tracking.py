@@ -27,6 +27,7 @@ class Track:
     """One person's detections over the scanned frames (pixels)."""
 
     id: int
+    every: int = 1                   # frames between scanned frames
     frames: list[int] = field(default_factory=list)
     centres: list[np.ndarray] = field(default_factory=list)
     sizes: list[float] = field(default_factory=list)
@@ -67,8 +68,8 @@ def _size(detection: Detection) -> float:
     return float(2 * np.linalg.norm(detection.keypoints[1] - detection.keypoints[0]) * ROI_SCALE)
 
 
-def link_tracks(scan: list[tuple[int, float, list[Detection]]]) -> list[Track]:
-    """Greedy nearest-neighbour linking of the scanned detections into tracks."""
+def link_tracks(scan: list[tuple[int, float, list[Detection]]], every: int = 1) -> list[Track]:
+    """Greedy nearest-neighbour linking of the detections of frames scanned `every` frames."""
     tracks: list[Track] = []
     for frame, time, detections in scan:
         active = [t for t in tracks if time - t.times[-1] <= EXPIRE_S]
@@ -85,7 +86,7 @@ def link_tracks(scan: list[tuple[int, float, list[Detection]]]) -> list[Track]:
                 used_t.add(j)
         for i, d in enumerate(detections):
             if i not in used_d:
-                track = Track(len(tracks))
+                track = Track(len(tracks), every)
                 track.add(frame, time, d)
                 tracks.append(track)
     return tracks

@@ -61,8 +61,8 @@ def setup(wheel: Path | None = None, log=print) -> Path:
                 log(f"downloading {WHEEL} from PyPI (36 MB, once) for the BlazePose weights")
                 wheel = _download_wheel(Path(tmp))
             _extract(Path(wheel), folder)
+    _check_sha256()
     for name in MODELS:
-        _check_sha256(tflite_path(name), MODELS[name][1])
         graph = dataclasses.asdict(read_tflite(tflite_path(name)))
         graph["constants"] = {k: torch.from_numpy(v.copy()) for k, v in graph["constants"].items()}
         partial = _converted_path(name).with_suffix(".part")
@@ -104,9 +104,12 @@ def _extract(wheel: Path, folder: Path):
         raise DrakecapError(f"{wheel}: not a {WHEEL} wheel ({error})") from None
 
 
-def _check_sha256(path: Path, expected: str):
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    if digest != expected:
-        path.unlink()
-        raise DrakecapError(f"{path.name}: sha256 {digest} is not the {WHEEL} file's {expected}; "
-                            f"removed it, run `drakecap setup` again")
+def _check_sha256():
+    """Both files must be the wheel's; otherwise both go, so that a re-run starts clean."""
+    for name, (_, expected) in MODELS.items():
+        digest = hashlib.sha256(tflite_path(name).read_bytes()).hexdigest()
+        if digest != expected:
+            for other in MODELS:
+                tflite_path(other).unlink(missing_ok=True)
+            raise DrakecapError(f"{tflite_path(name).name}: sha256 {digest} is not the {WHEEL} "
+                                f"file's {expected}; removed it, run `drakecap setup` again")

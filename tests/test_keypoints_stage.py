@@ -1,0 +1,142 @@
+"""The keypoint stage: its file format, frame filter, person choice, and bad input."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from drakecap.app.cli import main
+from drakecap.errors import DrakecapError
+from drakecap.io.keypoints_file import REASONS, Keypoints
+from drakecap.io.video import frames, video_info
+from drakecap.keypoints import frame_quality, run_keypoints
+from drakecap.pose.blazepose import Detection
+from drakecap.pose.tracking import choose_track, link_tracks, pick_detection
+from helpers import needs_blazepose, needs_shared
+
+
+def _write_video(path, images, fps=30.0):
+    height, width = images[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+    for image in images:
+        writer.write(image)
+    writer.release()
+    return path
+
+
+def _detection(x, y, size=400.0, score=0.9):
+    """A detector answer whose region is `size` pixels, hips at (x, y)."""
+    radius = size / 2 / 1.25
+    keypoints = np.array([[x, y], [x, y - radius], [x, y], [x, y]], float)
+    return Detection(score, np.array([x - 100, y - 200, x + 100, y + 200.0]), keypoints)
+
+
+def test_video_reading_gives_size_rate_and_times(tmp_path):
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 255, (120, 160, 3), np.uint8) for _ in range(12)]
+    path = _write_video(tmp_path / "clip.mp4", images, fps=24.0)
+    info = video_info(path)
+    assert (info.width, info.height, info.fps, info.frame_count) == (160, 120, 24.0, 12)
+    decoded = list(frames(path, every=5))
+    assert [i for i, _, rgb in decoded if rgb is not None] == [0, 5, 10]
+    np.testing.assert_allclose([t for _, t, _ in decoded], np.arange(12) / 24.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("content,message", [
+    (b"", "not a video"),
+    (b"this is a text file, not a video\n" * 50, "not a video"),
+])
+def test_files_that_are_not_videos_are_refused(tmp_path, content, message, capsys):
+    path = tmp_path / "clip.mp4"
+    path.write_bytes(content)
+    out = tmp_path / "out"
+    assert main(["keypoints", str(path), "-o", str(out), "--quiet"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert message in error and len(error.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_video_without_a_person_is_refused_and_nothing_is_written(tmp_path):
+    needs_blazepose()
+    rng = np.random.default_rng(1)
+    images = [cv2.GaussianBlur(rng.integers(0, 255, (240, 320, 3), np.uint8), (9, 9), 3)
+              for _ in range(10)]
+    path = _write_video(tmp_path / "empty.mp4", images)
+    with pytest.raises(DrakecapError, match="no person"):
+        run_keypoints(path, tmp_path / "out", progress=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_frame_filter_names_the_first_failed_rule():
+    width, height = 1000, 2000
+    pixels = np.full((5, 33, 5), 1.0)
+    pixels[..., 3] = 0.9
+    box = np.array([[300, 400, 700, 1600],      # fine
+                    [300, 400, 700, 600],       # 10 % of the height: too small
+                    [300, 40, 700, 1990],       # 97 %: too large
+                    [0, 400, 700, 1600],        # touching the left edge
+                    [300, 400, 700, 1600]], float)
+    pixels[4, :20, 3] = 0.1                    # only 13 confident landmarks
+    reason = frame_quality(pixels, box, width, height)
+    assert [REASONS[r] for r in reason] == ["usable", "person too small", "person too large",
+                                            "at the image edge", "too few confident landmarks"]
+    pixels[0] = np.nan
+    assert REASONS[frame_quality(pixels, box, width, height)[0]] == "no person"
+
+
+def test_tracks_link_people_and_the_one_who_moves_is_chosen():
+    """A walker crossing the view and a bystander, with a spurious oversized detection."""
+    scan = []
+    for k in range(20):
+        detections = [_detection(1500 - 60 * k, 800), _detection(300, 700, score=0.8)]
+        if k == 5:
+            detections.append(_detection(1200, 600, size=1500, score=0.6))
+        scan.append((6 * k, k * 0.2, detections))
+    tracks = link_tracks(scan)
+    walker, why = choose_track(tracks, len(scan))
+    assert len(walker.frames) == 20 and walker.extent == pytest.approx(60 * 19)
+    assert "moved most" in why
+    bystander, why = choose_track(tracks, len(scan), hint=(310, 690))
+    assert bystander.extent == 0 and "--person" in why
+    # Re-detection in the landmark pass takes the walker's detection, not the bystander's.
+    chosen = pick_detection([_detection(300, 700), _detection(1500 - 60 * 10 - 20, 805)],
+                            walker, 60, None)
+    assert chosen.keypoints[0, 0] == 1500 - 600 - 20
+    assert pick_detection([_detection(300, 700)], walker, 60, None) is None
+
+
+def test_keypoints_file_round_trip(tmp_path):
+    T = 4
+    keypoints = Keypoints(np.arange(T) / 30, np.arange(T), np.random.rand(T, 33, 5),
+                          np.random.rand(T, 33, 3), np.random.rand(T, 4), np.ones(T),
+                          np.ones(T, bool), np.zeros(T, np.int8), {"width": 1080, "height": 1920})
+    keypoints.save(tmp_path / "keypoints.npz")
+    again = Keypoints.load(tmp_path / "keypoints.npz")
+    np.testing.assert_allclose(again.pixels, keypoints.pixels, rtol=1e-6)
+    assert again.info == keypoints.info and (again.width, again.height) == (1080, 1920)
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(DrakecapError, match="not a drakecap keypoints file"):
+        Keypoints.load(tmp_path / "other.npz")
+
+
+def test_keypoints_command_on_the_lab_clip(tmp_path, capsys):
+    video = needs_shared("video", "pose2sim_single_person", "videos", "cam01.mp4")
+    calibration = needs_shared("video", "pose2sim_single_person", "calibration", "Calib.qca.txt")
+    needs_blazepose()
+    out = tmp_path / "out"
+    assert main(["keypoints", str(video), "--intrinsics", str(calibration), "--overlay",
+                 "-o", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["camera.yaml", "keypoints.npz",
+                                                    "keypoints_report.json", "overlay.mp4"]
+    keypoints = Keypoints.load(out / "keypoints.npz")
+    assert keypoints.pixels.shape == (100, 33, 5) and keypoints.usable.all()
+    np.testing.assert_allclose(np.diff(keypoints.times), 1 / 60, atol=1e-6)
+    # A person 1.5-2 m tall: BlazePose's metric world landmarks, heel to nose.
+    world = keypoints.world
+    stature = np.linalg.norm(world[:, 0] - world[:, 29:31].mean(1), axis=1)
+    assert 1.2 < np.median(stature) < 1.9
+    report = json.loads((out / "keypoints_report.json").read_text())
+    assert report["camera"].startswith("calibration Calib.qca.txt [cam01]")
+    assert video_info(out / "overlay.mp4").frame_count == 100
+    assert "100 of 100 frames usable" in capsys.readouterr().out
