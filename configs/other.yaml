@@ -12,3 +12,17 @@ dynamics:
   coordinate_factors:         # multipliers of the tracking weights; mtp is locked in IK, free here
     mtp_angle_r: 0.01
     mtp_angle_l: 0.01
+refine:                       # pose refinement (drakecap refine); each term is divided by its first value
+  filter_hz: 8                 # low-pass of the 2D keypoints (paper Table S1)
+  iterations: 200             # L-BFGS iterations per stage
+  stage1:                     # body shape and camera extrinsics, pose held
+    reprojection: 1.0         # confidence-weighted pixel error
+    height: 1.0               # the body's standing height against the one given
+    shape: 0.01               # segment scales away from the template's proportions
+  stage2:                     # pose, root translation, camera; shape held
+    reprojection: 50.0        # paper Table S1
+    camera: 10.0              # deviation from the stage-1 camera (off in OpenCap Monocular's code)
+    foot_velocity: 1.0        # heel/toe speed weighted by contact probability (Table S1)
+    foot_slide: 100.0         # heel/toe spread within each contact bout (Table S1: contact position)
+    flat_floor: 0.0          # spread of heel/toe heights over all contacts (paper: none)
+    smoothness: 10.0          # joint linear velocity (Table S1)

@@ -36,8 +36,38 @@ class DynamicsConfig:
 
 
 @dataclass
+class ShapeWeights:
+    """Stage 1 of the refinement: body shape and camera extrinsics, pose held."""
+
+    reprojection: float
+    height: float
+    shape: float
+
+
+@dataclass
+class PoseWeights:
+    """Stage 2: pose, root translation and camera, shape held."""
+
+    reprojection: float
+    camera: float
+    foot_velocity: float
+    foot_slide: float
+    flat_floor: float
+    smoothness: float
+
+
+@dataclass
+class RefineConfig:
+    filter_hz: float
+    stage1: ShapeWeights
+    stage2: PoseWeights
+    iterations: int = 200
+
+
+@dataclass
 class ActivityConfig:
     dynamics: DynamicsConfig
+    refine: RefineConfig
 
 
 def load_config(activity_or_path: str) -> ActivityConfig:

@@ -16,6 +16,10 @@ import numpy as np
 
 from drakecap.errors import DrakecapError
 
+# OpenSim's ground G from Drake's world W (x forward, y left, z up): G is x forward, y up,
+# z right. p_G = R_GW p_W; the plant's R_WG (models/plant.py) is its transpose.
+R_GW = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
 _LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "dm": 1e-1, "in": 0.0254, "ft": 0.3048}
 
 

@@ -1,0 +1,291 @@
+"""The pieces of the pose refinement: observations, the initial estimate, the floor, foot
+contacts, and the loss terms of the two stages.
+
+Frames: C the camera (x right, y down, z along the optical axis, OpenCV's), W the
+world (z up, floor at z = 0, x the camera's viewing direction made horizontal).
+p_C = R_CW p_W + p_CW. Pixels undistorted. Shapes: T frames, K = 33 keypoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from scipy.signal import butter, filtfilt
+from scipy.spatial.transform import Rotation
+
+from drakecap.body.model import GROUPS, BodyModel, axis_angle_to_matrix
+from drakecap.io.keypoints_file import LANDMARK_NAMES as N
+
+CONTACT_HEIGHT = 0.04       # m above the point's rest height: a heel or toe this low may be down
+CONTACT_SPEED = 0.4         # m/s: and this slow
+CONTACT_ON, CONTACT_OFF = 0.6, 0.4
+MIN_BOUT_FRAMES = 3
+
+# Segment lengths measured on BlazePose's landmarks, for the initial shape (landmark pairs).
+SEGMENTS = {
+    "thigh": [("left_hip", "left_knee"), ("right_hip", "right_knee")],
+    "shank": [("left_knee", "left_ankle"), ("right_knee", "right_ankle")],
+    "foot": [("left_heel", "left_foot_index"), ("right_heel", "right_foot_index")],
+    "pelvis": [("left_hip", "right_hip")],
+    "trunk": [("left_shoulder", "left_hip"), ("right_shoulder", "right_hip")],
+    "upper_arm": [("left_shoulder", "left_elbow"), ("right_shoulder", "right_elbow")],
+    "forearm": [("left_elbow", "left_wrist"), ("right_elbow", "right_wrist")],
+}
+
+
+@dataclass
+class Observations:
+    """uv (T, K, 2) undistorted, low-passed pixels; confidence (T, K) in [0, 1] (0 where unseen);
+    world (T, K, 3) BlazePose's metric landmarks (C axes, hip-centred); K (3, 3); times (T,)."""
+
+    uv: np.ndarray
+    confidence: np.ndarray
+    world: np.ndarray
+    K: np.ndarray
+    times: np.ndarray
+    rate: float
+
+
+def observations(keypoints, camera, filter_hz: float) -> Observations:
+    """The keypoints made ready: undistorted, gaps bridged, low-pass filtered, confidences."""
+    pixels = keypoints.pixels.astype(np.float64)
+    T = len(pixels)
+    seen = keypoints.usable[:, None] & np.isfinite(pixels[:, :, 0])
+    uv = pixels[:, :, :2].copy()
+    flat = uv[seen].reshape(-1, 1, 2)
+    if len(flat):
+        uv[seen] = cv2.undistortPoints(flat, camera.K, camera.distortion, P=camera.K).reshape(-1, 2)
+    rate = 1.0 / np.median(np.diff(keypoints.times)) if T > 1 else 30.0
+    frames = np.arange(T)
+    for k in range(uv.shape[1]):
+        ok = seen[:, k]
+        for axis in (0, 1):
+            uv[:, k, axis] = np.interp(frames, frames[ok], uv[ok, k, axis]) if ok.any() else 0.0
+    confidence = np.where(seen, np.nan_to_num(pixels[:, :, 3]), 0.0)
+    world = keypoints.world.astype(np.float64)
+    world_ok = keypoints.usable & np.isfinite(world[:, 0, 0])
+    for k in range(world.shape[1]):
+        for axis in range(3):
+            world[:, k, axis] = (np.interp(frames, frames[world_ok], world[world_ok, k, axis])
+                                 if world_ok.any() else 0.0)
+    # BlazePose's depth jitters from frame to frame; the 3D landmarks are filtered like the 2D.
+    uv, world = (low_pass(x, filter_hz, rate) for x in (uv, world))
+    return Observations(uv, confidence, world, camera.K.copy(), keypoints.times.copy(), rate)
+
+
+def low_pass(values: np.ndarray, cutoff_hz: float, rate: float) -> np.ndarray:
+    """Zero-phase 2nd-order Butterworth along the frames (axis 0), where the clip allows."""
+    if not cutoff_hz or len(values) <= 15 or cutoff_hz >= rate / 2:
+        return values
+    b, a = butter(2, cutoff_hz / (rate / 2))
+    return np.ascontiguousarray(filtfilt(b, a, values, axis=0))
+
+
+def initial_shape(body: BodyModel, world: np.ndarray, confidence: np.ndarray, height: float) -> np.ndarray:
+    """(G,) log-scales: the template's segments in the proportions of BlazePose's landmarks
+    (robust medians over the frames), the whole scaled to the given height."""
+    _, rest_points = body.rest(torch.zeros(len(GROUPS), dtype=torch.float64))
+    rest = rest_points[0].numpy()[body.keypoint_index]
+    log_scale = np.zeros(len(GROUPS))
+    ratios = {}
+    for group, pairs in SEGMENTS.items():
+        values = []
+        for a, b in pairs:
+            i, j = N.index(a), N.index(b)
+            good = (confidence[:, i] > 0.5) & (confidence[:, j] > 0.5)
+            if good.sum() >= 5:
+                measured = np.median(np.linalg.norm(world[good, i] - world[good, j], axis=1))
+                values.append(measured / np.linalg.norm(rest[i] - rest[j]))
+        if values:
+            ratios[group] = float(np.median(values))
+    overall = float(np.median(list(ratios.values()))) if ratios else 1.0
+    for g, group in enumerate(GROUPS):
+        # Each group within a factor 1.3 of the body's overall proportion: a landmark model's
+        # limb lengths are noisier than people's.
+        log_scale[g] = np.log(np.clip(ratios.get(group, overall) / overall, 1 / 1.3, 1.3))
+    current = float(body.height(torch.tensor(log_scale)))
+    return log_scale + np.log(height / current)
+
+
+def torso_frames(world: np.ndarray) -> np.ndarray:
+    """(T, 3) axis-angle of the body's rest frame (x forward, y left, z up) in C, from the
+    hips and shoulders of BlazePose's landmarks: the starting orientation of the pelvis."""
+    hips = world[:, N.index("left_hip")] - world[:, N.index("right_hip")]
+    up = (world[:, [N.index("left_shoulder"), N.index("right_shoulder")]].mean(1)
+          - world[:, [N.index("left_hip"), N.index("right_hip")]].mean(1))
+    y = hips / np.linalg.norm(hips, axis=1, keepdims=True)
+    z = up - (up * y).sum(1, keepdims=True) * y
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    x = np.cross(y, z)
+    return Rotation.from_matrix(np.stack([x, y, z], axis=-1)).as_rotvec()
+
+
+def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, obs: Observations,
+                           iterations: int = 60) -> dict:
+    """Per-frame pose in C fitted to BlazePose's world landmarks (scaled to the body),
+    the whole sequence at once: root_rotation (T, 3), rotations (T, J-1, 3), and the
+    hip-centred points."""
+    T = len(obs.uv)
+    shape = torch.tensor(log_scale)
+    with torch.no_grad():
+        rest = body.rest(shape)[1][0].numpy()[body.keypoint_index]
+    legs = [(N.index(a), N.index(b)) for a, b in SEGMENTS["thigh"] + SEGMENTS["shank"]]
+    body_length = np.mean([np.linalg.norm(rest[i] - rest[j]) for i, j in legs])
+    landmark_length = np.median([np.linalg.norm(obs.world[:, i] - obs.world[:, j], axis=1) for i, j in legs])
+    target = torch.tensor(obs.world * body_length / landmark_length)
+    weight = torch.tensor(np.clip(obs.confidence, 0.05, 1.0))[..., None]
+    root_rotation = torch.tensor(torso_frames(obs.world), requires_grad=True)
+    rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64, requires_grad=True)
+    centre = torch.zeros(T, 3, dtype=torch.float64, requires_grad=True)
+    optimizer = torch.optim.LBFGS([root_rotation, rotations, centre], max_iter=iterations,
+                                  line_search_fn="strong_wolfe")
+
+    def closure():
+        optimizer.zero_grad()
+        _, points = body(shape, root_rotation, centre, rotations)
+        loss = (weight * (points[:, body.keypoint_index] - target) ** 2).sum() / T
+        loss = loss + 1e-4 * (rotations ** 2).sum() / T
+        loss.backward()
+        return loss
+
+    optimizer.step(closure)
+    with torch.no_grad():
+        _, points = body(shape, root_rotation, torch.zeros(T, 3, dtype=torch.float64), rotations)
+    return {"root_rotation": root_rotation.detach().numpy(), "rotations": rotations.detach().numpy(),
+            "points_C": points.numpy()}
+
+
+def translations_from_pixels(points_C: np.ndarray, keypoint_index: list[int], obs: Observations,
+                             filter_hz: float) -> np.ndarray:
+    """(T, 3) pelvis positions in C such that the posed body projects onto the keypoints:
+    with the body's orientation known, projection is linear in the translation, solved
+    per frame by weighted least squares; frames without keypoints are interpolated, and
+    the whole low-pass filtered."""
+    fx, fy, cx, cy = obs.K[0, 0], obs.K[1, 1], obs.K[0, 2], obs.K[1, 2]
+    X = points_C[:, keypoint_index]
+    T = len(X)
+    t = np.full((T, 3), np.nan)
+    for k in range(T):
+        w = obs.confidence[k]
+        if (w > 0.3).sum() < 6:
+            continue
+        du, dv = obs.uv[k, :, 0] - cx, obs.uv[k, :, 1] - cy
+        zero = np.zeros_like(du)
+        A = np.concatenate([np.stack([np.full_like(du, fx), zero, -du], 1),
+                            np.stack([zero, np.full_like(dv, fy), -dv], 1)])
+        b = np.concatenate([du * X[k, :, 2] - fx * X[k, :, 0], dv * X[k, :, 2] - fy * X[k, :, 1]])
+        sw = np.sqrt(np.concatenate([w, w]))
+        t[k] = np.linalg.lstsq(A * sw[:, None], b * sw, rcond=None)[0]
+    found = np.isfinite(t[:, 0])
+    frames = np.arange(T)
+    for axis in range(3):
+        t[:, axis] = np.interp(frames, frames[found], t[found, axis])
+    return low_pass(t, filter_hz, obs.rate)
+
+
+def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray):
+    """The world frame from the feet: (R_CW, p_CW, how).
+
+    foot_C: (T, F, 3) heel and toe positions in C; up_C: (3,) the body's mean up
+    direction. The floor is the plane through the lowest foot positions; where the
+    feet do not span a plane (one position, or a line), the body's up direction is used.
+    """
+    points = foot_C.reshape(-1, 3)
+    heights = points @ up_C
+    low = points[heights <= np.percentile(heights, 30)]
+    normal, how = up_C / np.linalg.norm(up_C), "the body's mean up direction"
+    if len(low) >= 10:
+        centred = low - low.mean(0)
+        _, spread, axes = np.linalg.svd(centred, full_matrices=False)
+        candidate = axes[2] * np.sign(axes[2] @ up_C)
+        if spread[1] / np.sqrt(len(low)) > 0.05 and candidate @ normal > np.cos(np.radians(30)):
+            normal, how = candidate, "a plane through the lowest heel and toe positions"
+    level = np.percentile(points @ normal, 5)
+    view = np.array([0.0, 0.0, 1.0]) - normal[2] * normal      # the optical axis, made horizontal
+    x = view / np.linalg.norm(view)
+    y = np.cross(normal, x)
+    R_CW = np.stack([x, y, normal], axis=1)
+    p0 = pelvis_C[0]
+    p_CW = p0 - (p0 @ normal - level) * normal
+    return R_CW, p_CW, how
+
+
+def contact_probabilities(foot_W: np.ndarray, rest_height: np.ndarray, rate: float,
+                          filter_hz: float) -> np.ndarray:
+    """(T, F) probability that each heel/toe is on the floor, from its height above its
+    rest height and its speed, low-pass filtered."""
+    height = foot_W[:, :, 2] - rest_height
+    speed = np.zeros(height.shape)
+    if len(foot_W) > 1:
+        speed[1:] = np.linalg.norm(np.diff(foot_W, axis=0), axis=2) * rate
+        speed[0] = speed[1]
+    low = 1 / (1 + np.exp((height - CONTACT_HEIGHT) / 0.01))
+    slow = 1 / (1 + np.exp((speed - CONTACT_SPEED) / 0.1))
+    return np.clip(low_pass(low * slow, filter_hz, rate), 0.0, 1.0)
+
+
+def contact_bouts(probability: np.ndarray) -> list[list[tuple[int, int]]]:
+    """Per foot point, the contact bouts [start, end) from the probabilities, with hysteresis."""
+    bouts = []
+    for column in probability.T:
+        on, start, found = False, 0, []
+        for k, p in enumerate(column):
+            if not on and p > CONTACT_ON:
+                on, start = True, k
+            elif on and p < CONTACT_OFF:
+                on = False
+                if k - start >= MIN_BOUT_FRAMES:
+                    found.append((start, k))
+        if on and len(column) - start >= MIN_BOUT_FRAMES:
+            found.append((start, len(column)))
+        bouts.append(found)
+    return bouts
+
+
+def project(points_W: torch.Tensor, rotvec_CW: torch.Tensor, R_CW0: torch.Tensor,
+            p_CW: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
+    """(T, P, 3) world points -> (T, P, 2) pixels; the camera is R_CW = Rot(rotvec) R_CW0."""
+    R_CW = axis_angle_to_matrix(rotvec_CW) @ R_CW0
+    p_C = points_W @ R_CW.T + p_CW
+    z = p_C[..., 2:].clamp(min=0.05)
+    return (p_C[..., :2] / z) * torch.stack([K[0, 0], K[1, 1]]) + torch.stack([K[0, 2], K[1, 2]])
+
+
+def reprojection(points_W, camera, obs_uv: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
+    """Confidence-weighted mean squared pixel error."""
+    residual = project(points_W, *camera) - obs_uv
+    return (confidence * (residual ** 2).sum(-1)).sum() / confidence.sum().clamp(min=1e-9)
+
+
+def foot_velocity(foot_W: torch.Tensor, probability: torch.Tensor, rate: float) -> torch.Tensor:
+    """Heel/toe squared speed (m^2/s^2), weighted by contact probability."""
+    speed2 = ((foot_W[1:] - foot_W[:-1]) * rate).pow(2).sum(-1)
+    weight = 0.5 * (probability[1:] + probability[:-1])
+    return (weight * speed2).sum() / weight.sum().clamp(min=1e-9)
+
+
+def foot_slide(foot_W: torch.Tensor, bouts) -> torch.Tensor:
+    """Mean squared spread (m^2) of each heel/toe position within each contact bout."""
+    total, count = foot_W.new_zeros(()), 0
+    for k, point_bouts in enumerate(bouts):
+        for start, end in point_bouts:
+            segment = foot_W[start:end, k]
+            total = total + (segment - segment.mean(0)).pow(2).sum()
+            count += end - start
+    return total / max(count, 1)
+
+
+def flat_floor(foot_W: torch.Tensor, probability: torch.Tensor, rest_height: torch.Tensor) -> torch.Tensor:
+    """Variance (m^2) of heel/toe heights (above their rest heights) over all contacts."""
+    height = foot_W[..., 2] - rest_height
+    weight = probability
+    mean = (weight * height).sum() / weight.sum().clamp(min=1e-9)
+    return (weight * (height - mean) ** 2).sum() / weight.sum().clamp(min=1e-9)
+
+
+def smoothness(joints_W: torch.Tensor, rate: float) -> torch.Tensor:
+    """Mean squared joint linear speed (m^2/s^2)."""
+    return ((joints_W[1:] - joints_W[:-1]) * rate).pow(2).sum(-1).mean()

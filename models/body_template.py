@@ -1,0 +1,124 @@
+"""The rest geometry of the vision-side body model, taken from the musculoskeletal model.
+
+The pose refinement (Torch, drakecap/body/) fits a compact skeleton to the video;
+its joint centres, virtual markers and BlazePose keypoints are placed from the
+same model `drakecap ik` later scales and tracks, standing in its default pose,
+so that the markers it writes mean what the model's markers mean. This module
+computes that geometry with Drake and writes it as plain YAML
+(drakecap/data/body_template.yaml); the refinement reads the YAML and never
+imports Drake. A test checks that the shipped file is what this module makes.
+
+Frame: Drake's world W (x forward, y left, z up), floor at z = 0, the pelvis
+origin above the world origin. Metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import yaml
+
+from drakecap.models.plant import build_plant
+from drakecap.models.skeleton import Skeleton
+
+# Vision joints: name -> (parent, the model body whose origin is the joint centre, scale group).
+JOINTS = {
+    "pelvis": (None, "pelvis", "pelvis"),
+    "hip_r": ("pelvis", "femur_r", "pelvis"),
+    "knee_r": ("hip_r", "tibia_r", "thigh"),
+    "ankle_r": ("knee_r", "talus_r", "shank"),
+    "hip_l": ("pelvis", "femur_l", "pelvis"),
+    "knee_l": ("hip_l", "tibia_l", "thigh"),
+    "ankle_l": ("knee_l", "talus_l", "shank"),
+    "lumbar": ("pelvis", "torso", "pelvis"),
+    "neck": ("lumbar", None, "trunk"),
+    "shoulder_r": ("lumbar", "humerus_r", "trunk"),
+    "elbow_r": ("shoulder_r", "ulna_r", "upper_arm"),
+    "wrist_r": ("elbow_r", "hand_r", "forearm"),
+    "shoulder_l": ("lumbar", "humerus_l", "trunk"),
+    "elbow_l": ("shoulder_l", "ulna_l", "upper_arm"),
+    "wrist_l": ("elbow_l", "hand_l", "forearm"),
+}
+# Which vision joint carries the points fixed on each model body.
+BODY_JOINT = {"pelvis": "pelvis", "femur_r": "hip_r", "femur_l": "hip_l", "patella_r": "knee_r",
+              "patella_l": "knee_l", "tibia_r": "knee_r", "tibia_l": "knee_l", "talus_r": "ankle_r",
+              "talus_l": "ankle_l", "calcn_r": "ankle_r", "calcn_l": "ankle_l", "toes_r": "ankle_r",
+              "toes_l": "ankle_l", "torso": "lumbar", "humerus_r": "shoulder_r",
+              "humerus_l": "shoulder_l", "ulna_r": "elbow_r", "ulna_l": "elbow_l",
+              "radius_r": "elbow_r", "radius_l": "elbow_l", "hand_r": "wrist_r", "hand_l": "wrist_l"}
+# The anatomical markers of the model that the refinement writes (OpenCap Monocular's virtual
+# set, as far as LaiUhlrich2022's marker set has them; clusters and joint centres left out).
+VIRTUAL_MARKERS = [
+    "C7", "R_Shoulder", "L_Shoulder", "R_Sternum", "L_Sternum", "r.ASIS", "L.ASIS", "r.PSIS",
+    "L.PSIS", "r_knee", "r_mknee", "L_knee", "L_mknee", "r_ankle", "r_mankle", "L_ankle",
+    "L_mankle", "r_calc", "r_toe", "r_5meta", "L_calc", "L_toe", "L_5meta", "R_elbow_lat",
+    "R_elbow_med", "L_elbow_lat", "L_elbow_med", "R_wrist_radius", "R_wrist_ulna",
+    "L_wrist_radius", "L_wrist_ulna",
+]
+# BlazePose landmarks fixed on model bodies (body, point in the body frame, m; left mirrors z).
+# Hips, knees, ankles, shoulders, elbows and wrists are the joint centres.
+BODY_KEYPOINTS = {
+    "heel": ("calcn", [-0.005, 0.01, 0.0]),
+    "foot_index": ("toes", [0.065, -0.005, 0.0]),
+    "index": ("hand", [0.005, -0.09, 0.015]),
+    "pinky": ("hand", [-0.01, -0.08, -0.03]),
+    "thumb": ("hand", [0.03, -0.05, 0.03]),
+}
+KEYPOINT_JOINTS = {"hip": "hip", "knee": "knee", "ankle": "ankle", "shoulder": "shoulder",
+                   "elbow": "elbow", "wrist": "wrist"}
+# Face landmarks and the top of the head, from the C7 marker (the neck joint), for a model
+# of the template's height; they scale with the trunk. (x forward, y left, z up; m, left side +y.)
+HEAD_POINTS = {
+    "nose": [0.115, 0.0, 0.155], "left_eye_inner": [0.095, 0.016, 0.185],
+    "left_eye": [0.09, 0.032, 0.186], "left_eye_outer": [0.085, 0.045, 0.186],
+    "right_eye_inner": [0.095, -0.016, 0.185], "right_eye": [0.09, -0.032, 0.186],
+    "right_eye_outer": [0.085, -0.045, 0.186], "left_ear": [0.0, 0.075, 0.165],
+    "right_ear": [0.0, -0.075, 0.165], "mouth_left": [0.1, 0.025, 0.115],
+    "mouth_right": [0.1, -0.025, 0.115], "head_top": [0.03, 0.0, 0.27],
+}
+
+
+def body_template(skeleton: Skeleton) -> dict:
+    """Joint centres and points of `skeleton` standing in its default pose, in W."""
+    sp = build_plant(skeleton)
+    plant = sp.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, sp.q_from_coordinates(sp.default_coordinates()))
+    world = plant.world_frame()
+
+    def p_W(body: str, p_B=(0.0, 0.0, 0.0)) -> np.ndarray:
+        return plant.CalcPointsPositions(context, sp.body_frame(body), np.array(p_B, float),
+                                         world).ravel()
+
+    names = [m.name for m in skeleton.markers]
+    markers = {name: p_W(skeleton.markers[names.index(name)].body,
+                         skeleton.markers[names.index(name)].p_BM) for name in VIRTUAL_MARKERS}
+    joints = {name: (p_W(body) if body else markers["C7"]) for name, (_, body, _) in JOINTS.items()}
+    points = {name: (BODY_JOINT[skeleton.markers[names.index(name)].body], p) for name, p in markers.items()}
+    for side, s in (("right", "r"), ("left", "l")):
+        for kind, joint in KEYPOINT_JOINTS.items():
+            points[f"{side}_{kind}"] = (f"{joint}_{s}", joints[f"{joint}_{s}"])
+        for kind, (body, p_B) in BODY_KEYPOINTS.items():
+            p_B = np.array(p_B) * (1, 1, 1 if s == "r" else -1)
+            points[f"{side}_{kind}"] = (BODY_JOINT[f"{body}_{s}"], p_W(f"{body}_{s}", p_B))
+    for name, offset in HEAD_POINTS.items():
+        points[name] = ("neck", joints["neck"] + np.array(offset))
+
+    floor = min(p[2] for _, p in points.values())
+    shift = np.array([joints["pelvis"][0], joints["pelvis"][1], floor])
+    rnd = lambda p: [round(float(v), 5) for v in p - shift]  # noqa: E731
+    return {
+        "source": f"{skeleton.name}, default pose (models/body_template.py)",
+        "frame": "W: x forward, y left, z up; floor at z = 0; metres",
+        "height": round(float(points["head_top"][1][2] - floor), 5),
+        "joints": {name: {"parent": parent, "group": group, "p_W": rnd(joints[name])}
+                   for name, (parent, _, group) in JOINTS.items()},
+        "points": {name: {"joint": joint, "p_W": rnd(p)} for name, (joint, p) in points.items()},
+        "markers": VIRTUAL_MARKERS,
+    }
+
+
+def write_template(skeleton: Skeleton, path) -> None:
+    with open(path, "w") as f:
+        f.write("# Generated by models/body_template.py from the LaiUhlrich2022 model: do not edit.\n")
+        yaml.safe_dump(body_template(skeleton), f, sort_keys=False, default_flow_style=None)
+
