@@ -77,6 +77,18 @@ def _keypoints(args) -> None:
           f"camera: {info['camera']}; results in {args.out}")
 
 
+def _refine(args) -> None:
+    from drakecap.refine import run_refine
+
+    report = run_refine(args.keypoints, args.camera, args.height, args.out, activity=args.activity,
+                        config_path=args.config, refine=not args.no_refine, progress=not args.quiet)
+    error = report["final"]["reprojection_px"]
+    what = "refined" if report["refined"] else "initial estimate (--no-refine)"
+    print(f"{what}: {report['frames']} frames, reprojection error {error['mean']:.1f} px mean "
+          f"(initial {report['initial']['reprojection_px']['mean']:.1f}), {report['wall_time_s']:.1f} s; "
+          f"results in {args.out}")
+
+
 def _convert_osim(args) -> None:
     from drakecap.models.osim import convert_osim
 
@@ -159,6 +171,19 @@ def _parser() -> argparse.ArgumentParser:
     keypoints.add_argument("-o", "--out", required=True, help="output folder")
     keypoints.add_argument("--quiet", action="store_true", help="no progress bars")
     keypoints.set_defaults(run=_keypoints)
+
+    refine = commands.add_parser("refine", help="keypoints -> refined 3D body and virtual markers")
+    refine.add_argument("keypoints", help="drakecap keypoints' OUT/keypoints.npz")
+    refine.add_argument("--camera", required=True, help="drakecap keypoints' OUT/camera.yaml")
+    refine.add_argument("--height", type=float, required=True, help="subject height (m)")
+    refine.add_argument("--activity", default="other", choices=["walking", "squats", "sts", "other"],
+                        help="selects the weights in configs/ (default other)")
+    refine.add_argument("--config", help="a settings .yaml to use instead of the activity's")
+    refine.add_argument("--no-refine", action="store_true",
+                        help="write the initial estimate only (the CV+IK baseline)")
+    refine.add_argument("-o", "--out", required=True, help="output folder")
+    refine.add_argument("--quiet", action="store_true", help="no progress bars")
+    refine.set_defaults(run=_refine)
 
     convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
     convert.add_argument("osim", help="OpenSim model (.osim)")

@@ -26,3 +26,4 @@ refine:                       # pose refinement (drakecap refine); each term is 
     foot_slide: 100.0         # heel/toe spread within each contact bout (Table S1: contact position)
     flat_floor: 0.0          # spread of heel/toe heights over all contacts (paper: none)
     smoothness: 10.0          # joint linear velocity (Table S1)
+    lumbopelvic: 1.0          # lumbar flexion ~ 0.18 x hip flexion: keypoints cannot split pelvis tilt from it

@@ -54,6 +54,7 @@ class PoseWeights:
     foot_slide: float
     flat_floor: float
     smoothness: float
+    lumbopelvic: float
 
 
 @dataclass

@@ -39,9 +39,9 @@ MIN_HEIGHT, MAX_HEIGHT = 0.5, 2.5
 MIN_USABLE_FRAMES = 10
 STATIC_FRAMES = 10
 # Where a term starts near zero, it is divided by this instead (its units).
-FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "camera": 1e-4,
+FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "camera": 0.05 ** 2,
           "foot_velocity": 0.05 ** 2, "foot_slide": 0.01 ** 2, "flat_floor": 0.01 ** 2,
-          "smoothness": 0.1 ** 2}
+          "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2}
 
 
 @dataclass
@@ -117,7 +117,7 @@ def _initial_estimate(body: BodyModel, obs: Observations, height: float, setting
     posed = fit.fit_to_world_landmarks(body, log_scale, obs)
     t_C = fit.translations_from_pixels(posed["points_C"], body.keypoint_index, obs, settings.filter_hz)
     R_C = Rotation.from_rotvec(posed["root_rotation"])
-    up_C = R_C.apply([0.0, 0.0, 1.0]).mean(axis=0)
+    up_C = fit.standing_up(posed["points_C"], body.keypoint_index)
     foot_C = posed["points_C"][:, body.foot_index] + t_C[:, None]
     R_CW, p_CW, how = fit.floor_frame(foot_C, up_C, t_C)
     root_rotation = (Rotation.from_matrix(R_CW.T) * R_C).as_rotvec()
@@ -172,7 +172,10 @@ def _minimise(parameters, terms, weights: dict, iterations: int, label: str, pro
     bar.close()
     with torch.no_grad():
         last = {k: float(v) for k, v in terms().items()}
-    return {k: {"before": first[k], "after": last[k], "weight": weights[k]} for k in first}
+    total = lambda values: sum(weights[k] * values[k] / scale[k] for k in values)  # noqa: E731
+    report = {k: {"before": first[k], "after": last[k], "weight": weights[k]} for k in first}
+    report["objective"] = {"before": total(first), "after": total(last)}
+    return report
 
 
 def _stage1(body, state, obs, height, weights, iterations, progress) -> dict:
@@ -218,6 +221,7 @@ def _stage2(body, state, obs, settings: RefineConfig, progress) -> dict:
             "foot_slide": fit.foot_slide(foot, state["bouts"]),
             "flat_floor": fit.flat_floor(foot, probability, state["rest_height"]),
             "smoothness": fit.smoothness(joints, obs.rate),
+            "lumbopelvic": fit.lumbopelvic(body, state["rotations"]),
         }
 
     result = _minimise([state[n] for n in names], terms, weights.__dict__, settings.iterations,

@@ -45,14 +45,16 @@ BODY_JOINT = {"pelvis": "pelvis", "femur_r": "hip_r", "femur_l": "hip_l", "patel
               "toes_l": "ankle_l", "torso": "lumbar", "humerus_r": "shoulder_r",
               "humerus_l": "shoulder_l", "ulna_r": "elbow_r", "ulna_l": "elbow_l",
               "radius_r": "elbow_r", "radius_l": "elbow_l", "hand_r": "wrist_r", "hand_l": "wrist_l"}
-# The anatomical markers of the model that the refinement writes (OpenCap Monocular's virtual
-# set, as far as LaiUhlrich2022's marker set has them; clusters and joint centres left out).
+# The anatomical markers of the model that the refinement writes: OpenCap Monocular's virtual
+# set, as far as LaiUhlrich2022's marker set has them (its T6, L4, big toes, index and pinky
+# markers it has not), and the hip joint centres, which the scaling set-up measures the
+# femurs with; the thigh and shank clusters are left out.
 VIRTUAL_MARKERS = [
     "C7", "R_Shoulder", "L_Shoulder", "R_Sternum", "L_Sternum", "r.ASIS", "L.ASIS", "r.PSIS",
     "L.PSIS", "r_knee", "r_mknee", "L_knee", "L_mknee", "r_ankle", "r_mankle", "L_ankle",
     "L_mankle", "r_calc", "r_toe", "r_5meta", "L_calc", "L_toe", "L_5meta", "R_elbow_lat",
     "R_elbow_med", "L_elbow_lat", "L_elbow_med", "R_wrist_radius", "R_wrist_ulna",
-    "L_wrist_radius", "L_wrist_ulna",
+    "L_wrist_radius", "L_wrist_ulna", "R_HJC", "L_HJC",
 ]
 # BlazePose landmarks fixed on model bodies (body, point in the body frame, m; left mirrors z).
 # Hips, knees, ankles, shoulders, elbows and wrists are the joint centres.

@@ -19,18 +19,31 @@ from scipy.spatial.transform import Rotation
 from drakecap.body.model import GROUPS, BodyModel, axis_angle_to_matrix
 from drakecap.io.keypoints_file import LANDMARK_NAMES as N
 
+# Lumbopelvic rhythm: of the flexion between trunk and thighs, the lumbar spine takes
+# about this share of the hips' (the rest tilts the pelvis): with the trunk upright when
+# seated, the pelvis tilts back ~20 deg; in a deep squat it tilts forward less than the
+# trunk. Keypoints cannot tell the two apart (the pelvis turns about the hips' axis).
+LUMBAR_SHARE = 0.18
+# Reprojection weights per keypoint: the face (11 landmarks) and hands (6) outnumber the
+# limbs and trunk, and their positions on our skeleton are the least certain (they hang on
+# one neck and two wrist joints); the nose and ears keep some weight for the head.
+KEYPOINT_WEIGHTS = np.array([0.3 if n in ("nose", "left_ear", "right_ear")
+                             else 0.05 if i <= 10
+                             else 0.2 if any(h in n for h in ("pinky", "index", "thumb"))
+                             else 1.0 for i, n in enumerate(N)])
 CONTACT_HEIGHT = 0.04       # m above the point's rest height: a heel or toe this low may be down
 CONTACT_SPEED = 0.4         # m/s: and this slow
 CONTACT_ON, CONTACT_OFF = 0.6, 0.4
 MIN_BOUT_FRAMES = 3
 
-# Segment lengths measured on BlazePose's landmarks, for the initial shape (landmark pairs).
+# Segment lengths measured on BlazePose's landmarks, for the initial shape (landmark pairs):
+# the limbs only. BlazePose's hips and shoulders lie outside the joint centres, so pelvis
+# and trunk widths measured on them would be too wide; those groups take the body's
+# overall proportion.
 SEGMENTS = {
     "thigh": [("left_hip", "left_knee"), ("right_hip", "right_knee")],
     "shank": [("left_knee", "left_ankle"), ("right_knee", "right_ankle")],
     "foot": [("left_heel", "left_foot_index"), ("right_heel", "right_foot_index")],
-    "pelvis": [("left_hip", "right_hip")],
-    "trunk": [("left_shoulder", "left_hip"), ("right_shoulder", "right_hip")],
     "upper_arm": [("left_shoulder", "left_elbow"), ("right_shoulder", "right_elbow")],
     "forearm": [("left_elbow", "left_wrist"), ("right_elbow", "right_wrist")],
 }
@@ -38,7 +51,8 @@ SEGMENTS = {
 
 @dataclass
 class Observations:
-    """uv (T, K, 2) undistorted, low-passed pixels; confidence (T, K) in [0, 1] (0 where unseen);
+    """uv (T, K, 2) undistorted, low-passed pixels; confidence (T, K) in [0, 1] (0 where unseen),
+    BlazePose's visibility times KEYPOINT_WEIGHTS;
     world (T, K, 3) BlazePose's metric landmarks (C axes, hip-centred); K (3, 3); times (T,)."""
 
     uv: np.ndarray
@@ -64,7 +78,7 @@ def observations(keypoints, camera, filter_hz: float) -> Observations:
         ok = seen[:, k]
         for axis in (0, 1):
             uv[:, k, axis] = np.interp(frames, frames[ok], uv[ok, k, axis]) if ok.any() else 0.0
-    confidence = np.where(seen, np.nan_to_num(pixels[:, :, 3]), 0.0)
+    confidence = np.where(seen, np.nan_to_num(pixels[:, :, 3]), 0.0) * KEYPOINT_WEIGHTS
     world = keypoints.world.astype(np.float64)
     world_ok = keypoints.usable & np.isfinite(world[:, 0, 0])
     for k in range(world.shape[1]):
@@ -147,7 +161,7 @@ def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, obs: Observat
         optimizer.zero_grad()
         _, points = body(shape, root_rotation, centre, rotations)
         loss = (weight * (points[:, body.keypoint_index] - target) ** 2).sum() / T
-        loss = loss + 1e-4 * (rotations ** 2).sum() / T
+        loss = loss + 1e-4 * (rotations ** 2).sum() / T + 10.0 * lumbopelvic(body, rotations)
         loss.backward()
         return loss
 
@@ -186,22 +200,38 @@ def translations_from_pixels(points_C: np.ndarray, keypoint_index: list[int], ob
     return low_pass(t, filter_hz, obs.rate)
 
 
+def standing_up(points_C: np.ndarray, keypoint_index: list[int]) -> np.ndarray:
+    """(3,) the vertical in C, from the frames where the body stands tallest: there the line
+    from the ankles to the shoulders is plumb (a leaning trunk or bent legs shorten it)."""
+    kp = points_C[:, keypoint_index]
+    ankles = kp[:, [N.index("left_ankle"), N.index("right_ankle")]].mean(1)
+    shoulders = kp[:, [N.index("left_shoulder"), N.index("right_shoulder")]].mean(1)
+    axis = shoulders - ankles
+    length = np.linalg.norm(axis, axis=1)
+    tallest = length >= np.percentile(length, 90)
+    up = (axis[tallest] / length[tallest, None]).mean(0)
+    return up / np.linalg.norm(up)
+
+
 def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray):
     """The world frame from the feet: (R_CW, p_CW, how).
 
-    foot_C: (T, F, 3) heel and toe positions in C; up_C: (3,) the body's mean up
-    direction. The floor is the plane through the lowest foot positions; where the
-    feet do not span a plane (one position, or a line), the body's up direction is used.
+    foot_C: (T, F, 3) heel and toe positions in C; up_C: (3,) the vertical the body
+    shows (standing_up). The floor is the plane through the lowest foot positions where
+    the feet travel over it (footprints along a path, as in walking: the body's vertical is
+    a few degrees off there, as legs swing); feet that stay in place (squats, sit-to-stand)
+    span too small a patch for its tilt, and the body's vertical is used.
     """
     points = foot_C.reshape(-1, 3)
     heights = points @ up_C
     low = points[heights <= np.percentile(heights, 30)]
-    normal, how = up_C / np.linalg.norm(up_C), "the body's mean up direction"
+    normal, how = up_C, "the body's vertical where it stands tallest"
     if len(low) >= 10:
         centred = low - low.mean(0)
         _, spread, axes = np.linalg.svd(centred, full_matrices=False)
         candidate = axes[2] * np.sign(axes[2] @ up_C)
-        if spread[1] / np.sqrt(len(low)) > 0.05 and candidate @ normal > np.cos(np.radians(30)):
+        spread = spread / np.sqrt(len(low))                   # standard deviations, m
+        if spread[0] > 0.3 and spread[1] > 0.04 and candidate @ normal > np.cos(np.radians(15)):
             normal, how = candidate, "a plane through the lowest heel and toe positions"
     level = np.percentile(points @ normal, 5)
     view = np.array([0.0, 0.0, 1.0]) - normal[2] * normal      # the optical axis, made horizontal
@@ -284,6 +314,17 @@ def flat_floor(foot_W: torch.Tensor, probability: torch.Tensor, rest_height: tor
     weight = probability
     mean = (weight * height).sum() / weight.sum().clamp(min=1e-9)
     return (weight * (height - mean) ** 2).sum() / weight.sum().clamp(min=1e-9)
+
+
+def lumbopelvic(body: BodyModel, rotations: torch.Tensor) -> torch.Tensor:
+    """Mean squared departure (rad^2) of the lumbar flexion from LUMBAR_SHARE of the hips'.
+
+    Flexion is the rotation about the left-right axis (y at rest): + leans the trunk forward
+    at the lumbar joint, - swings the thigh forward at a hip."""
+    names = body.joint_names[1:]
+    lumbar = rotations[:, names.index("lumbar"), 1]
+    hips = -0.5 * (rotations[:, names.index("hip_r"), 1] + rotations[:, names.index("hip_l"), 1])
+    return ((lumbar - LUMBAR_SHARE * hips) ** 2).mean()
 
 
 def smoothness(joints_W: torch.Tensor, rate: float) -> torch.Tensor:

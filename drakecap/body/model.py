@@ -32,6 +32,10 @@ SEGMENT_GROUP = {"pelvis": "pelvis", "hip": "thigh", "knee": "shank", "ankle": "
                  "lumbar": "trunk", "neck": "head", "shoulder": "upper_arm", "elbow": "forearm",
                  "wrist": "hand"}
 FOOT_POINTS = ("right_heel", "right_foot_index", "left_heel", "left_foot_index")
+# Knees and elbows are hinges about the segment's left-right axis (y at rest): keypoints
+# along a limb cannot tell a thigh's (upper arm's) long-axis rotation from a rotation at the
+# knee (elbow), and the hinge's flexion plane is what settles it.
+HINGES = ("knee", "elbow")
 
 
 def load_template() -> dict:
@@ -89,6 +93,11 @@ class BodyModel(nn.Module):
         self.register_buffer("offsets", torch.tensor(offsets, dtype=torch.float64))
         self.register_buffer("point_offsets", torch.tensor(point_offsets, dtype=torch.float64))
         self.register_buffer("rest_pelvis", torch.tensor(rest[0], dtype=torch.float64))
+        mask = np.ones((len(self.joint_names) - 1, 3))
+        for k, name in enumerate(self.joint_names[1:]):
+            if name.split("_")[0] in HINGES:
+                mask[k] = (0.0, 1.0, 0.0)
+        self.register_buffer("rotation_mask", torch.tensor(mask))
 
     @property
     def n_joints(self) -> int:
@@ -100,9 +109,10 @@ class BodyModel(nn.Module):
 
         log_scale (G,); root_rotation (T, 3) axis-angle of the pelvis in W; root_position
         (T, 3) the pelvis joint in W; rotations (T, J-1, 3) axis-angle of the other joints
-        relative to their parents. Returns joints (T, J, 3), points (T, P, 3) in W.
+        relative to their parents (knees and elbows use only the y component). Returns joints (T, J, 3), points (T, P, 3) in W.
         """
         scale = torch.exp(log_scale)
+        rotations = rotations * self.rotation_mask
         R_local = axis_angle_to_matrix(torch.cat([root_rotation[:, None], rotations], dim=1))
         offsets = self.offsets * scale[self.offset_group][:, None]
         R, p = [], []

@@ -157,6 +157,12 @@ points:
   L_wrist_ulna:
     joint: elbow_l
     p_W: [-0.13131, 0.18086, 0.86053]
+  R_HJC:
+    joint: hip_r
+    p_W: [-0.05628, -0.07726, 0.85504]
+  L_HJC:
+    joint: hip_l
+    p_W: [-0.05628, 0.07726, 0.85504]
   right_hip:
     joint: hip_r
     p_W: [-0.05628, -0.07726, 0.85504]
@@ -262,4 +268,5 @@ points:
 markers: [C7, R_Shoulder, L_Shoulder, R_Sternum, L_Sternum, r.ASIS, L.ASIS, r.PSIS,
   L.PSIS, r_knee, r_mknee, L_knee, L_mknee, r_ankle, r_mankle, L_ankle, L_mankle,
   r_calc, r_toe, r_5meta, L_calc, L_toe, L_5meta, R_elbow_lat, R_elbow_med, L_elbow_lat,
-  L_elbow_med, R_wrist_radius, R_wrist_ulna, L_wrist_radius, L_wrist_ulna]
+  L_elbow_med, R_wrist_radius, R_wrist_ulna, L_wrist_radius, L_wrist_ulna, R_HJC,
+  L_HJC]

@@ -1,0 +1,225 @@
+"""Monocular refinement on what a phone would see of a real mocap trial, against the mocap truth.
+
+    python benchmarks/synthetic_monocular.py [--trial FOLDER] [--name walking1 squats1 STS1]
+
+From the lab-validation markers (joint centres and feet from the mocap markers) it makes
+the keypoints a phone would give: projected into a virtual camera 45 deg anterolateral to
+the subject's mean heading, 3.5 m away, 1.2 m high, iPhone-like intrinsics (26 mm
+equivalent), 1080x1920 portrait at 60 fps, 2 px of pixel noise, a hidden limb in 10 % of
+the frames (low confidence, 15 px off), and an initial 3D estimate with the errors a
+monocular network makes (per-frame jitter of 2 cm, depth jitter of 3 cm, depth scaled by
+0.85, hip-centred: no global translation). It runs `refine` (and `--no-refine`: the CV+IK
+baseline) and `ik`, and prints against `ik` of the mocap markers themselves (same model,
+same scaling route): pelvis translation MAE and drift (the change of the pelvis error from the first frame to the last), 3D marker MAE, and the MAE of 18
+rotational degrees of freedom (pelvis 3, hips 6, knees 2, ankles 2, subtalar 2, lumbar 3).
+The monocular world's heading and origin are arbitrary: the virtual markers are first
+mapped onto the mocap markers of the same names by the best rotation about the vertical
+and translation (Procrustes, all frames), then tracked by IK. Paper's figures: 4.8 deg and 3.4 cm refined, 9.3 deg and
+11.0 cm for CV+IK.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from common import DEFAULT_DATA
+from drakecap.camera import Camera
+from drakecap.io.keypoints_file import LANDMARK_NAMES, Keypoints
+from drakecap.io.opensim_files import R_GW, MarkerData, read_trc, write_trc
+from drakecap.kinematics import run_ik
+from drakecap.refine import run_refine
+
+DOFS = ["pelvis_tilt", "pelvis_list", "pelvis_rotation", "hip_flexion_r", "hip_adduction_r",
+        "hip_rotation_r", "hip_flexion_l", "hip_adduction_l", "hip_rotation_l", "knee_angle_r",
+        "knee_angle_l", "ankle_angle_r", "ankle_angle_l", "subtalar_angle_r", "subtalar_angle_l",
+        "lumbar_extension", "lumbar_bending", "lumbar_rotation"]
+RATE = 60.0
+WIDTH, HEIGHT = 1080, 1920
+FOCAL = 26.0 / (0.8 * np.hypot(36, 24)) * HEIGHT
+ACTIVITY = {"walking": "walking", "squats": "squats", "sts": "sts"}
+
+
+def keypoints_from_markers(markers: MarkerData) -> np.ndarray:
+    """(T, 33, 3) BlazePose-like keypoints in W from the mocap markers."""
+    p = {name: markers.p_GM[:, i] @ R_GW for i, name in enumerate(markers.names)}  # G -> W rows
+    mean = lambda *names: np.mean([p[n] for n in names], axis=0)  # noqa: E731
+    points = {}
+    # The trials have lateral knee and ankle markers only: the joint centres lie half a knee
+    # (ankle) width medially, along the pelvis's left-right axis.
+    medial = p["L.ASIS"] - p["r.ASIS"]
+    medial /= np.linalg.norm(medial, axis=1, keepdims=True)
+    for side, s, S, sign in (("right", "r", "R", 1.0), ("left", "L", "L", -1.0)):
+        hip = p[f"{S}_HJC"]
+        knee = p[f"{s}_knee"] + sign * 0.05 * medial
+        ankle = p[f"{s}_ankle"] + sign * 0.035 * medial
+        elbow = mean(f"{S}_elbow_lat", f"{S}_elbow_med")
+        wrist = mean(f"{S}_wrist_radius", f"{S}_wrist_ulna")
+        hand = wrist + 0.08 * (wrist - elbow) / np.linalg.norm(wrist - elbow, axis=1, keepdims=True)
+        heel, toe = p[f"{s}_calc"], p[f"{s}_toe"]
+        points.update({f"{side}_hip": hip, f"{side}_knee": knee, f"{side}_ankle": ankle,
+                       f"{side}_heel": heel, f"{side}_foot_index": toe + 0.3 * (toe - heel),
+                       f"{side}_shoulder": p[f"{S}_Shoulder"], f"{side}_elbow": elbow,
+                       f"{side}_wrist": wrist, f"{side}_index": hand, f"{side}_pinky": hand,
+                       f"{side}_thumb": hand})
+    up = np.array([0.0, 0.0, 1.0])
+    across = points["left_shoulder"] - points["right_shoulder"]
+    forward = np.cross(across, up)
+    forward /= np.linalg.norm(forward, axis=1, keepdims=True)
+    left = np.cross(up, forward)
+    head = p["C7"] + 0.17 * up + 0.09 * forward
+    face = {"nose": (0.1, 0.0, 0.0), "left_eye_inner": (0.08, 0.015, 0.03), "left_eye": (0.075, 0.03, 0.03),
+            "left_eye_outer": (0.07, 0.045, 0.03), "right_eye_inner": (0.08, -0.015, 0.03),
+            "right_eye": (0.075, -0.03, 0.03), "right_eye_outer": (0.07, -0.045, 0.03),
+            "left_ear": (0.0, 0.075, 0.01), "right_ear": (0.0, -0.075, 0.01),
+            "mouth_left": (0.085, 0.025, -0.04), "mouth_right": (0.085, -0.025, -0.04)}
+    for name, (f, l, u) in face.items():
+        points[name] = head + f * forward + l * left + u * up
+    return np.stack([points[n] for n in LANDMARK_NAMES], axis=1)
+
+
+def resample(markers: MarkerData, rate: float) -> MarkerData:
+    grid = np.arange(markers.time[0], markers.time[-1], 1 / rate)
+    flat = markers.p_GM.reshape(len(markers.time), -1)
+    values = np.stack([np.interp(grid, markers.time, c) for c in flat.T], 1).reshape(len(grid), -1, 3)
+    return MarkerData(grid - grid[0], markers.names, values, rate)
+
+
+def phone(points_W: np.ndarray, rng) -> tuple[Keypoints, Camera]:
+    """What the virtual phone sees: keypoints and the camera they were made with."""
+    pelvis = points_W[:, [23, 24]].mean(1)
+    centre = pelvis.mean(0)
+    travel = pelvis[-1] - pelvis[0]
+    heading = np.arctan2(travel[1], travel[0]) if np.linalg.norm(travel[:2]) > 0.5 else 0.0
+    azimuth = heading + np.radians(45)
+    eye = centre + 3.5 * np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+    eye[2] = 1.2
+    z = centre - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R_CW = np.stack([x, y, z])                                 # rows: camera axes in W
+    K = np.array([[FOCAL, 0, WIDTH / 2], [0, FOCAL, HEIGHT / 2], [0, 0, 1.0]])
+    p_C = (points_W - eye) @ R_CW.T
+    uv = p_C[..., :2] / p_C[..., 2:] * FOCAL + [WIDTH / 2, HEIGHT / 2]
+    T = len(uv)
+    uv += rng.normal(0, 2.0, uv.shape)
+    visibility = np.full((T, 33), 0.95)
+    hidden = rng.random(T) < 0.1
+    far_side = [i for i, n in enumerate(LANDMARK_NAMES) if n.startswith("left_") and
+                any(k in n for k in ("elbow", "wrist", "knee", "ankle", "heel", "foot"))]
+    for k in np.nonzero(hidden)[0]:
+        visibility[k, far_side] = 0.2
+        uv[k, far_side] += rng.normal(0, 15.0, (len(far_side), 2))
+    # The network's 3D: camera-aligned, hip-centred, jittered, depth squashed.
+    world = p_C - p_C[:, [23, 24]].mean(1, keepdims=True)
+    world += rng.normal(0, 0.02, world.shape)
+    world[..., 2] = 0.85 * world[..., 2] + rng.normal(0, 0.03, (T, 1))
+    pixels = np.concatenate([uv, np.zeros((T, 33, 1)), visibility[..., None], np.ones((T, 33, 1))], 2)
+    box = np.column_stack([uv[..., 0].min(1), uv[..., 1].min(1), uv[..., 0].max(1), uv[..., 1].max(1)])
+    keypoints = Keypoints(np.arange(T) / RATE, np.arange(T), pixels, world, box, np.ones(T),
+                          np.ones(T, bool), np.zeros(T, np.int8),
+                          {"width": WIDTH, "height": HEIGHT, "fps": RATE})
+    return keypoints, Camera(WIDTH, HEIGHT, K, np.zeros(5), "virtual phone")
+
+
+def align(ours: np.ndarray, truth: np.ndarray):
+    """(R, t) about the vertical minimising |R ours + t - truth| over the rows (W, z up)."""
+    a, b = ours[:, :2] - ours[:, :2].mean(0), truth[:, :2] - truth[:, :2].mean(0)
+    u, _, vt = np.linalg.svd(a.T @ b)
+    R2 = (u @ vt).T
+    if np.linalg.det(R2) < 0:
+        u[:, -1] *= -1
+        R2 = (u @ vt).T
+    R = np.eye(3)
+    R[:2, :2] = R2
+    t = truth.mean(0) - ours.mean(0) @ R.T
+    return R, t
+
+
+def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path, rng) -> dict:
+    markers = resample(read_trc(folder / "MarkerData" / f"{trial}.trc"), RATE)
+    keypoints, camera = phone(keypoints_from_markers(markers), rng)
+    keypoints.save(out / "keypoints.npz")
+    camera.save(out / "camera.yaml")
+    activity = next((v for k, v in ACTIVITY.items() if trial.lower().startswith(k)), "other")
+    start = time.perf_counter()
+    report = run_refine(out / "keypoints.npz", out / "camera.yaml", reference["height"], out / "refine",
+                        activity=activity, refine=refine, progress=False)
+    refine_s = time.perf_counter() - start
+    # The monocular world's heading and origin are its own: align the virtual markers with the
+    # mocap markers of the same names before IK, so that the pelvis angles (whose Euler order
+    # starts from the ground's axes) compare.
+    virtual = read_trc(out / "refine" / "markers.trc")
+    n = min(len(virtual.time), len(markers.time))
+    names = [m for m in virtual.names if m in markers.names]
+    p_ours = virtual.p_GM[:n, [virtual.names.index(m) for m in names]] @ R_GW    # G -> W rows
+    p_truth = markers.p_GM[:n, [markers.names.index(m) for m in names]] @ R_GW
+    R, t = align(p_ours.reshape(-1, 3), p_truth.reshape(-1, 3))
+    marker_error = np.linalg.norm(p_ours @ R.T + t - p_truth, axis=2).mean()
+    aligned = (virtual.p_GM @ R_GW) @ R.T + t
+    write_trc(out / "aligned.trc", MarkerData(virtual.time, virtual.names, aligned @ R_GW.T, virtual.rate))
+    ours = run_ik(markers_path=out / "aligned.trc", static_path=out / "refine" / "static.trc",
+                  mass=60.0, height=None, out_dir=out / "ik", quiet=True).solution
+    truth = reference["ik"].solution
+    n = min(n, len(ours.time), len(truth.time))
+    col = lambda s, name: s.coordinates[:n, s.coordinate_names.index(name)]  # noqa: E731
+    pelvis_ours = np.stack([col(ours, f"pelvis_t{a}") for a in "xyz"], 1)
+    pelvis_truth = np.stack([col(truth, f"pelvis_t{a}") for a in "xyz"], 1)
+    offset = pelvis_ours - pelvis_truth
+    error = np.linalg.norm(offset, axis=1)
+    drift = np.linalg.norm(offset[-1] - offset[0])          # how far the error wandered
+    dof = {}
+    for name in DOFS:
+        difference = col(ours, name) - col(truth, name)
+        dof[name] = np.degrees(np.abs(np.angle(np.exp(1j * difference))).mean())
+    return {"pelvis_cm": 100 * error.mean(), "drift_cm": 100 * drift, "marker_cm": 100 * marker_error,
+            "dof_deg": float(np.mean(list(dof.values()))), "dofs": dof, "refine_s": refine_s,
+            "frames": len(keypoints.times), "reprojection_px": report["final"]["reprojection_px"]["mean"]}
+
+
+def reference_ik(folder: Path, trial: str, out: Path) -> dict:
+    markers = resample(read_trc(folder / "MarkerData" / f"{trial}.trc"), RATE)
+    write_trc(out / "mocap.trc", markers)
+    result = run_ik(markers_path=out / "mocap.trc", static_path=folder / "MarkerData" / "static1.trc",
+                    mass=60.0, height=None, out_dir=out / "mocap_ik", quiet=True)
+    static = read_trc(folder / "MarkerData" / "static1.trc")
+    c7 = static.p_GM[:, static.names.index("C7"), 1].mean()
+    # Stature from the C7 marker's height (C7 at 0.845 of stature, Drillis & Contini).
+    return {"height": float(c7 / 0.845), "ik": result}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trial", type=Path, default=DEFAULT_DATA / "mocap" / "labvalidation_subject4",
+                        help="a folder in the lab-validation layout (MarkerData/NAME.trc, static1.trc)")
+    parser.add_argument("--name", nargs="+", default=["walking1", "squats1", "STS1"])
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    if not (args.trial / "MarkerData").is_dir():
+        print(f"no lab-validation data at {args.trial}: nothing to benchmark")
+        return
+    for trial in args.name:
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            reference = reference_ik(args.trial, trial, tmp)
+            for refine in (True, False):
+                out = tmp / ("refined" if refine else "cv_ik")
+                out.mkdir()
+                r = evaluate(args.trial, trial, refine, reference, out, np.random.default_rng(args.seed))
+                label = "refined" if refine else "CV+IK  "
+                print(f"{trial} {label}: rotational DOF MAE {r['dof_deg']:.1f} deg, pelvis translation "
+                      f"MAE {r['pelvis_cm']:.1f} cm, drift {r['drift_cm']:.1f} cm, marker MAE "
+                      f"{r['marker_cm']:.1f} cm, reprojection {r['reprojection_px']:.1f} px; "
+                      f"{r['frames']} frames refined in {r['refine_s']:.1f} s")
+                worst = sorted(r["dofs"].items(), key=lambda kv: -kv[1])[:4]
+                print("    largest: " + ", ".join(f"{k} {v:.1f}" for k, v in worst))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""The Torch skeleton of the refinement: its geometry, shape and kinematics."""
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from drakecap.body.model import GROUPS, BodyModel, axis_angle_to_matrix, load_template
+from drakecap.io.keypoints_file import LANDMARK_NAMES
+from drakecap.io.opensim_files import R_GW
+
+
+@pytest.fixture(scope="module")
+def body():
+    return BodyModel()
+
+
+def test_rest_pose_is_the_template(body):
+    template = load_template()
+    joints, points = body.rest(torch.zeros(len(GROUPS), dtype=torch.float64))
+    for k, name in enumerate(body.point_names):
+        np.testing.assert_allclose(points[0, k].numpy(), template["points"][name]["p_W"], atol=1e-6)
+    assert joints.shape == (1, 15, 3)
+    assert [body.point_names[i] for i in body.keypoint_index] == list(LANDMARK_NAMES)
+
+
+def test_height_is_a_function_of_shape(body):
+    zero = torch.zeros(len(GROUPS), dtype=torch.float64)
+    assert float(body.height(zero)) == pytest.approx(body.template_height)
+    taller = zero + np.log(1.1)
+    assert float(body.height(taller)) == pytest.approx(1.1 * body.template_height)
+    longer_shanks = zero.clone()
+    longer_shanks[GROUPS.index("shank")] = np.log(1.2)
+    gained = float(body.height(longer_shanks)) - body.template_height
+    shank = load_template()["joints"]
+    length = shank["knee_r"]["p_W"][2] - shank["ankle_r"]["p_W"][2]
+    assert gained == pytest.approx(0.2 * length, rel=1e-6)
+
+
+def test_axis_angle_matches_scipy_and_is_smooth_at_zero():
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(50, 3))
+    np.testing.assert_allclose(axis_angle_to_matrix(torch.tensor(v)).numpy(),
+                               Rotation.from_rotvec(v).as_matrix(), atol=1e-12)
+    zero = torch.zeros(1, 3, dtype=torch.float64, requires_grad=True)
+    axis_angle_to_matrix(zero).sum().backward()
+    assert torch.isfinite(zero.grad).all()
+
+
+def test_posing_moves_the_children_only(body):
+    """Bending the right knee by 90 deg swings the shank backwards, leaves the thigh."""
+    T = 1
+    shape = torch.zeros(len(GROUPS), dtype=torch.float64)
+    rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64)
+    rotations[0, body.joint_names.index("knee_r") - 1] = torch.tensor([0.3, np.pi / 2, 0.2])
+    zero = torch.zeros(T, 3, dtype=torch.float64)
+    rest_j, rest_p = body(shape, zero, zero, torch.zeros_like(rotations))
+    joints, points = body(shape, zero, zero, rotations)
+    knee, ankle = body.joint_names.index("knee_r"), body.joint_names.index("ankle_r")
+    np.testing.assert_allclose(joints[0, knee], rest_j[0, knee])
+    shank = (joints[0, ankle] - joints[0, knee]).numpy()
+    assert shank[0] < -0.39 and abs(shank[1]) < 1e-9 and abs(shank[2]) < 0.02   # a hinge: x, z of the
+    np.testing.assert_allclose(points[0, body.point_names.index("left_heel")],       # rotation ignored
+                               rest_p[0, body.point_names.index("left_heel")])
+
+
+def test_the_ground_frame_matches_the_plant():
+    from drakecap.models.plant import R_WG_matrix
+
+    np.testing.assert_allclose(R_GW, R_WG_matrix.T, atol=1e-12)
+
+
+def test_shipped_template_is_what_the_model_gives(generic):
+    from drakecap.models.body_template import body_template
+
+    fresh = body_template(generic)
+    shipped = load_template()
+    assert fresh["markers"] == shipped["markers"] and fresh["height"] == pytest.approx(shipped["height"])
+    for kind in ("joints", "points"):
+        assert list(fresh[kind]) == list(shipped[kind])
+        for name in fresh[kind]:
+            np.testing.assert_allclose(fresh[kind][name]["p_W"], shipped[kind][name]["p_W"], atol=1e-5)
+    model_markers = {m.name for m in generic.markers}
+    assert set(shipped["markers"]) <= model_markers          # what refine writes, ik can track

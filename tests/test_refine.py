@@ -1,0 +1,149 @@
+"""The refinement stage on synthetic keypoints of a known body, and its bad input."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from drakecap.app.cli import main
+from drakecap.body import fit
+from drakecap.body.model import GROUPS, BodyModel
+from drakecap.camera import Camera
+from drakecap.io.keypoints_file import Keypoints
+from drakecap.io.opensim_files import read_trc
+from drakecap.refine import run_refine
+
+RATE = 30.0
+
+
+def _walk(body: BodyModel, T: int, height: float):
+    """A body walking 1 m/s along x, legs swinging; -> (shape, joints, points) in W."""
+    t = np.arange(T) / RATE
+    shape = torch.full((len(GROUPS),), np.log(height / body.template_height), dtype=torch.float64)
+    rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64)
+    phase = 2 * np.pi * 0.9 * t
+    index = {name: k - 1 for k, name in enumerate(body.joint_names)}
+    rotations[:, index["hip_r"], 1] = torch.tensor(-0.4 * np.sin(phase))
+    rotations[:, index["hip_l"], 1] = torch.tensor(0.4 * np.sin(phase))
+    rotations[:, index["knee_r"], 1] = torch.tensor(0.5 * (1 + np.cos(phase)))
+    rotations[:, index["knee_l"], 1] = torch.tensor(0.5 * (1 - np.cos(phase)))
+    rotations[:, index["shoulder_r"], 1] = torch.tensor(0.3 * np.sin(phase))
+    rotations[:, index["shoulder_l"], 1] = torch.tensor(-0.3 * np.sin(phase))
+    pelvis = torch.tensor(np.column_stack([1.0 * t - 1.0, 0.2 * np.ones(T),
+                                           0.93 * height / 1.705 + 0.01 * np.cos(2 * phase)]))
+    with torch.no_grad():
+        joints, points = body(shape, torch.zeros(T, 3, dtype=torch.float64), pelvis, rotations)
+    return shape, joints.numpy(), points.numpy()
+
+
+def _phone(body, points, rng, width=1080, height=1920):
+    """A camera 4 m away at 45 deg, 1.3 m high; keypoints as BlazePose would give them."""
+    f = 1440.0
+    K = np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1.0]])
+    eye = np.array([2.83, 2.83 + 0.2, 1.3])
+    z = np.array([0.0, 0.2, 0.9]) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0, 0, 1.0])
+    x /= np.linalg.norm(x)
+    R_CW = np.stack([x, np.cross(z, x), z])
+    kp = points[:, body.keypoint_index]
+    p_C = (kp - eye) @ R_CW.T
+    uv = p_C[..., :2] / p_C[..., 2:] * f + K[:2, 2] + rng.normal(0, 1.0, p_C[..., :2].shape)
+    T = len(uv)
+    world = p_C - p_C[:, [23, 24]].mean(1, keepdims=True) + rng.normal(0, 0.01, p_C.shape)
+    world[..., 2] *= 0.9
+    pixels = np.concatenate([uv, np.zeros((T, 33, 1)), np.full((T, 33, 1), 0.9), np.ones((T, 33, 1))], 2)
+    box = np.column_stack([uv[..., 0].min(1), uv[..., 1].min(1), uv[..., 0].max(1), uv[..., 1].max(1)])
+    keypoints = Keypoints(np.arange(T) / RATE, np.arange(T), pixels, world, box, np.ones(T),
+                          np.ones(T, bool), np.zeros(T, np.int8), {"width": width, "height": height})
+    return keypoints, Camera(width, height, K, np.zeros(5), "test camera")
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("scene")
+    body = BodyModel()
+    shape, joints, points = _walk(body, 75, 1.75)
+    keypoints, camera = _phone(body, points, np.random.default_rng(0))
+    keypoints.save(folder / "keypoints.npz")
+    camera.save(folder / "camera.yaml")
+    return folder, body, joints
+
+
+def _aligned_error(ours: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Per-frame distance after the best rotation about z and translation (the world's
+    heading and origin are the refinement's own)."""
+    a, b = ours - ours.mean(0), truth - truth.mean(0)
+    u, _, vt = np.linalg.svd(a[:, :2].T @ b[:, :2])
+    R = np.eye(3)
+    R[:2, :2] = (u @ vt).T
+    return np.linalg.norm(a @ R.T - b, axis=1)
+
+
+def test_refinement_recovers_the_walk(scene, tmp_path):
+    folder, body, joints = scene
+    report = run_refine(folder / "keypoints.npz", folder / "camera.yaml", 1.75, tmp_path / "out",
+                        activity="walking", progress=False)
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == ["contacts.csv", "markers.trc", "refine_report.json",
+                                                    "refined.npz", "static.trc"]
+    assert report["final"]["reprojection_px"]["mean"] < report["initial"]["reprojection_px"]["mean"]
+    assert report["final"]["reprojection_px"]["mean"] < 3.0
+    assert report["height_of_body_m"] == pytest.approx(1.75, abs=0.01)
+    refined = np.load(out / "refined.npz")
+    pelvis_error = _aligned_error(refined["root_position"], joints[:, 0])
+    assert pelvis_error.mean() < 0.05
+    # The floor is found: the pelvis stands at its height above it.
+    assert np.median(refined["root_position"][:, 2]) == pytest.approx(np.median(joints[:, 0, 2]), abs=0.04)
+    markers = read_trc(out / "markers.trc")
+    assert markers.names == body.marker_names and markers.rate == RATE
+    assert len(read_trc(out / "static.trc").time) == 10
+    stages = json.loads((out / "refine_report.json").read_text())["stages"]
+    for stage in stages.values():
+        assert stage["objective"]["after"] < stage["objective"]["before"]
+    assert stages["pose"]["reprojection"]["after"] < stages["pose"]["reprojection"]["before"]
+    header = (out / "contacts.csv").read_text().splitlines()[0]
+    assert header.startswith("time,right_heel_probability")
+
+
+def test_no_refine_writes_the_initial_estimate(scene, tmp_path, capsys):
+    folder, _, _ = scene
+    out = tmp_path / "cv"
+    assert main(["refine", str(folder / "keypoints.npz"), "--camera", str(folder / "camera.yaml"),
+                 "--height", "1.75", "--no-refine", "-o", str(out), "--quiet"]) == 0
+    report = json.loads((out / "refine_report.json").read_text())
+    assert report["refined"] is False and report["stages"] == {}
+    assert "initial estimate" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--height", "175"], "outside 0.5-2.5 m"),
+    (["--height", "1.75", "--config", "typo.yaml"], "unknown key"),
+])
+def test_bad_input_is_refused_and_nothing_written(scene, tmp_path, capsys, args, message):
+    folder, _, _ = scene
+    shipped = Path(__file__).parents[1] / "configs" / "walking.yaml"
+    (tmp_path / "typo.yaml").write_text(shipped.read_text().replace("  iterations: 200", "  iteratons: 200"))
+    args = [a.replace("typo.yaml", str(tmp_path / "typo.yaml")) for a in args]
+    out = tmp_path / "out"
+    assert main(["refine", str(folder / "keypoints.npz"), "--camera", str(folder / "camera.yaml"),
+                 *args, "-o", str(out), "--quiet"]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_keypoints_and_camera_of_different_videos_are_refused(scene, tmp_path, capsys):
+    folder, _, _ = scene
+    other = Camera.load(folder / "camera.yaml").scaled_to(540, 960)
+    other.save(tmp_path / "camera.yaml")
+    assert main(["refine", str(folder / "keypoints.npz"), "--camera", str(tmp_path / "camera.yaml"),
+                 "--height", "1.75", "-o", str(tmp_path / "out"), "--quiet"]) == 2
+    assert "not the same video" in capsys.readouterr().err
+
+
+def test_contact_bouts_need_hysteresis():
+    p = np.array([0.1, 0.7, 0.5, 0.55, 0.7, 0.3, 0.5, 0.65, 0.7, 0.7, 0.1])[:, None]
+    assert fit.contact_bouts(p) == [[(1, 5), (7, 10)]]
+    assert fit.contact_bouts(np.array([[0.1], [0.9], [0.2]])) == [[]]      # one frame is no bout
