@@ -16,6 +16,9 @@ The monocular world's heading and origin are arbitrary: the virtual markers are 
 mapped onto the mocap markers of the same names by the best rotation about the vertical
 and translation (Procrustes, all frames), then tracked by IK. Paper's figures: 4.8 deg and 3.4 cm refined, 9.3 deg and
 11.0 cm for CV+IK.
+
+It also runs on the real 4-camera clip: the monocular result on cam01 against a
+triangulation of BlazePose's keypoints in cam02-04 (with the clip's Qualisys calibration).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from common import DEFAULT_DATA
+from drakecap.body.model import BodyModel
 from drakecap.camera import Camera
 from drakecap.io.keypoints_file import LANDMARK_NAMES, Keypoints
 from drakecap.io.opensim_files import R_GW, MarkerData, read_trc, write_trc
@@ -200,7 +204,11 @@ def main():
                         help="a folder in the lab-validation layout (MarkerData/NAME.trc, static1.trc)")
     parser.add_argument("--name", nargs="+", default=["walking1", "squats1", "STS1"])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--video", type=Path, default=DEFAULT_DATA / "video" / "pose2sim_single_person",
+                        help="the 4-camera clip (videos/cam01-04.mp4, calibration/Calib.qca.txt)")
     args = parser.parse_args()
+    if (args.video / "videos").is_dir():
+        multicamera(args.video)
     if not (args.trial / "MarkerData").is_dir():
         print(f"no lab-validation data at {args.trial}: nothing to benchmark")
         return
@@ -223,3 +231,69 @@ def main():
 
 if __name__ == "__main__":
     main()
+
+
+def triangulate(views: list[tuple[np.ndarray, Camera]]) -> np.ndarray:
+    """(T, 33, 3) points from several calibrated views of BlazePose keypoints: per point, the
+    visibility-weighted linear (DLT) solution over the views that see it (visibility > 0.5),
+    NaN where fewer than two do. views: (pixels (T, 33, 5), camera with R_CW, p_CW)."""
+    import cv2
+
+    T = len(views[0][0])
+    rows = []
+    for pixels, camera in views:
+        uv = cv2.undistortPoints(np.nan_to_num(pixels[..., :2]).reshape(-1, 1, 2), camera.K,
+                                 camera.distortion).reshape(T, 33, 2)     # normalised coordinates
+        P = np.hstack([camera.R_CW, camera.p_CW[:, None]])
+        rows.append((uv, np.nan_to_num(pixels[..., 3]) * np.isfinite(pixels[..., 0]), P))
+    points = np.full((T, 33, 3), np.nan)
+    for k in range(T):
+        for j in range(33):
+            A = [w[k, j] * (uv[k, j, axis] * P[2] - P[axis]) for uv, w, P in rows for axis in (0, 1)
+                 if w[k, j] > 0.5]
+            if len(A) >= 4:
+                X = np.linalg.svd(np.array(A))[2][-1]
+                points[k, j] = X[:3] / X[3]
+    return points
+
+
+def multicamera(folder: Path):
+    """Monocular on cam01 against a triangulation of cam02-04 (BlazePose in each view)."""
+    from drakecap.camera import read_calibration
+    from drakecap.keypoints import run_keypoints
+    from drakecap.pose.blazepose import BlazePose
+
+    calibration = folder / "calibration" / "Calib.qca.txt"
+    limbs = [i for i, n in enumerate(LANDMARK_NAMES) if any(
+        k in n for k in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle", "heel", "foot_index"))]
+    model = BlazePose()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        views = []
+        for name in ("cam01", "cam02", "cam03", "cam04"):
+            video = folder / "videos" / f"{name}.mp4"
+            keypoints = run_keypoints(video, tmp / name, calibration=calibration, progress=False, model=model)
+            views.append((keypoints.pixels, read_calibration(calibration, name).scaled_to(keypoints.width,
+                                                                                          keypoints.height)))
+        truth = triangulate(views[1:])
+        # Stature from the nose's height above the floor (z = 0 in the lab) where the subject
+        # stands tallest: the nose at 0.935 of stature (Drillis & Contini).
+        height = float(np.nanpercentile(truth[:, 0, 2], 95) / 0.935)
+        for refine in (True, False):
+            out = tmp / ("refined" if refine else "cv")
+            run_refine(tmp / "cam01" / "keypoints.npz", tmp / "cam01" / "camera.yaml", height, out,
+                       refine=refine, progress=False)
+            refined = np.load(out / "refined.npz")
+            ours = refined["points"][:, BodyModel().keypoint_index][:, limbs]
+            lab = truth[:, limbs]
+            ok = np.isfinite(lab[..., 0])
+            a, b = ours[ok], lab[ok]
+            ca, cb = a.mean(0), b.mean(0)
+            u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+            d = np.sign(np.linalg.det(u @ vt))
+            R = (u @ np.diag([1, 1, d]) @ vt).T
+            error = np.linalg.norm((a - ca) @ R.T + cb - b, axis=1)
+            label = "refined" if refine else "CV+IK  "
+            print(f"pose2sim cam01 {label}: limb keypoints against the cam02-04 triangulation, after "
+                  f"a rigid alignment: {100 * error.mean():.1f} cm mean, {100 * np.median(error):.1f} cm "
+                  f"median ({ok.sum()} points; height taken as {height:.2f} m from the triangulation)")

@@ -216,11 +216,15 @@ def _from_qca(root, name: str | None, path: Path) -> Camera:
     distortion = np.array([get("radialDistortion1"), get("radialDistortion2"),
                            get("tangentalDistortion1"), get("tangentalDistortion2"),
                            get("radialDistortion3")])
+    # The transform is the camera's position in the world (mm) and a rotation whose rows are
+    # the world axes in a camera frame that looks along -z with y up; OpenCV's camera looks
+    # along +z with y down: a half turn about x (as Pose2Sim reads these files).
     t = cam.find("transform")
-    R_WC = np.array([[float(t.get(f"r{r}{c}")) for c in (1, 2, 3)] for r in (1, 2, 3)])
+    M = np.array([[float(t.get(f"r{r}{c}")) for c in (1, 2, 3)] for r in (1, 2, 3)])
     p_WC = np.array([float(t.get(k)) for k in ("x", "y", "z")]) / 1000.0
+    R_CW = np.diag([1.0, -1.0, -1.0]) @ M
     return Camera(width, height, K, distortion, f"calibration {path.name} [{key}]",
-                  R_WC.T, -R_WC.T @ p_WC)
+                  R_CW, -R_CW @ p_WC)
 
 
 def _from_mapping(data: dict, path: Path) -> Camera:
