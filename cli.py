@@ -104,6 +104,13 @@ def _convert_osim(args) -> None:
         print("\n".join(["notes:", *notes]))
 
 
+def _outputs(command: argparse.ArgumentParser, run) -> None:
+    """The options every stage command shares, and what it runs."""
+    command.add_argument("-o", "--out", required=True, help="output folder")
+    command.add_argument("--quiet", action="store_true", help="no progress bars")
+    command.set_defaults(run=run)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drakecap", description=__doc__)
     parser.add_argument("--version", action="version", version=f"drakecap {__version__}")
@@ -118,9 +125,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="shipped model name or model definition (default: LaiUhlrich2022)")
     ik.add_argument("--solver", default="gauss-newton", choices=["gauss-newton", "snopt"],
                     help="IK solver (default: gauss-newton)")
-    ik.add_argument("-o", "--out", required=True, help="output folder")
-    ik.add_argument("--quiet", action="store_true", help="no progress bar")
-    ik.set_defaults(run=_ik)
+    _outputs(ik, _ik)
 
     inverse = commands.add_parser("id", help="inverse dynamics with measured force plates")
     inverse.add_argument("kinematics", help="coordinates (.mot, OpenSim names)")
@@ -135,9 +140,7 @@ def _parser() -> argparse.ArgumentParser:
                          help="kinematics low-pass cutoff (Hz, default 6; 0 for none)")
     inverse.add_argument("--start", type=float, help="first time (s)")
     inverse.add_argument("--end", type=float, help="last time (s)")
-    inverse.add_argument("-o", "--out", required=True, help="output folder")
-    inverse.add_argument("--quiet", action="store_true", help="no progress bar")
-    inverse.set_defaults(run=_id)
+    _outputs(inverse, _id)
 
     dynamics = commands.add_parser("dynamics", help="kinetics without force plates: a tracking "
                                    "simulation with compliant foot contact")
@@ -149,9 +152,7 @@ def _parser() -> argparse.ArgumentParser:
     dynamics.add_argument("--start", type=float, help="first time (s)")
     dynamics.add_argument("--end", type=float, help="last time (s)")
     dynamics.add_argument("--solver", default="gauss-newton", choices=["gauss-newton", "ipopt"])
-    dynamics.add_argument("-o", "--out", required=True, help="output folder")
-    dynamics.add_argument("--quiet", action="store_true", help="no progress bar")
-    dynamics.set_defaults(run=_dynamics)
+    _outputs(dynamics, _dynamics)
 
     setup = commands.add_parser("setup", help="fetch and convert the BlazePose weights (once)")
     setup.add_argument("--wheel", help="a downloaded mediapipe==0.10.21 wheel, for offline machines")
@@ -168,9 +169,7 @@ def _parser() -> argparse.ArgumentParser:
     keypoints.add_argument("--person", metavar="X,Y",
                            help="follow the person nearest this pixel (default: who moves most)")
     keypoints.add_argument("--overlay", action="store_true", help="also write OUT/overlay.mp4")
-    keypoints.add_argument("-o", "--out", required=True, help="output folder")
-    keypoints.add_argument("--quiet", action="store_true", help="no progress bars")
-    keypoints.set_defaults(run=_keypoints)
+    _outputs(keypoints, _keypoints)
 
     refine = commands.add_parser("refine", help="keypoints -> refined 3D body and virtual markers")
     refine.add_argument("keypoints", help="drakecap keypoints' OUT/keypoints.npz")
@@ -181,9 +180,7 @@ def _parser() -> argparse.ArgumentParser:
     refine.add_argument("--config", help="a settings .yaml to use instead of the activity's")
     refine.add_argument("--no-refine", action="store_true",
                         help="write the initial estimate only (the CV+IK baseline)")
-    refine.add_argument("-o", "--out", required=True, help="output folder")
-    refine.add_argument("--quiet", action="store_true", help="no progress bars")
-    refine.set_defaults(run=_refine)
+    _outputs(refine, _refine)
 
     convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
     convert.add_argument("osim", help="OpenSim model (.osim)")

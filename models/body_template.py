@@ -20,31 +20,21 @@ import yaml
 from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
 
-# Vision joints: name -> (parent, the model body whose origin is the joint centre, scale group).
-JOINTS = {
-    "pelvis": (None, "pelvis", "pelvis"),
-    "hip_r": ("pelvis", "femur_r", "pelvis"),
-    "knee_r": ("hip_r", "tibia_r", "thigh"),
-    "ankle_r": ("knee_r", "talus_r", "shank"),
-    "hip_l": ("pelvis", "femur_l", "pelvis"),
-    "knee_l": ("hip_l", "tibia_l", "thigh"),
-    "ankle_l": ("knee_l", "talus_l", "shank"),
-    "lumbar": ("pelvis", "torso", "pelvis"),
-    "neck": ("lumbar", None, "trunk"),
-    "shoulder_r": ("lumbar", "humerus_r", "trunk"),
-    "elbow_r": ("shoulder_r", "ulna_r", "upper_arm"),
-    "wrist_r": ("elbow_r", "hand_r", "forearm"),
-    "shoulder_l": ("lumbar", "humerus_l", "trunk"),
-    "elbow_l": ("shoulder_l", "ulna_l", "upper_arm"),
-    "wrist_l": ("elbow_l", "hand_l", "forearm"),
-}
-# Which vision joint carries the points fixed on each model body.
-BODY_JOINT = {"pelvis": "pelvis", "femur_r": "hip_r", "femur_l": "hip_l", "patella_r": "knee_r",
-              "patella_l": "knee_l", "tibia_r": "knee_r", "tibia_l": "knee_l", "talus_r": "ankle_r",
-              "talus_l": "ankle_l", "calcn_r": "ankle_r", "calcn_l": "ankle_l", "toes_r": "ankle_r",
-              "toes_l": "ankle_l", "torso": "lumbar", "humerus_r": "shoulder_r",
-              "humerus_l": "shoulder_l", "ulna_r": "elbow_r", "ulna_l": "elbow_l",
-              "radius_r": "elbow_r", "radius_l": "elbow_l", "hand_r": "wrist_r", "hand_l": "wrist_l"}
+# Vision joints: name -> (parent, the model body whose origin is the joint centre, scale group);
+# the sided ones per side (_r, _l), parents before children.
+JOINTS = {"pelvis": (None, "pelvis", "pelvis"), "lumbar": ("pelvis", "torso", "pelvis"),
+          "neck": ("lumbar", None, "trunk")}
+for _s in "rl":
+    for _name, _parent, _body, _group in (
+            ("hip", "pelvis", "femur", "pelvis"), ("knee", "hip", "tibia", "thigh"),
+            ("ankle", "knee", "talus", "shank"), ("shoulder", "lumbar", "humerus", "trunk"),
+            ("elbow", "shoulder", "ulna", "upper_arm"), ("wrist", "elbow", "hand", "forearm")):
+        JOINTS[f"{_name}_{_s}"] = (_parent if _parent in JOINTS else f"{_parent}_{_s}", f"{_body}_{_s}", _group)
+# Which vision joint carries the points fixed on each model body: the body whose origin the
+# joint is, and the bodies that move with those.
+BODY_JOINT = {body: joint for joint, (_, body, _) in JOINTS.items() if body}
+BODY_JOINT.update({f"{body}_{s}": f"{joint}_{s}" for s in "rl" for body, joint in
+                   (("patella", "knee"), ("calcn", "ankle"), ("toes", "ankle"), ("radius", "elbow"))})
 # The anatomical markers of the model that the refinement writes: OpenCap Monocular's virtual
 # set, as far as LaiUhlrich2022's marker set has them (its T6, L4, big toes, index and pinky
 # markers it has not), and the hip joint centres, which the scaling set-up measures the

@@ -7,6 +7,14 @@ joints:
     parent: null
     group: pelvis
     p_W: [0.0, 0.0, 0.93353]
+  lumbar:
+    parent: pelvis
+    group: pelvis
+    p_W: [-0.1007, 0.0, 1.01503]
+  neck:
+    parent: lumbar
+    group: trunk
+    p_W: [-0.1807, -0.003, 1.43503]
   hip_r:
     parent: pelvis
     group: pelvis
@@ -19,26 +27,6 @@ joints:
     parent: knee_r
     group: shank
     p_W: [-0.0627, -0.077, 0.04895]
-  hip_l:
-    parent: pelvis
-    group: pelvis
-    p_W: [-0.05628, 0.07726, 0.85504]
-  knee_l:
-    parent: hip_l
-    group: thigh
-    p_W: [-0.0527, 0.077, 0.44895]
-  ankle_l:
-    parent: knee_l
-    group: shank
-    p_W: [-0.0627, 0.077, 0.04895]
-  lumbar:
-    parent: pelvis
-    group: pelvis
-    p_W: [-0.1007, 0.0, 1.01503]
-  neck:
-    parent: lumbar
-    group: trunk
-    p_W: [-0.1807, -0.003, 1.43503]
   shoulder_r:
     parent: lumbar
     group: trunk
@@ -51,6 +39,18 @@ joints:
     parent: elbow_r
     group: forearm
     p_W: [-0.09992, -0.2001, 0.85141]
+  hip_l:
+    parent: pelvis
+    group: pelvis
+    p_W: [-0.05628, 0.07726, 0.85504]
+  knee_l:
+    parent: hip_l
+    group: thigh
+    p_W: [-0.0527, 0.077, 0.44895]
+  ankle_l:
+    parent: knee_l
+    group: shank
+    p_W: [-0.0627, 0.077, 0.04895]
   shoulder_l:
     parent: lumbar
     group: trunk

@@ -36,28 +36,20 @@ _ACTIVATIONS = {
     ActivationFunctionType.TANH: "tanh",
 }
 
+_WINDOW = {"padding": "Padding", "stride_h": "StrideH", "stride_w": "StrideW"}
+_CONV = {**_WINDOW, "dilation_h": "DilationHFactor", "dilation_w": "DilationWFactor",
+         "activation": "FusedActivationFunction"}
+_POOL = {**_WINDOW, "filter_h": "FilterHeight", "filter_w": "FilterWidth",
+         "activation": "FusedActivationFunction"}
 # Per operator: (options class, {our key: accessor name}).
 _OPTIONS = {
-    "CONV_2D": (tflite.Conv2DOptions, {
-        "padding": "Padding", "stride_h": "StrideH", "stride_w": "StrideW",
-        "dilation_h": "DilationHFactor", "dilation_w": "DilationWFactor",
-        "activation": "FusedActivationFunction"}),
-    "DEPTHWISE_CONV_2D": (tflite.DepthwiseConv2DOptions, {
-        "padding": "Padding", "stride_h": "StrideH", "stride_w": "StrideW",
-        "dilation_h": "DilationHFactor", "dilation_w": "DilationWFactor",
-        "depth_multiplier": "DepthMultiplier", "activation": "FusedActivationFunction"}),
+    "CONV_2D": (tflite.Conv2DOptions, _CONV),
+    "DEPTHWISE_CONV_2D": (tflite.DepthwiseConv2DOptions, {**_CONV, "depth_multiplier": "DepthMultiplier"}),
     "ADD": (tflite.AddOptions, {"activation": "FusedActivationFunction"}),
     "MUL": (tflite.MulOptions, {"activation": "FusedActivationFunction"}),
-    "CONCATENATION": (tflite.ConcatenationOptions, {
-        "axis": "Axis", "activation": "FusedActivationFunction"}),
-    "MAX_POOL_2D": (tflite.Pool2DOptions, {
-        "padding": "Padding", "stride_h": "StrideH", "stride_w": "StrideW",
-        "filter_h": "FilterHeight", "filter_w": "FilterWidth",
-        "activation": "FusedActivationFunction"}),
-    "AVERAGE_POOL_2D": (tflite.Pool2DOptions, {
-        "padding": "Padding", "stride_h": "StrideH", "stride_w": "StrideW",
-        "filter_h": "FilterHeight", "filter_w": "FilterWidth",
-        "activation": "FusedActivationFunction"}),
+    "CONCATENATION": (tflite.ConcatenationOptions, {"axis": "Axis", "activation": "FusedActivationFunction"}),
+    "MAX_POOL_2D": (tflite.Pool2DOptions, _POOL),
+    "AVERAGE_POOL_2D": (tflite.Pool2DOptions, _POOL),
     "RESIZE_BILINEAR": (tflite.ResizeBilinearOptions, {
         "align_corners": "AlignCorners", "half_pixel_centers": "HalfPixelCenters"}),
     "DEPTH_TO_SPACE": (tflite.DepthToSpaceOptions, {"block_size": "BlockSize"}),
