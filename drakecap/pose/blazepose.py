@@ -233,25 +233,34 @@ class RoiSmoother:
 
 
 class BlazePose:
-    """The two networks (traced once for speed) and the steps between them."""
+    """The two networks (traced once for speed) and the steps between them.
 
-    def __init__(self, threads: int | None = None):
-        if threads:
-            torch.set_num_threads(threads)
+    device: where the networks run (default: CUDA when there is a GPU, else the CPU); the
+    tracker is sequential (each frame's region comes from the previous frame), so frames go
+    one at a time either way, and the steps around the networks stay on the CPU.
+    """
+
+    def __init__(self, device: str | None = None):
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.anchors = anchors()
-        detector = TFLiteNet(load_graph("pose_detection")).eval()
+        detector = TFLiteNet(load_graph("pose_detection")).eval().to(self.device)
         # The segmentation head is the largest part of the landmark graph and unused here.
         landmarker = TFLiteNet(load_graph("pose_landmark_full"),
-                               outputs=["Identity", "Identity_1", "Identity_3", "Identity_4"]).eval()
+                               outputs=["Identity", "Identity_1", "Identity_3", "Identity_4"]).eval().to(self.device)
+        detector_input = torch.zeros(1, DETECTOR_SIZE, DETECTOR_SIZE, 3, device=self.device)
+        landmark_input = torch.zeros(1, LANDMARK_SIZE, LANDMARK_SIZE, 3, device=self.device)
         with torch.inference_mode():
-            self.detector = torch.jit.freeze(torch.jit.trace(
-                detector, torch.zeros(1, DETECTOR_SIZE, DETECTOR_SIZE, 3), check_trace=False))
-            self.landmarker = torch.jit.freeze(torch.jit.trace(
-                landmarker, torch.zeros(1, LANDMARK_SIZE, LANDMARK_SIZE, 3), check_trace=False))
+            self.detector = torch.jit.freeze(torch.jit.trace(detector, detector_input, check_trace=False))
+            self.landmarker = torch.jit.freeze(torch.jit.trace(landmarker, landmark_input, check_trace=False))
             # The JIT optimises on its first calls: make them here, not on the user's first frames.
             for _ in range(2):
-                self.detector(torch.zeros(1, DETECTOR_SIZE, DETECTOR_SIZE, 3))
-                self.landmarker(torch.zeros(1, LANDMARK_SIZE, LANDMARK_SIZE, 3))
+                self.detector(detector_input)
+                self.landmarker(landmark_input)
+
+    def _run(self, network, tensor: np.ndarray) -> list[np.ndarray]:
+        with torch.inference_mode():
+            outputs = network(torch.from_numpy(tensor)[None].to(self.device))
+        return [t[0].cpu().numpy() for t in outputs]
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         """All people the detector finds in an RGB image, best first."""
@@ -259,8 +268,7 @@ class BlazePose:
         frame = Roi(width / 2, height / 2, max(width, height), 0.0)     # letterboxed, aspect kept
         to_image = roi_transform(frame, DETECTOR_SIZE)
         tensor = crop(image, frame, DETECTOR_SIZE, cv2.BORDER_CONSTANT) / 127.5 - 1.0
-        with torch.inference_mode():
-            raw_boxes, raw_scores = (t[0].numpy() for t in self.detector(torch.from_numpy(tensor)[None]))
+        raw_boxes, raw_scores = self._run(self.detector, tensor)
         scores = _sigmoid(np.clip(raw_scores[:, 0], -100, 100))
         keep = scores >= MIN_DETECTION_SCORE
         if not keep.any():
@@ -276,8 +284,7 @@ class BlazePose:
         """The landmark model on `roi` of an RGB image."""
         to_image = roi_transform(roi, LANDMARK_SIZE)
         tensor = crop(image, roi, LANDMARK_SIZE, cv2.BORDER_REPLICATE) / 255.0
-        with torch.inference_mode():
-            raw, presence, heatmap, world = (t[0].numpy() for t in self.landmarker(torch.from_numpy(tensor)[None]))
+        raw, presence, heatmap, world = self._run(self.landmarker, tensor)
         raw = raw.reshape(39, 5)
         points = refine_on_heatmap(raw[:, :2] / LANDMARK_SIZE, heatmap) * LANDMARK_SIZE
         xy = apply(to_image, points)
