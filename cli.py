@@ -61,15 +61,9 @@ def _setup(args) -> None:
 def _keypoints(args) -> None:
     from drakecap.keypoints import run_keypoints
 
-    person = None
-    if args.person:
-        try:
-            person = tuple(float(v) for v in args.person.split(","))
-            assert len(person) == 2
-        except (ValueError, AssertionError):
-            raise DrakecapError(f"--person takes X,Y in pixels, got {args.person!r}") from None
     keypoints = run_keypoints(args.video, args.out, calibration=args.intrinsics, device=args.device,
-                              camera_name=args.camera_name, person=person, overlay=args.overlay,
+                              camera_name=args.camera_name, person=_point(args.person),
+                              overlay=args.overlay,
                               progress=not args.quiet)
     info = keypoints.info
     print(f"{int(keypoints.usable.sum())} of {len(keypoints.times)} frames usable; person: "
@@ -87,6 +81,38 @@ def _refine(args) -> None:
     print(f"{what}: {report['frames']} frames, reprojection error {error['mean']:.1f} px mean "
           f"(initial {report['initial']['reprojection_px']['mean']:.1f}), {report['wall_time_s']:.1f} s; "
           f"results in {args.out}")
+
+
+def _process(args) -> None:
+    import json
+    import time
+
+    from drakecap.pipeline import run_process
+
+    def log(message: str) -> None:
+        if args.log_json:
+            print(json.dumps({"time": round(time.time(), 3), "message": message}), flush=True)
+        elif not args.quiet:
+            print(message, flush=True)
+
+    summary = run_process(args.video, args.out, height=args.height, mass=args.mass,
+                          activity=args.activity, calibration=args.intrinsics, device=args.device,
+                          person=_point(args.person), dynamics=not args.no_dynamics,
+                          first=args.first, last=args.last, force=args.force,
+                          progress=not (args.quiet or args.log_json), log=log)
+    flags = "; ".join(f["flag"] for f in summary["flags"]) or "none"
+    log(f"activity {summary['activity']['name']}; quality flags: {flags}; summary in "
+        f"{args.out}/summary.json")
+
+
+def _point(text: str | None):
+    if not text:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise DrakecapError(f"--person takes X,Y in pixels, got {text!r}") from None
+    return x, y
 
 
 def _convert_osim(args) -> None:
@@ -181,6 +207,24 @@ def _parser() -> argparse.ArgumentParser:
     refine.add_argument("--no-refine", action="store_true",
                         help="write the initial estimate only (the CV+IK baseline)")
     _outputs(refine, _refine)
+
+    process = commands.add_parser("process", help="video -> kinematics and kinetics, every stage")
+    process.add_argument("video", help="the video")
+    process.add_argument("--height", type=float, required=True, help="subject height (m)")
+    process.add_argument("--mass", type=float, required=True, help="subject mass (kg)")
+    process.add_argument("--activity", choices=["walking", "squats", "sts", "other"],
+                         help="default: detected from the motion")
+    process.add_argument("--intrinsics", help="camera calibration file (see drakecap keypoints)")
+    process.add_argument("--device", help="phone model for intrinsics, e.g. iPhone13,3")
+    process.add_argument("--person", metavar="X,Y", help="follow the person nearest this pixel")
+    process.add_argument("--no-dynamics", action="store_true", help="stop after kinematics")
+    process.add_argument("--from", dest="first", choices=["keypoints", "refine", "ik", "dynamics"],
+                         help="rerun from this stage")
+    process.add_argument("--to", dest="last", choices=["keypoints", "refine", "ik", "dynamics"],
+                         help="stop after this stage")
+    process.add_argument("--force", action="store_true", help="rerun stages even if up to date")
+    process.add_argument("--log-json", action="store_true", help="log lines as JSON, no progress bars")
+    _outputs(process, _process)
 
     convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
     convert.add_argument("osim", help="OpenSim model (.osim)")

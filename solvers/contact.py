@@ -35,9 +35,11 @@ def sphere_force(p_WS: np.ndarray, v_WS: np.ndarray, radius: float,
     k = 0.5 * parameters.stiffness ** (2.0 / 3.0)
     hertz = (4.0 / 3.0) * k * np.sqrt(radius * k) * (depth * depth + _CONSTANT_FORCE) ** 0.75
     c = parameters.dissipation
-    normal = (hertz * (1.0 + 1.5 * c * depth_rate)
-              * (0.5 + 0.5 * np.tanh(_HERTZ_SMOOTHING * depth))
-              * (0.5 + 0.5 * np.tanh(_HUNT_CROSSLEY_SMOOTHING * (depth_rate + 2.0 / (3.0 * c)))))
+    # Far from contact tanh's derivative (through AutoDiff) overflows on its way to 0: quietly.
+    with np.errstate(over="ignore"):
+        normal = (hertz * (1.0 + 1.5 * c * depth_rate)
+                  * (0.5 + 0.5 * np.tanh(_HERTZ_SMOOTHING * depth))
+                  * (0.5 + 0.5 * np.tanh(_HUNT_CROSSLEY_SMOOTHING * (depth_rate + 2.0 / (3.0 * c)))))
     slip = np.sqrt(v_WS[0] * v_WS[0] + v_WS[1] * v_WS[1] + _SLIP_EPSILON)
     ratio = slip / parameters.transition_velocity
     # min(ratio, 1), branching on the value so AutoDiff keeps the active branch.

@@ -1,0 +1,252 @@
+"""`drakecap process`: video -> keypoints -> refined body -> scaled model and IK -> dynamics.
+
+Each stage writes its own folder under OUT/ (keypoints/, refine/, ik/, dynamics/), atomically,
+and then a stamp (OUT/<stage>/stage.json) with what it was computed from; a re-run skips a
+stage whose inputs, settings and drakecap version are unchanged, so a run resumes after a
+failure or Ctrl-C from the first stage that did not finish. OUT/summary.json gathers the
+inputs, versions, settings, timings, the activity and its evidence, the clinical outcomes and
+the quality flags.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drakecap import __version__
+from drakecap.config import ACTIVITIES
+from drakecap.errors import DrakecapError
+from drakecap.io.outputs import write_json
+
+STAGES = ("keypoints", "refine", "ik", "dynamics")
+STAMP = "stage.json"
+# Quality flags: a result past one of these should not be trusted as it is.
+MAX_REPROJECTION_PX = 15.0
+MIN_USABLE_SHARE = 0.8
+MAX_MARKER_RMS_M = 0.03
+MAX_RESIDUAL_N = 1.0
+MAX_DYNAMICS_S = 3.0            # longest window simulated (s): one cycle or repetition is enough
+
+
+def run_process(video, out_dir, *, height: float, mass: float, activity: str | None = None,
+                calibration=None, device: str | None = None, person=None, dynamics: bool = True,
+                first: str | None = None, last: str | None = None, force: bool = False,
+                progress: bool = True, log=print) -> dict:
+    """Runs the stages from `first` to `last` (default: all); returns the summary."""
+    from drakecap.kinematics import run_ik
+    from drakecap.keypoints import run_keypoints
+    from drakecap.refine import run_refine
+    from drakecap.simulation import run_dynamics
+
+    if activity is not None and activity not in ACTIVITIES:
+        raise DrakecapError(f"unknown activity {activity!r} (choose from {', '.join(ACTIVITIES)})")
+    video, out = Path(video), Path(out_dir)
+    if not video.is_file():
+        raise DrakecapError(f"{video}: no such file")
+    stages = _selected(first, last, dynamics)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"inputs": {"video": str(video.resolve()), "height_m": height, "mass_kg": mass,
+                          "calibration": str(calibration) if calibration else None, "device": device,
+                          "activity": activity},
+               "versions": _versions(), "stages": {}, "flags": []}
+
+    def stage(name, inputs: dict, run):
+        folder = out / name
+        signature = _signature(inputs)
+        stamp = folder / STAMP
+        if name not in stages:
+            if not stamp.exists():
+                raise DrakecapError(f"stage {name} has not run in {out}: start from it (--from {name})")
+            summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "outside --from/--to"}
+            return
+        if not force and stamp.exists() and json.loads(stamp.read_text())["signature"] == signature:
+            summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "inputs unchanged"}
+            log(f"{name}: up to date, skipped")
+            return
+        stamp.unlink(missing_ok=True)
+        start = time.perf_counter()
+        run(folder)
+        record = {"signature": signature, "inputs": inputs, "wall_time_s": round(time.perf_counter() - start, 2)}
+        write_json(stamp, record)
+        summary["stages"][name] = record
+        log(f"{name}: done in {record['wall_time_s']:.1f} s")
+
+    stage("keypoints", {"video": _file_hash(video), "calibration": _file_hash(calibration),
+                        "device": device, "person": person},
+          lambda folder: run_keypoints(video, folder, calibration=calibration, device=device,
+                                       person=person, overlay=True, progress=progress))
+    keypoints = out / "keypoints"
+    chosen, evidence = _activity(keypoints, activity)
+    summary["activity"] = {"name": chosen, "evidence": evidence}
+    log(f"activity: {chosen} ({evidence})")
+    stage("refine", {"keypoints": _file_hash(keypoints / "keypoints.npz"),
+                     "camera": _file_hash(keypoints / "camera.yaml"), "height": height,
+                     "activity": chosen, "config": _config_hash(chosen)},
+          lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
+                                    folder, activity=chosen, progress=progress))
+    refine = out / "refine"
+    stage("ik", {"markers": _file_hash(refine / "markers.trc"), "static": _file_hash(refine / "static.trc"),
+                 "mass": mass},
+          lambda folder: run_ik(markers_path=refine / "markers.trc", static_path=refine / "static.trc",
+                                mass=mass, out_dir=folder, quiet=not progress))
+    ik = out / "ik"
+    failure = None
+    if dynamics:
+        window = _window(refine, chosen)
+        summary["dynamics_window_s"] = window
+        try:
+            stage("dynamics", {"kinematics": _file_hash(ik / "kinematics.mot"), "activity": chosen,
+                               "window": window, "config": _config_hash(chosen)},
+                  lambda folder: run_dynamics(kinematics_path=ik / "kinematics.mot",
+                                              model=str(ik / "model"), activity=chosen, out_dir=folder,
+                                              start=window[0], end=window[1], quiet=not progress))
+        except DrakecapError as error:
+            # The kinematics stand; the summary says what happened before the run reports failure.
+            failure = error
+            summary["stages"]["dynamics"] = {"error": str(error)}
+    summary["flags"] = _flags(out, dynamics)
+    if failure is not None:
+        summary["flags"].append({"flag": "dynamics failed", "error": str(failure)})
+    summary["outcomes"] = _outcomes(out, dynamics and failure is None)
+    write_json(out / "summary.json", summary)
+    if failure is not None:
+        raise DrakecapError(f"{failure} (kinematics are in {out / 'ik'}; see {out / 'summary.json'})")
+    return summary
+
+
+def _selected(first, last, dynamics) -> list[str]:
+    names = list(STAGES if dynamics else STAGES[:-1])
+    for given in (first, last):
+        if given is not None and given not in names:
+            raise DrakecapError(f"unknown stage {given!r} (stages: {', '.join(names)})")
+    a = names.index(first) if first else 0
+    b = names.index(last) if last else len(names) - 1
+    if a > b:
+        raise DrakecapError(f"--from {first} comes after --to {last}")
+    return names[a:b + 1]
+
+
+def _file_hash(path) -> str | None:
+    if path is None:
+        return None
+    path = Path(path)
+    if not path.is_file():
+        return None
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _config_hash(activity: str) -> str:
+    from importlib import resources
+
+    return hashlib.sha256((resources.files("drakecap.configs") / f"{activity}.yaml").read_bytes()).hexdigest()
+
+
+def _signature(inputs: dict) -> str:
+    return hashlib.sha256(json.dumps([__version__, inputs], sort_keys=True).encode()).hexdigest()
+
+
+def _versions() -> dict:
+    from importlib.metadata import version
+
+    return {"drakecap": __version__, "python": platform.python_version(),
+            **{name: version(name) for name in ("torch", "drake", "opencv-python-headless", "numpy")}}
+
+
+def _activity(keypoints: Path, given: str | None) -> tuple[str, str]:
+    """The activity, from the motion of BlazePose's hips and ankles unless the user named it.
+
+    Measured in body heights, from the 2D landmarks (the camera is static): a walker's hips
+    travel across the image while the ankles alternate; in squats and sit-to-stand the hips go
+    down and up with the ankles still, and a seated phase (hips low, still) marks sit-to-stand.
+    """
+    if given is not None:
+        return given, "given with --activity"
+    from drakecap.io.keypoints_file import Keypoints
+
+    kp = Keypoints.load(keypoints / "keypoints.npz")
+    px = kp.pixels[kp.usable]
+    if len(px) < 10:
+        return "other", "too few usable frames to tell"
+    size = np.median(kp.box[kp.usable, 3] - kp.box[kp.usable, 1])
+    hips = px[:, 23:25, :2].mean(1) / size
+    ankles = px[:, 27:29, :2].mean(1) / size
+    travel = float(np.ptp(hips[:, 0]))
+    ankle_travel = float(np.ptp(ankles[:, 0]))
+    drop = float(np.ptp(hips[:, 1]))
+    low = hips[:, 1] > hips[:, 1].min() + 0.7 * drop
+    seated = float(low.mean())
+    evidence = (f"hips travel {travel:.2f} and drop {drop:.2f} body heights, ankles travel "
+                f"{ankle_travel:.2f}; hips low in {seated:.0%} of the frames")
+    if travel > 0.8 and ankle_travel > 0.8:
+        return "walking", evidence
+    if drop > 0.15 and ankle_travel < 0.3:
+        return ("sts" if seated > 0.3 else "squats"), evidence
+    return "other", evidence
+
+
+def _window(refine: Path, activity: str) -> list[float]:
+    """Which part of the trial to simulate: for walking, one gait cycle (right heel strike to
+    the next, from the contact bouts); otherwise the deepest repetition (the pelvis from its
+    highest before its lowest point to its highest after); at most MAX_DYNAMICS_S."""
+    refined = np.load(refine / "refined.npz")
+    times = refined["times"] - refined["times"][0]
+    if activity == "walking":
+        contact = np.loadtxt(refine / "contacts.csv", delimiter=",", skiprows=1)
+        heel = contact[:, 5]
+        strikes = np.nonzero(np.diff(heel) > 0)[0] + 1
+        if len(strikes) >= 2:
+            a, b = times[strikes[0]], times[strikes[1]]
+            return [round(float(a), 3), round(float(min(b, a + MAX_DYNAMICS_S)), 3)]
+    pelvis = refined["root_position"][:, 2]
+    bottom = int(np.argmin(pelvis))
+    a = int(np.argmax(pelvis[:bottom + 1]))
+    b = bottom + int(np.argmax(pelvis[bottom:]))
+    if times[b] - times[a] < 0.5:
+        a, b = 0, len(times) - 1
+    start = float(times[a])
+    return [round(start, 3), round(float(min(times[b], start + MAX_DYNAMICS_S)), 3)]
+
+
+def _flags(out: Path, dynamics: bool) -> list[dict]:
+    flags = []
+    refine = json.loads((out / "refine" / "refine_report.json").read_text())
+    error = refine["final"]["reprojection_px"]["mean"]
+    if error > MAX_REPROJECTION_PX:
+        flags.append({"flag": "large reprojection error", "value_px": error, "limit_px": MAX_REPROJECTION_PX})
+    share = refine["usable_frames"] / refine["frames"]
+    if share < MIN_USABLE_SHARE:
+        flags.append({"flag": "person unusable in many frames", "usable_share": round(share, 3),
+                      "limit": MIN_USABLE_SHARE})
+    contacts = np.loadtxt(out / "refine" / "contacts.csv", delimiter=",", skiprows=1)
+    if contacts[:, 5:].sum() == 0:
+        flags.append({"flag": "no foot contact found: feet unseen or always moving"})
+    ik = json.loads((out / "ik" / "ik_report.json").read_text())
+    rms = ik["marker_rms_m"]["mean"]
+    if rms > MAX_MARKER_RMS_M:
+        flags.append({"flag": "IK marker error large", "value_m": rms, "limit_m": MAX_MARKER_RMS_M})
+    report = out / "dynamics" / "dynamics_report.json"
+    if dynamics and report.exists():
+        dyn = json.loads(report.read_text())
+        if not dyn["solver"]["converged"]:
+            flags.append({"flag": "dynamics solver did not converge",
+                          "iterations": dyn["solver"]["iterations"]})
+        residual = dyn["pelvis_residual_max"]["force_N"]
+        if residual > MAX_RESIDUAL_N:
+            flags.append({"flag": "pelvis residual force large", "value_N": residual, "limit_N": MAX_RESIDUAL_N})
+    return flags
+
+
+def _outcomes(out: Path, dynamics: bool) -> dict:
+    report = out / "dynamics" / "dynamics_report.json"
+    if not (dynamics and report.exists()):
+        return {}
+    return json.loads(report.read_text()).get("outcomes", {})

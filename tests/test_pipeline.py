@@ -1,0 +1,57 @@
+"""`drakecap process`: the stages in order, skipping what is up to date, and its bad input."""
+
+import json
+
+import pytest
+
+from drakecap.app.cli import main
+from drakecap.pipeline import _selected
+from drakecap.errors import DrakecapError
+from helpers import needs_blazepose, needs_shared
+
+
+def test_process_runs_the_stages_then_skips_them(tmp_path, capsys):
+    video = needs_shared("video", "pose2sim_single_person", "videos", "cam01.mp4")
+    calibration = needs_shared("video", "pose2sim_single_person", "calibration", "Calib.qca.txt")
+    needs_blazepose()
+    out = tmp_path / "out"
+    args = ["process", str(video), "--intrinsics", str(calibration), "--height", "1.63", "--mass", "70",
+            "--no-dynamics", "--activity", "other", "-o", str(out), "--log-json"]
+    assert main(args) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [line["message"].split(":")[0] for line in lines[:4]] == ["keypoints", "activity", "refine", "ik"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["stages"]) == {"keypoints", "refine", "ik"}
+    assert summary["activity"] == {"name": "other", "evidence": "given with --activity"}
+    assert (out / "ik" / "kinematics.mot").is_file() and (out / "keypoints" / "overlay.mp4").is_file()
+    assert all(isinstance(flag["flag"], str) for flag in summary["flags"])
+    # Nothing changed: every stage is skipped. --from refine reruns refine and what follows.
+    assert main(args) == 0
+    assert all("up to date" in json.loads(line)["message"] for line in capsys.readouterr().out.splitlines()[:3]
+               if "activity" not in line)
+    assert main(args + ["--from", "refine"]) == 0
+    messages = [json.loads(line)["message"] for line in capsys.readouterr().out.splitlines()]
+    assert messages[0].startswith("activity") and messages[1].startswith("refine: done")
+    assert messages[2].startswith("ik: done")
+
+
+def test_stage_selection():
+    assert _selected(None, None, True) == ["keypoints", "refine", "ik", "dynamics"]
+    assert _selected("refine", "ik", True) == ["refine", "ik"]
+    assert _selected(None, None, False) == ["keypoints", "refine", "ik"]
+    with pytest.raises(DrakecapError, match="comes after"):
+        _selected("ik", "refine", True)
+    with pytest.raises(DrakecapError, match="unknown stage"):
+        _selected("dynamics", None, False)
+
+
+@pytest.mark.parametrize("args,message", [
+    (["missing.mp4", "--height", "1.7", "--mass", "60"], "no such file"),
+    (["VIDEO", "--height", "1.7", "--mass", "60", "--to", "ik", "--from", "dynamics"], "comes after"),
+])
+def test_process_bad_input_is_one_line(tmp_path, capsys, args, message):
+    (tmp_path / "clip.mp4").write_bytes(b"not a video")
+    args = [a.replace("VIDEO", str(tmp_path / "clip.mp4")) for a in args]
+    assert main(["process", *args, "-o", str(tmp_path / "out"), "--quiet"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert message in error and len(error.splitlines()) == 1
