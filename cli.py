@@ -219,7 +219,7 @@ def _parser() -> argparse.ArgumentParser:
     process.add_argument("--person", metavar="X,Y", help="follow the person nearest this pixel")
     process.add_argument("--no-dynamics", action="store_true", help="stop after kinematics")
     process.add_argument("--from", dest="first", choices=["keypoints", "refine", "ik", "dynamics"],
-                         help="rerun from this stage")
+                         help="rerun from this stage (earlier ones must have run)")
     process.add_argument("--to", dest="last", choices=["keypoints", "refine", "ik", "dynamics"],
                          help="stop after this stage")
     process.add_argument("--force", action="store_true", help="rerun stages even if up to date")

@@ -64,7 +64,8 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 raise DrakecapError(f"stage {name} has not run in {out}: start from it (--from {name})")
             summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "outside --from/--to"}
             return
-        if not force and stamp.exists() and json.loads(stamp.read_text())["signature"] == signature:
+        # --from asks for those stages again; otherwise an unchanged stage is skipped.
+        if not (force or first) and stamp.exists() and json.loads(stamp.read_text())["signature"] == signature:
             summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "inputs unchanged"}
             log(f"{name}: up to date, skipped")
             return
