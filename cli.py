@@ -115,6 +115,19 @@ def _point(text: str | None):
     return x, y
 
 
+def _view(args) -> None:
+    from drakecap.viz import serve
+
+    serve(args.folder, port=args.port)
+
+
+def _export_html(args) -> None:
+    from drakecap.viz import export_html
+
+    path = export_html(args.folder, args.html)
+    print(f"replay written to {path}")
+
+
 def _convert_osim(args) -> None:
     from drakecap.models.osim import convert_osim
 
@@ -225,6 +238,16 @@ def _parser() -> argparse.ArgumentParser:
     process.add_argument("--force", action="store_true", help="rerun stages even if up to date")
     process.add_argument("--log-json", action="store_true", help="log lines as JSON, no progress bars")
     _outputs(process, _process)
+
+    view = commands.add_parser("view", help="replay a processed folder in Meshcat (127.0.0.1)")
+    view.add_argument("folder", help="drakecap process' OUT/")
+    view.add_argument("--port", type=int, help="port (default: Meshcat's first free one from 7000)")
+    view.set_defaults(run=_view)
+
+    export = commands.add_parser("export-html", help="write the replay as one self-contained HTML file")
+    export.add_argument("folder", help="drakecap process' OUT/")
+    export.add_argument("html", help="the .html file to write")
+    export.set_defaults(run=_export_html)
 
     convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
     convert.add_argument("osim", help="OpenSim model (.osim)")

@@ -1,0 +1,135 @@
+"""The viewer stage: a processed folder replayed in Drake's Meshcat.
+
+The scaled skeleton's geometry and contact spheres move with the kinematics (the
+dynamically consistent motion where the dynamics ran, else IK), the refined virtual
+markers alongside, the floor, and an arrow per foot for the ground reaction force
+(1 m per body weight), all as one Meshcat animation at the video's time.
+`drakecap view` serves it on 127.0.0.1; `drakecap export-html` writes it as one
+self-contained HTML file (Meshcat's static export).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatParams, MeshcatVisualizer, Rgba, Sphere
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+
+from drakecap.errors import DrakecapError
+from drakecap.io.opensim_files import R_GW, read_storage, read_trc
+from drakecap.kinematics import read_kinematics
+from drakecap.models.plant import build_plant
+from drakecap.models.skeleton import Skeleton
+
+MARKER_COLOUR = Rgba(0.1, 0.6, 1.0, 1.0)
+GRF_COLOUR = Rgba(0.9, 0.2, 0.1, 0.9)
+SPHERE_COLOUR = Rgba(0.2, 0.8, 0.3, 0.6)
+METRES_PER_BODY_WEIGHT = 1.0
+
+
+def _paths(folder: Path) -> dict:
+    folder = Path(folder)
+    ik = folder / "ik"
+    if not (ik / "model").is_dir() or not (ik / "kinematics.mot").is_file():
+        raise DrakecapError(f"{folder}: no ik/model and ik/kinematics.mot (run drakecap process first)")
+    dynamics = folder / "dynamics"
+    simulated = dynamics / "kinematics_sim.mot"
+    return {"model": ik / "model",
+            "kinematics": simulated if simulated.is_file() else ik / "kinematics.mot",
+            "grf": dynamics / "grf.mot" if (dynamics / "grf.mot").is_file() else None,
+            "markers": folder / "refine" / "markers.trc" if (folder / "refine" / "markers.trc").is_file() else None}
+
+
+def build_scene(folder, meshcat: Meshcat) -> float:
+    """Records the animation of `folder` into `meshcat`; returns its duration (s)."""
+    paths = _paths(folder)
+    skeleton = Skeleton.load(paths["model"])
+    builder = DiagramBuilder()
+    sp = build_plant(skeleton, builder)
+    MeshcatVisualizer.AddToBuilder(builder, sp.scene_graph, meshcat)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = sp.plant.GetMyMutableContextFromRoot(context)
+    times, coordinates = read_kinematics(paths["kinematics"], skeleton)
+    times = times - times[0]
+
+    meshcat.SetObject("/drakecap/floor", Box(4.0, 4.0, 0.01), Rgba(0.8, 0.8, 0.8, 1.0))
+    meshcat.SetTransform("/drakecap/floor", RigidTransform([0.0, 0.0, -0.005]))
+    for sphere in skeleton.contact.spheres:
+        meshcat.SetObject(f"/drakecap/contact/{sphere.name}", Sphere(sphere.radius), SPHERE_COLOUR)
+    markers = read_trc(paths["markers"]) if paths["markers"] else None
+    if markers is not None:
+        for name in markers.names:
+            meshcat.SetObject(f"/drakecap/markers/{name}", Sphere(0.012), MARKER_COLOUR)
+    grf = read_storage(paths["grf"]) if paths["grf"] else None
+    for side in ("r", "l"):
+        meshcat.SetObject(f"/drakecap/grf/{side}", Cylinder(0.01, 1.0), GRF_COLOUR)
+        meshcat.SetProperty(f"/drakecap/grf/{side}", "visible", grf is not None)
+    weight = skeleton.mass * float(np.linalg.norm(skeleton.gravity))
+
+    rate = 1.0 / np.median(np.diff(times)) if len(times) > 1 else 30.0
+    meshcat.StartRecording(frames_per_second=rate, set_visualizations_while_recording=False)
+    animation = meshcat.get_mutable_recording()
+    for k, t in enumerate(times):
+        context.SetTime(t)
+        sp.plant.SetPositions(plant_context, sp.q_from_coordinates(coordinates[k]))
+        diagram.ForcedPublish(context)
+        frame = animation.frame(t)
+        for sphere in skeleton.contact.spheres:
+            p_WS = sp.plant.CalcPointsPositions(plant_context, sp.body_frame(sphere.body),
+                                                np.array(sphere.p_BS), sp.plant.world_frame()).ravel()
+            animation.SetTransform(frame, f"/drakecap/contact/{sphere.name}", RigidTransform(p_WS))
+        if markers is not None:
+            row = min(int(np.searchsorted(markers.time, t)), len(markers.time) - 1)
+            for j, name in enumerate(markers.names):
+                p_W = R_GW.T @ markers.p_GM[row, j]
+                if np.isfinite(p_W).all():
+                    animation.SetTransform(frame, f"/drakecap/markers/{name}", RigidTransform(p_W))
+        if grf is not None:
+            for side in ("r", "l"):
+                _set_arrow(animation, frame, side, grf, t, weight)
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    return float(times[-1])
+
+
+def _set_arrow(animation, frame, side, grf, t, weight):
+    """The ground reaction force of one foot as a cylinder from its centre of pressure."""
+    force_G = np.array([np.interp(t, grf.time, grf.column(f"ground_force_{side}_v{a}")) for a in "xyz"])
+    cop_G = np.array([np.interp(t, grf.time, grf.column(f"ground_force_{side}_p{a}")) for a in "xyz"])
+    force_W, cop_W = R_GW.T @ force_G, R_GW.T @ cop_G
+    length = float(np.linalg.norm(force_W)) / weight * METRES_PER_BODY_WEIGHT
+    path = f"/drakecap/grf/{side}"
+    if length < 1e-3:
+        animation.SetProperty(frame, path, "visible", False)
+        return
+    animation.SetProperty(frame, path, "visible", True)
+    R = RotationMatrix.MakeFromOneVector(force_W, 2)
+    # The cylinder is 1 m long about its centre, along z: scaled to the force, standing on the CoP.
+    animation.SetTransform(frame, path, RigidTransform(R, cop_W + 0.5 * length * force_W / np.linalg.norm(force_W)))
+    animation.SetProperty(frame, path, "scale", [1.0, 1.0, length])
+
+
+def export_html(folder, path) -> Path:
+    meshcat = Meshcat(MeshcatParams(host="127.0.0.1", port=None))
+    build_scene(folder, meshcat)
+    path = Path(path)
+    partial = path.with_suffix(".part")
+    partial.write_text(meshcat.StaticHtml())
+    partial.replace(path)
+    return path
+
+
+def serve(folder, port: int | None = None, log=print):
+    """Serves the replay on 127.0.0.1 until Ctrl-C."""
+    meshcat = Meshcat(MeshcatParams(host="127.0.0.1", port=port))
+    duration = build_scene(folder, meshcat)
+    log(f"drakecap view: {meshcat.web_url()} ({duration:.1f} s of motion; Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass

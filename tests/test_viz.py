@@ -1,0 +1,47 @@
+"""The Meshcat replay of a processed folder."""
+
+import base64
+import re
+
+import numpy as np
+import pytest
+
+from drakecap.app.cli import main
+from drakecap.io.opensim_files import MarkerData, write_trc
+from drakecap.kinematics import write_kinematics
+from drakecap.models.plant import build_plant
+from helpers import synthetic_motion
+
+
+@pytest.fixture(scope="module")
+def processed(generic, tmp_path_factory):
+    """An OUT/ folder as drakecap process leaves it after ik: the model, its motion, markers."""
+    out = tmp_path_factory.mktemp("out")
+    generic.save(out / "ik" / "model")
+    motion = synthetic_motion(generic, 12)
+    write_kinematics(out / "ik" / "kinematics.mot", generic, np.arange(12) / 30, motion)
+    sp = build_plant(generic)
+    names = [m.name for m in generic.markers[:5]]
+    (out / "refine").mkdir()
+    write_trc(out / "refine" / "markers.trc",
+              MarkerData(np.arange(12) / 30, names, sp.marker_positions(motion, names), 30.0))
+    return out
+
+
+def test_export_html_writes_one_self_contained_file(processed, tmp_path, capsys):
+    html = tmp_path / "viz.html"
+    assert main(["export-html", str(processed), str(html)]) == 0
+    text = html.read_text()
+    assert "<html" in text.lower()
+    # The scene travels inside the page as base64 Meshcat commands; nothing is fetched from a server.
+    fetched = re.findall(r'fetch\("([^"]*)"\)', text)
+    assert fetched and all(url.startswith("data:") for url in fetched)
+    commands = b"".join(base64.b64decode(url.split(",", 1)[1]) for url in fetched)
+    assert b"/drakecap/markers/" in commands and b"/drakecap/floor" in commands
+    assert b"set_animation" in commands
+    assert "replay written" in capsys.readouterr().out
+
+
+def test_view_of_a_folder_without_results_is_one_line(tmp_path, capsys):
+    assert main(["export-html", str(tmp_path), str(tmp_path / "x.html")]) == 2
+    assert "run drakecap process first" in capsys.readouterr().err
