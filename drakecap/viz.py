@@ -56,8 +56,20 @@ def build_scene(folder, meshcat: Meshcat) -> float:
     times, coordinates = read_kinematics(paths["kinematics"], skeleton)
     times = times - times[0]
 
-    meshcat.SetObject("/drakecap/floor", Box(4.0, 4.0, 0.01), Rgba(0.8, 0.8, 0.8, 1.0))
-    meshcat.SetTransform("/drakecap/floor", RigidTransform([0.0, 0.0, -0.005]))
+    # A floor under the whole path, and the camera looking at its middle from the side.
+    pelvis = sp.plant.GetBodyByName("pelvis")
+    pelvis_W = []
+    for values in coordinates[:: max(1, len(coordinates) // 20)]:
+        sp.plant.SetPositions(plant_context, sp.q_from_coordinates(values))
+        pelvis_W.append(sp.plant.EvalBodyPoseInWorld(plant_context, pelvis).translation())
+    pelvis_W = np.array(pelvis_W)
+    centre = np.array([*pelvis_W[:, :2].mean(0), 0.0])
+    extent = np.ptp(pelvis_W[:, :2], axis=0) + 2.0
+    meshcat.SetObject("/drakecap/floor", Box(extent[0], extent[1], 0.01), Rgba(0.8, 0.8, 0.8, 1.0))
+    meshcat.SetTransform("/drakecap/floor", RigidTransform(centre - [0.0, 0.0, 0.005]))
+    meshcat.SetCameraPose(centre + [0.5, -max(3.0, 1.2 * extent.max()), 1.2], centre + [0.0, 0.0, 0.9])
+    for default in ("/Grid", "/Axes"):          # Meshcat's own grid and triad: our floor replaces them
+        meshcat.SetProperty(default, "visible", False)
     for sphere in skeleton.contact.spheres:
         meshcat.SetObject(f"/drakecap/contact/{sphere.name}", Sphere(sphere.radius), SPHERE_COLOUR)
     markers = read_trc(paths["markers"]) if paths["markers"] else None

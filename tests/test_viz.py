@@ -45,3 +45,26 @@ def test_export_html_writes_one_self_contained_file(processed, tmp_path, capsys)
 def test_view_of_a_folder_without_results_is_one_line(tmp_path, capsys):
     assert main(["export-html", str(tmp_path), str(tmp_path / "x.html")]) == 2
     assert "run drakecap process first" in capsys.readouterr().err
+
+
+def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
+    """Headless Chromium loads the exported page; the screenshot shows the skeleton's bone
+    colour (warm beige, where floor and sky are grey) and the green contact spheres."""
+    import shutil
+    import subprocess
+
+    import cv2
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("Chromium not installed (Debian package chromium; .ci/run installs it)")
+    html, png = tmp_path / "viz.html", tmp_path / "viz.png"
+    assert main(["export-html", str(processed), str(html)]) == 0
+    subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+                    "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=8000",
+                    f"--screenshot={png}", html.as_uri()], capture_output=True, timeout=120)
+    image = cv2.imread(str(png))[:, :, ::-1].astype(int)
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    bone = (r > b + 12) & (r > 120)
+    spheres = (g > r + 30) & (g > b + 20)
+    assert bone.sum() > 100 and spheres.sum() > 10
