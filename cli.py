@@ -207,7 +207,7 @@ def _parser() -> argparse.ArgumentParser:
                            "e.g. iPhone13,3 or 'iPhone 12 Pro'")
     keypoints.add_argument("--person", metavar="X,Y",
                            help="follow the person nearest this pixel (default: who moves most)")
-    keypoints.add_argument("--overlay", action="store_true", help="also write OUT/overlay.mp4")
+    keypoints.add_argument("--overlay", action="store_true", help="also write OUT/overlay.webm")
     _outputs(keypoints, _keypoints)
 
     refine = commands.add_parser("refine", help="keypoints -> refined 3D body and virtual markers")

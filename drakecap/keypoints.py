@@ -48,7 +48,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
                   overlay: bool = False, progress: bool = True,
                   model: BlazePose | None = None) -> Keypoints:
     """Writes OUT/keypoints.npz, OUT/camera.yaml, OUT/keypoints_report.json
-    (and OUT/overlay.mp4 with `overlay`); returns the keypoints. `model`: a BlazePose to
+    (and OUT/overlay.webm with `overlay`); returns the keypoints. `model`: a BlazePose to
     reuse across videos (building one takes about a second)."""
     info = video_info(video)
     camera = camera_for_video(info.width, info.height, calibration, device,
@@ -101,7 +101,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
         camera.save(staging / "camera.yaml")
         write_json(staging / "keypoints_report.json", keypoints.info)
         if overlay:
-            _write_overlay(video, info, keypoints.pixels, staging / "overlay.mp4", progress)
+            _write_overlay(video, info, keypoints.pixels, staging / "overlay.webm", progress)
     return keypoints
 
 
@@ -188,15 +188,20 @@ def frame_quality(pixels: np.ndarray, box: np.ndarray, width: int, height: int) 
     return reason
 
 
+OVERLAY_LONG_SIDE = 960         # px: enough to see the skeleton, small enough to encode quickly
+
+
 def _write_overlay(video, info, pixels: np.ndarray, path: Path, progress: bool):
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), info.fps,
-                             (info.width, info.height))
+    """WebM (VP8): the one format both OpenCV's wheels write and browsers play (report.html)."""
+    scale = min(1.0, OVERLAY_LONG_SIDE / max(info.width, info.height))
+    size = (int(round(info.width * scale / 2)) * 2, int(round(info.height * scale / 2)) * 2)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP80"), info.fps, size)
     if not writer.isOpened():
-        raise DrakecapError(f"{path}: OpenCV cannot write an MP4 here")
+        raise DrakecapError(f"{path}: OpenCV cannot write a WebM video here")
     try:
         for row, (_, _, rgb) in enumerate(tqdm(frames(video), total=len(pixels), desc="overlay",
                                                unit="frame", disable=not progress, leave=False)):
-            writer.write(_draw(rgb, pixels[row]))
+            writer.write(cv2.resize(_draw(rgb, pixels[row]), size, interpolation=cv2.INTER_AREA))
     finally:
         writer.release()
 

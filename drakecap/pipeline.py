@@ -5,7 +5,7 @@ and then a stamp (OUT/<stage>/stage.json) with what it was computed from; a re-r
 stage whose inputs, settings and drakecap version are unchanged, so a run resumes after a
 failure or Ctrl-C from the first stage that did not finish. OUT/summary.json gathers the
 inputs, versions, settings, timings, the activity and its evidence, the clinical outcomes and
-the quality flags.
+the quality flags; OUT/viz.html is the Meshcat replay and OUT/report.html shows it all.
 """
 
 from __future__ import annotations
@@ -38,10 +38,12 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 first: str | None = None, last: str | None = None, force: bool = False,
                 progress: bool = True, log=print) -> dict:
     """Runs the stages from `first` to `last` (default: all); returns the summary."""
-    from drakecap.kinematics import run_ik
     from drakecap.keypoints import run_keypoints
+    from drakecap.kinematics import run_ik
     from drakecap.refine import run_refine
+    from drakecap.report import write_report
     from drakecap.simulation import run_dynamics
+    from drakecap.viz import export_html
 
     if activity is not None and activity not in ACTIVITIES:
         raise DrakecapError(f"unknown activity {activity!r} (choose from {', '.join(ACTIVITIES)})")
@@ -115,6 +117,9 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
         summary["flags"].append({"flag": "dynamics failed", "error": str(failure)})
     summary["outcomes"] = _outcomes(out, dynamics and failure is None)
     write_json(out / "summary.json", summary)
+    export_html(out, out / "viz.html")
+    write_report(out, summary)
+    log(f"report: {out / 'report.html'}")
     if failure is not None:
         raise DrakecapError(f"{failure} (kinematics are in {out / 'ik'}; see {out / 'summary.json'})")
     return summary

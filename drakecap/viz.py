@@ -10,6 +10,7 @@ self-contained HTML file (Meshcat's static export).
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
@@ -126,6 +127,8 @@ def _set_arrow(animation, frame, side, grf, t, weight):
 
 
 def export_html(folder, path) -> Path:
+    # The server Meshcat starts is not used here: its "listening" notice would only mislead.
+    logging.getLogger("drake").setLevel(logging.WARNING)
     meshcat = Meshcat(MeshcatParams(host="127.0.0.1", port=None))
     build_scene(folder, meshcat)
     path = Path(path)

@@ -128,7 +128,7 @@ def test_keypoints_command_on_the_lab_clip(tmp_path, capsys):
     assert main(["keypoints", str(video), "--intrinsics", str(calibration), "--overlay",
                  "-o", str(out), "--quiet"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["camera.yaml", "keypoints.npz",
-                                                    "keypoints_report.json", "overlay.mp4"]
+                                                    "keypoints_report.json", "overlay.webm"]
     keypoints = Keypoints.load(out / "keypoints.npz")
     assert keypoints.pixels.shape == (100, 33, 5) and keypoints.usable.all()
     np.testing.assert_allclose(np.diff(keypoints.times), 1 / 60, atol=1e-6)
@@ -138,5 +138,5 @@ def test_keypoints_command_on_the_lab_clip(tmp_path, capsys):
     assert 1.2 < np.median(stature) < 1.9
     report = json.loads((out / "keypoints_report.json").read_text())
     assert report["camera"].startswith("calibration Calib.qca.txt [cam01]")
-    assert video_info(out / "overlay.mp4").frame_count == 100
+    assert video_info(out / "overlay.webm").frame_count == 100
     assert "100 of 100 frames usable" in capsys.readouterr().out

@@ -19,11 +19,15 @@ def test_process_runs_the_stages_then_skips_them(tmp_path, capsys):
             "--no-dynamics", "--activity", "other", "-o", str(out), "--log-json"]
     assert main(args) == 0
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
-    assert [line["message"].split(":")[0] for line in lines[:4]] == ["keypoints", "activity", "refine", "ik"]
+    assert [line["message"].split(":")[0] for line in lines] == ["keypoints", "activity", "refine", "ik",
+                                                                 "report", "activity other; quality flags"]
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["stages"]) == {"keypoints", "refine", "ik"}
     assert summary["activity"] == {"name": "other", "evidence": "given with --activity"}
-    assert (out / "ik" / "kinematics.mot").is_file() and (out / "keypoints" / "overlay.mp4").is_file()
+    assert (out / "ik" / "kinematics.mot").is_file() and (out / "keypoints" / "overlay.webm").is_file()
+    report = (out / "report.html").read_text()
+    assert "Joint angles" in report and "overlay.webm" in report and "viz.html" in report
+    assert (out / "viz.html").stat().st_size > 100_000
     assert all(isinstance(flag["flag"], str) for flag in summary["flags"])
     # Nothing changed: every stage is skipped. --from refine reruns refine and what follows.
     assert main(args) == 0
