@@ -53,9 +53,12 @@ def _dynamics(args) -> None:
 
 
 def _setup(args) -> None:
+    from drakecap.examples import fetch_example
     from drakecap.pose.weights import setup
 
     setup(wheel=args.wheel)
+    if not args.no_example:
+        print(f"example video: {fetch_example()}")
 
 
 def _keypoints(args) -> None:
@@ -195,6 +198,8 @@ def _parser() -> argparse.ArgumentParser:
 
     setup = commands.add_parser("setup", help="fetch and convert the BlazePose weights (once)")
     setup.add_argument("--wheel", help="a downloaded mediapipe==0.10.21 wheel, for offline machines")
+    setup.add_argument("--no-example", action="store_true",
+                       help="skip the example video (the Sports2D demo, 9 MB)")
     setup.set_defaults(run=_setup)
 
     keypoints = commands.add_parser("keypoints", help="video -> BlazePose landmarks of one person")

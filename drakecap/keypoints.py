@@ -10,6 +10,9 @@ landmarks); the reasons are kept per frame.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from pathlib import Path
 
 import cv2
@@ -195,7 +198,8 @@ def _write_overlay(video, info, pixels: np.ndarray, path: Path, progress: bool):
     """WebM (VP8): the one format both OpenCV's wheels write and browsers play (report.html)."""
     scale = min(1.0, OVERLAY_LONG_SIDE / max(info.width, info.height))
     size = (int(round(info.width * scale / 2)) * 2, int(round(info.height * scale / 2)) * 2)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP80"), info.fps, size)
+    with _stderr_silenced():                # "tag VP80 is not supported": then VP8 is written anyway
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP80"), info.fps, size)
     if not writer.isOpened():
         raise DrakecapError(f"{path}: OpenCV cannot write a WebM video here")
     try:
@@ -204,6 +208,20 @@ def _write_overlay(video, info, pixels: np.ndarray, path: Path, progress: bool):
             writer.write(cv2.resize(_draw(rgb, pixels[row]), size, interpolation=cv2.INTER_AREA))
     finally:
         writer.release()
+
+
+@contextlib.contextmanager
+def _stderr_silenced():
+    """OpenCV's FFmpeg wrapper prints straight to file descriptor 2, past Python's sys.stderr."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 def _draw(rgb: np.ndarray, landmarks: np.ndarray) -> np.ndarray:

@@ -30,7 +30,8 @@ MAX_REPROJECTION_PX = 15.0
 MIN_USABLE_SHARE = 0.8
 MAX_MARKER_RMS_M = 0.03
 MAX_RESIDUAL_N = 1.0
-MAX_DYNAMICS_S = 3.0            # longest window simulated (s): one cycle or repetition is enough
+MAX_DYNAMICS_S = 3.0            # longest window simulated (s): one repetition is enough
+MAX_GAIT_CYCLE_S = 1.5          # a longer "cycle" means missed heel strikes: simulate this much
 
 
 def run_process(video, out_dir, *, height: float, mass: float, activity: str | None = None,
@@ -202,7 +203,8 @@ def _activity(keypoints: Path, given: str | None) -> tuple[str, str]:
 def _window(refine: Path, activity: str) -> list[float]:
     """Which part of the trial to simulate: for walking, one gait cycle (right heel strike to
     the next, from the contact bouts); otherwise the deepest repetition (the pelvis from its
-    highest before its lowest point to its highest after); at most MAX_DYNAMICS_S."""
+    highest before its lowest point to its highest after); at most MAX_GAIT_CYCLE_S and
+    MAX_DYNAMICS_S."""
     refined = np.load(refine / "refined.npz")
     times = refined["times"] - refined["times"][0]
     if activity == "walking":
@@ -211,7 +213,7 @@ def _window(refine: Path, activity: str) -> list[float]:
         strikes = np.nonzero(np.diff(heel) > 0)[0] + 1
         if len(strikes) >= 2:
             a, b = times[strikes[0]], times[strikes[1]]
-            return [round(float(a), 3), round(float(min(b, a + MAX_DYNAMICS_S)), 3)]
+            return [round(float(a), 3), round(float(min(b, a + MAX_GAIT_CYCLE_S)), 3)]
     pelvis = refined["root_position"][:, 2]
     bottom = int(np.argmin(pelvis))
     a = int(np.argmax(pelvis[:bottom + 1]))
