@@ -202,18 +202,19 @@ def _activity(keypoints: Path, given: str | None) -> tuple[str, str]:
 
 def _window(refine: Path, activity: str) -> list[float]:
     """Which part of the trial to simulate: for walking, one gait cycle (right heel strike to
-    the next, from the contact bouts); otherwise the deepest repetition (the pelvis from its
+    the next, from the contact bouts; the left heel where the right never strikes); otherwise the deepest repetition (the pelvis from its
     highest before its lowest point to its highest after); at most MAX_GAIT_CYCLE_S and
     MAX_DYNAMICS_S."""
     refined = np.load(refine / "refined.npz")
     times = refined["times"] - refined["times"][0]
     if activity == "walking":
         contact = np.loadtxt(refine / "contacts.csv", delimiter=",", skiprows=1)
-        heel = contact[:, 5]
-        strikes = np.nonzero(np.diff(heel) > 0)[0] + 1
-        if len(strikes) >= 2:
-            a, b = times[strikes[0]], times[strikes[1]]
-            return [round(float(a), 3), round(float(min(b, a + MAX_GAIT_CYCLE_S)), 3)]
+        for heel in (contact[:, 5], contact[:, 7]):              # right heel, else left heel
+            strikes = times[np.nonzero(np.diff(heel) > 0)[0] + 1]
+            if len(strikes):
+                end = strikes[1] if len(strikes) > 1 else times[-1]
+                return [round(float(strikes[0]), 3),
+                        round(float(min(end, strikes[0] + MAX_GAIT_CYCLE_S)), 3)]
     pelvis = refined["root_position"][:, 2]
     bottom = int(np.argmin(pelvis))
     a = int(np.argmax(pelvis[:bottom + 1]))
