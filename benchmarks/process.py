@@ -42,7 +42,7 @@ def main():
         kinematics = sum(per10.get(k, 0.0) for k in ("keypoints", "refine", "ik"))
         print(f"{video.name} ({seconds:.1f} s, {info.width}x{info.height}, {info.fps:g} fps, activity "
               f"{summary['activity']['name']}): " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items()))
-        print(f"    per 10 s of video: " + ", ".join(f"{k} {v:.1f} s" for k, v in per10.items())
+        print("    per 10 s of video: " + ", ".join(f"{k} {v:.1f} s" for k, v in per10.items())
               + f"; video to kinematics {kinematics:.1f} s (target 60 s)")
 
 
