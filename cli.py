@@ -134,7 +134,8 @@ def _export_html(args) -> None:
 def _convert_osim(args) -> None:
     from drakecap.models.osim import convert_osim
 
-    skeleton = convert_osim(args.osim, marker_set=args.markers, ik_setup=args.ik_setup,
+    skeleton = convert_osim(args.osim, marker_set=args.markers, extra_markers=args.extra_markers,
+                            ik_setup=args.ik_setup,
                             scale_setup=args.scale_setup, contact=args.contact, height=args.height,
                             locked_for_ik=tuple(args.lock or ()))
     path = skeleton.save(args.out)
@@ -257,6 +258,8 @@ def _parser() -> argparse.ArgumentParser:
     convert = commands.add_parser("convert-osim", help="convert an OpenSim model to a drakecap model")
     convert.add_argument("osim", help="OpenSim model (.osim)")
     convert.add_argument("--markers", help="OpenSim marker set (.xml)")
+    convert.add_argument("--extra-markers", help="more markers with IK weights (.yaml with a markers: "
+                         "list, as models/data/monocular_markers.yaml)")
     convert.add_argument("--ik-setup", help="OpenSim IK set-up (.xml), for marker weights")
     convert.add_argument("--scale-setup", help="OpenSim Scale set-up (.xml), for measurements")
     convert.add_argument("--contact", help="foot contact spheres (.yaml with a contact: section)")

@@ -36,15 +36,16 @@ BODY_JOINT = {body: joint for joint, (_, body, _) in JOINTS.items() if body}
 BODY_JOINT.update({f"{body}_{s}": f"{joint}_{s}" for s in "rl" for body, joint in
                    (("patella", "knee"), ("calcn", "ankle"), ("toes", "ankle"), ("radius", "elbow"))})
 # The anatomical markers of the model that the refinement writes: OpenCap Monocular's virtual
-# set, as far as LaiUhlrich2022's marker set has them (its T6, L4, big toes, index and pinky
-# markers it has not), and the hip joint centres, which the scaling set-up measures the
-# femurs with; the thigh and shank clusters are left out.
+# set (its T6, L4, big toes, index and pinky added to the model by monocular_markers.yaml),
+# and the hip joint centres, which the scaling set-up measures the femurs with; the thigh and
+# shank clusters are left out.
 VIRTUAL_MARKERS = [
     "C7", "R_Shoulder", "L_Shoulder", "R_Sternum", "L_Sternum", "r.ASIS", "L.ASIS", "r.PSIS",
     "L.PSIS", "r_knee", "r_mknee", "L_knee", "L_mknee", "r_ankle", "r_mankle", "L_ankle",
     "L_mankle", "r_calc", "r_toe", "r_5meta", "L_calc", "L_toe", "L_5meta", "R_elbow_lat",
     "R_elbow_med", "L_elbow_lat", "L_elbow_med", "R_wrist_radius", "R_wrist_ulna",
-    "L_wrist_radius", "L_wrist_ulna", "R_HJC", "L_HJC",
+    "L_wrist_radius", "L_wrist_ulna", "T6", "L4", "r_bigtoe", "L_bigtoe", "R_index", "R_pinky",
+    "L_index", "L_pinky", "R_HJC", "L_HJC",
 ]
 # BlazePose landmarks fixed on model bodies (body, point in the body frame, m; left mirrors z).
 # Hips, knees, ankles, shoulders, elbows and wrists are the joint centres.

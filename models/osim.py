@@ -58,13 +58,15 @@ _SPLINE_KNOTS = 61
 def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
                  ik_setup: str | Path | None = None, scale_setup: str | Path | None = None,
                  contact: str | Path | None = None, height: float = 1.70,
-                 locked_for_ik: tuple[str, ...] = ()) -> Skeleton:
+                 locked_for_ik: tuple[str, ...] = (), extra_markers: str | Path | None = None) -> Skeleton:
     """Reads an .osim model (and optional set-up files) into a `Skeleton`.
 
     `contact` is a YAML file with a `contact:` section (foot spheres and
     their parameters, as `opencap_foot_contact.yaml`); `height` is the
     standing height (m) of the person the model represents; `locked_for_ik`
-    names coordinates that IK holds at their default.
+    names coordinates that IK holds at their default; `extra_markers` is a YAML file
+    with a `markers:` list (name, body, p_BM, weight) added after the set-up's weights, as
+    `monocular_markers.yaml`.
     """
     model = _parse(osim_path, "Model")
     coupled = _coupled_coordinates(model)
@@ -90,6 +92,8 @@ def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
         weights = _marker_weights(_parse(ik_setup, "InverseKinematicsTool"))
         for marker in skeleton.markers:
             marker.weight = weights.get(marker.name, 0.0)
+    if extra_markers is not None:
+        skeleton.markers += _extra_markers(extra_markers, skeleton)
     if scale_setup is not None:
         tool = _parse(scale_setup, "ScaleTool")
         skeleton.measurements = _same_side_pairs(_measurements(tool), skeleton)
@@ -179,6 +183,21 @@ def _markers(marker_set: ET.Element | None) -> dict[str, Marker]:
         markers[element.get("name")] = Marker(
             name=element.get("name"), body=_body_name(frame),
             p_BM=_floats(element.findtext("location"), 3).tolist())
+    return markers
+
+
+def _extra_markers(path, skeleton: Skeleton) -> list[Marker]:
+    try:
+        entries = yaml.safe_load(Path(path).read_text())["markers"]
+        markers = [Marker(name=e["name"], body=e["body"], p_BM=[float(v) for v in e["p_BM"]],
+                          weight=float(e["weight"])) for e in entries]
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError) as error:
+        raise DrakecapError(f"{path}: not a marker list ({error})") from None
+    bodies = {b.name for b in skeleton.bodies}
+    existing = {m.name for m in skeleton.markers}
+    for marker in markers:
+        if marker.body not in bodies or marker.name in existing:
+            raise DrakecapError(f"{path}: marker {marker.name} is on no body of the model or already in it")
     return markers
 
 

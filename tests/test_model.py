@@ -27,13 +27,14 @@ def _convert_shared():
                         marker_set=MODELS / "LaiUhlrich2022_markers_mocap.xml",
                         ik_setup=MODELS / "Setup_IK_Mocap.xml",
                         scale_setup=MODELS / "Setup_scaling_LaiUhlrich2022_Mocap.xml",
-                        contact=CONTACT, locked_for_ik=("mtp_angle_r", "mtp_angle_l"))
+                        contact=CONTACT, locked_for_ik=("mtp_angle_r", "mtp_angle_l"),
+                        extra_markers=CONTACT.parent / "monocular_markers.yaml")
 
 
 def test_shipped_model_has_the_33_opensim_coordinates(generic, generic_plant):
     assert [c.name for c in generic.coordinates] == LAI_COORDINATES
     assert len(generic_plant.q_index) == 33
-    assert len(generic.markers) == 49 and len(generic.bodies) == 22
+    assert len(generic.markers) == 57 and len(generic.bodies) == 22
     assert generic.mass == pytest.approx(75.337, abs=0.01)
     locked = {c.name for c in generic.coordinates if c.locked_for_ik}
     assert locked == {"mtp_angle_r", "mtp_angle_l"}
@@ -75,6 +76,10 @@ def test_drake_kinematics_match_opensim():
     sp = build_plant(skeleton)
     model = osim.Model(str(MODELS / "LaiUhlrich2022.osim"))
     model.updateMarkerSet(osim.MarkerSet(str(MODELS / "LaiUhlrich2022_markers_mocap.xml")))
+    for marker in skeleton.markers:                  # the extra virtual markers, given to OpenSim too
+        if not model.getMarkerSet().contains(marker.name):
+            model.addMarker(osim.Marker(marker.name, model.getBodySet().get(marker.body),
+                                        osim.Vec3(*marker.p_BM)))
     state = model.initSystem()
     rng = np.random.default_rng(0)
     for _ in range(3):

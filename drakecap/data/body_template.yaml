@@ -157,6 +157,30 @@ points:
   L_wrist_ulna:
     joint: elbow_l
     p_W: [-0.13131, 0.18086, 0.86053]
+  T6:
+    joint: lumbar
+    p_W: [-0.2107, 0.0, 1.26503]
+  L4:
+    joint: lumbar
+    p_W: [-0.1857, 0.0, 1.07503]
+  r_bigtoe:
+    joint: ankle_r
+    p_W: [0.11733, -0.07, 0.005]
+  L_bigtoe:
+    joint: ankle_l
+    p_W: [0.11733, 0.07, 0.005]
+  R_index:
+    joint: wrist_r
+    p_W: [-0.08492, -0.1901, 0.76641]
+  R_pinky:
+    joint: wrist_r
+    p_W: [-0.12492, -0.2201, 0.77641]
+  L_index:
+    joint: wrist_l
+    p_W: [-0.08492, 0.1901, 0.76641]
+  L_pinky:
+    joint: wrist_l
+    p_W: [-0.12492, 0.2201, 0.77641]
   R_HJC:
     joint: hip_r
     p_W: [-0.05628, -0.07726, 0.85504]
@@ -268,5 +292,5 @@ points:
 markers: [C7, R_Shoulder, L_Shoulder, R_Sternum, L_Sternum, r.ASIS, L.ASIS, r.PSIS,
   L.PSIS, r_knee, r_mknee, L_knee, L_mknee, r_ankle, r_mankle, L_ankle, L_mankle,
   r_calc, r_toe, r_5meta, L_calc, L_toe, L_5meta, R_elbow_lat, R_elbow_med, L_elbow_lat,
-  L_elbow_med, R_wrist_radius, R_wrist_ulna, L_wrist_radius, L_wrist_ulna, R_HJC,
-  L_HJC]
+  L_elbow_med, R_wrist_radius, R_wrist_ulna, L_wrist_radius, L_wrist_ulna, T6, L4,
+  r_bigtoe, L_bigtoe, R_index, R_pinky, L_index, L_pinky, R_HJC, L_HJC]

@@ -1451,6 +1451,38 @@ markers:
   body: radius_l
   p_BM: [-0.04018316362823591, -0.22672428894042967, 0.005623399107407863]
   weight: 5.0
+- name: T6
+  body: torso
+  p_BM: [-0.11, 0.25, 0.0]
+  weight: 5.0
+- name: L4
+  body: torso
+  p_BM: [-0.085, 0.06, 0.0]
+  weight: 5.0
+- name: r_bigtoe
+  body: toes_r
+  p_BM: [0.05, 0.0, -0.016]
+  weight: 5.0
+- name: L_bigtoe
+  body: toes_l
+  p_BM: [0.05, 0.0, 0.016]
+  weight: 5.0
+- name: R_index
+  body: hand_r
+  p_BM: [0.015, -0.085, -0.01]
+  weight: 1.0
+- name: R_pinky
+  body: hand_r
+  p_BM: [-0.025, -0.075, 0.02]
+  weight: 1.0
+- name: L_index
+  body: hand_l
+  p_BM: [0.015, -0.085, 0.01]
+  weight: 1.0
+- name: L_pinky
+  body: hand_l
+  p_BM: [-0.025, -0.075, -0.02]
+  weight: 1.0
 measurements:
 - name: foot
   marker_pairs:
