@@ -229,9 +229,6 @@ def main():
                 print("    largest: " + ", ".join(f"{k} {v:.1f}" for k, v in worst))
 
 
-if __name__ == "__main__":
-    main()
-
 
 def triangulate(views: list[tuple[np.ndarray, Camera]]) -> np.ndarray:
     """(T, 33, 3) points from several calibrated views of BlazePose keypoints: per point, the
@@ -297,3 +294,7 @@ def multicamera(folder: Path):
             print(f"pose2sim cam01 {label}: limb keypoints against the cam02-04 triangulation, after "
                   f"a rigid alignment: {100 * error.mean():.1f} cm mean, {100 * np.median(error):.1f} cm "
                   f"median ({ok.sum()} points; height taken as {height:.2f} m from the triangulation)")
+
+
+if __name__ == "__main__":
+    main()
