@@ -128,6 +128,7 @@ def _initial_estimate(body: BodyModel, obs: Observations, height: float, setting
         "root_position": torch.tensor(root_position),
         "rotations": torch.tensor(posed["rotations"]),
         "camera_rotvec": torch.zeros(3, dtype=torch.float64),
+        "keypoint_shift": torch.zeros(33, 3, dtype=torch.float64),
         "R_CW0": torch.tensor(R_CW),
         "p_CW": torch.tensor(p_CW),
         "floor_from": how,
@@ -147,7 +148,8 @@ def _set_contacts(body, state, obs, filter_hz):
 
 
 def _pose(body, state):
-    return body(state["log_scale"], state["root_rotation"], state["root_position"], state["rotations"])
+    return body(state["log_scale"], state["root_rotation"], state["root_position"], state["rotations"],
+                state["keypoint_shift"])
 
 
 def _minimise(parameters, terms, weights: dict, iterations: int, label: str, progress: bool) -> dict:
@@ -180,21 +182,25 @@ def _minimise(parameters, terms, weights: dict, iterations: int, label: str, pro
 
 def _stage1(body, state, obs, height, weights, iterations, progress) -> dict:
     uv, confidence, K = _observed(obs)
-    for name in ("log_scale", "camera_rotvec", "p_CW"):
+    names = ("log_scale", "keypoint_shift", "camera_rotvec", "p_CW")
+    for name in names:
         state[name] = state[name].clone().requires_grad_(True)
 
     def terms():
         _, points = _pose(body, state)
         camera = (state["camera_rotvec"], state["R_CW0"], state["p_CW"], K)
         scale = state["log_scale"]
+        # Shape: proportions near the template's, keypoints near the template's places on
+        # their segments (m^2, the two on comparable scales: 0.1 of log-scale ~ 3 cm).
+        shape = ((scale - scale.mean()) ** 2).mean() + (state["keypoint_shift"] ** 2).sum(-1).mean() / 0.3 ** 2
         return {"reprojection": fit.reprojection(points[:, body.keypoint_index], camera, uv, confidence),
                 "height": (body.height(scale) - height) ** 2,
-                "shape": ((scale - scale.mean()) ** 2).mean()}
+                "shape": shape}
 
-    result = _minimise([state["log_scale"], state["camera_rotvec"], state["p_CW"]], terms,
+    result = _minimise([state[n] for n in names], terms,
                        {"reprojection": weights.reprojection, "height": weights.height,
                         "shape": weights.shape}, iterations, "refine: shape and camera", progress)
-    for name in ("log_scale", "camera_rotvec", "p_CW"):
+    for name in names:
         state[name] = state[name].detach()
     return result
 

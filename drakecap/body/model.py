@@ -93,6 +93,7 @@ class BodyModel(nn.Module):
         self.register_buffer("offsets", torch.tensor(offsets, dtype=torch.float64))
         self.register_buffer("point_offsets", torch.tensor(point_offsets, dtype=torch.float64))
         self.register_buffer("rest_pelvis", torch.tensor(rest[0], dtype=torch.float64))
+        self.register_buffer("keypoint_rows", torch.tensor(self.keypoint_index))
         mask = np.ones((len(self.joint_names) - 1, 3))
         for k, name in enumerate(self.joint_names[1:]):
             if name.split("_")[0] in HINGES:
@@ -104,12 +105,16 @@ class BodyModel(nn.Module):
         return len(self.joint_names)
 
     def forward(self, log_scale: torch.Tensor, root_rotation: torch.Tensor,
-                root_position: torch.Tensor, rotations: torch.Tensor):
+                root_position: torch.Tensor, rotations: torch.Tensor,
+                keypoint_shift: torch.Tensor | None = None):
         """Posed joints and points.
 
         log_scale (G,); root_rotation (T, 3) axis-angle of the pelvis in W; root_position
         (T, 3) the pelvis joint in W; rotations (T, J-1, 3) axis-angle of the other joints
-        relative to their parents (knees and elbows use only the y component). Returns joints (T, J, 3), points (T, P, 3) in W.
+        relative to their parents (knees and elbows use only the y component);
+        keypoint_shift (33, 3): where the detector's keypoints sit on their segments relative
+        to the template's (rest frame, m), a part of the shape. Returns joints (T, J, 3),
+        points (T, P, 3) in W.
         """
         scale = torch.exp(log_scale)
         rotations = rotations * self.rotation_mask
@@ -125,6 +130,8 @@ class BodyModel(nn.Module):
                 p.append(p[parent] + R[parent] @ offsets[k])
         R, joints = torch.stack(R, 1), torch.stack(p, 1)
         point_offsets = self.point_offsets * scale[self.point_group][:, None]
+        if keypoint_shift is not None:
+            point_offsets = point_offsets.index_add(0, self.keypoint_rows, keypoint_shift)
         points = joints[:, self.point_joint] + (R[:, self.point_joint] @ point_offsets[..., None])[..., 0]
         return joints, points
 
