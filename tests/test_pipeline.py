@@ -59,3 +59,29 @@ def test_process_bad_input_is_one_line(tmp_path, capsys, args, message):
     assert main(["process", *args, "-o", str(tmp_path / "out"), "--quiet"]) == 2
     error = capsys.readouterr().err.strip()
     assert message in error and len(error.splitlines()) == 1
+
+
+def test_an_interrupted_run_keeps_finished_stages_and_no_partial_files(tmp_path):
+    """Ctrl-C (SIGINT) during the refinement: keypoints stay whole, nothing half-written."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    video = needs_shared("video", "pose2sim_single_person", "videos", "cam01.mp4")
+    needs_blazepose()
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "drakecap.app.cli", "process", str(video), "--height", "1.63",
+               "--mass", "70", "--no-dynamics", "--activity", "other", "-o", str(out), "--log-json"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               cwd=tmp_path)
+    for line in process.stdout:                        # wait for the first stage to finish
+        if json.loads(line)["message"].startswith("keypoints: done"):
+            break
+    time.sleep(1.0)
+    process.send_signal(signal.SIGINT)
+    _, error = process.communicate(timeout=120)
+    assert process.returncode == 130 and "interrupted" in error
+    assert (out / "keypoints" / "stage.json").is_file() and (out / "keypoints" / "keypoints.npz").is_file()
+    leftovers = [p for p in out.rglob("*") if p.name.startswith(".staging") or p.suffix == ".part"]
+    assert leftovers == [] and not (out / "ik").exists() and not (out / "summary.json").exists()
