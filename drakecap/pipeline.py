@@ -21,6 +21,7 @@ import numpy as np
 from drakecap import __version__
 from drakecap.config import ACTIVITIES
 from drakecap.errors import DrakecapError
+from drakecap.io.opensim_files import read_storage
 from drakecap.io.outputs import write_json
 
 STAGES = ("keypoints", "refine", "ik", "dynamics")
@@ -30,6 +31,8 @@ MAX_REPROJECTION_PX = 15.0
 MIN_USABLE_SHARE = 0.8
 MAX_MARKER_RMS_M = 0.03
 MAX_RESIDUAL_N = 1.0
+# Averaged over a gait cycle or a repetition, the feet carry the body weight.
+MEAN_GRF_BODY_WEIGHTS = (0.8, 1.2)
 MAX_DYNAMICS_S = 3.0            # longest window simulated (s): one repetition is enough
 MAX_GAIT_CYCLE_S = 1.5          # a longer "cycle" means missed heel strikes: simulate this much
 
@@ -113,7 +116,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
             # The kinematics stand; the summary says what happened before the run reports failure.
             failure = error
             summary["stages"]["dynamics"] = {"error": str(error)}
-    summary["flags"] = _flags(out, dynamics)
+    summary["flags"] = _flags(out, dynamics, mass)
     if failure is not None:
         summary["flags"].append({"flag": "dynamics failed", "error": str(failure)})
     summary["outcomes"] = _outcomes(out, dynamics and failure is None)
@@ -225,7 +228,7 @@ def _window(refine: Path, activity: str) -> list[float]:
     return [round(start, 3), round(float(min(times[b], start + MAX_DYNAMICS_S)), 3)]
 
 
-def _flags(out: Path, dynamics: bool) -> list[dict]:
+def _flags(out: Path, dynamics: bool, mass: float) -> list[dict]:
     flags = []
     refine = json.loads((out / "refine" / "refine_report.json").read_text())
     error = refine["final"]["reprojection_px"]["mean"]
@@ -251,6 +254,15 @@ def _flags(out: Path, dynamics: bool) -> list[dict]:
         residual = dyn["pelvis_residual_max"]["force_N"]
         if residual > MAX_RESIDUAL_N:
             flags.append({"flag": "pelvis residual force large", "value_N": residual, "limit_N": MAX_RESIDUAL_N})
+        grf = out / "dynamics" / "grf.mot"
+        if grf.exists():
+            series = read_storage(grf)
+            weight = mass * 9.81
+            mean = float(np.mean(series.column("ground_force_r_vy") + series.column("ground_force_l_vy"))) / weight
+            low, high = MEAN_GRF_BODY_WEIGHTS
+            if not low <= mean <= high:
+                flags.append({"flag": "implausible ground reaction force", "mean_vertical_body_weights":
+                              round(mean, 3), "expected": [low, high]})
     return flags
 
 

@@ -85,3 +85,30 @@ def test_an_interrupted_run_keeps_finished_stages_and_no_partial_files(tmp_path)
     assert (out / "keypoints" / "stage.json").is_file() and (out / "keypoints" / "keypoints.npz").is_file()
     leftovers = [p for p in out.rglob("*") if p.name.startswith(".staging") or p.suffix == ".part"]
     assert leftovers == [] and not (out / "ik").exists() and not (out / "summary.json").exists()
+
+
+def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
+    """A folder whose results are poor in every way the summary checks."""
+    import numpy as np
+
+    from drakecap.io.opensim_files import TimeSeries, write_storage
+    from drakecap.io.outputs import write_json
+    from drakecap.pipeline import _flags
+
+    for stage in ("refine", "ik", "dynamics"):
+        (tmp_path / stage).mkdir()
+    write_json(tmp_path / "refine" / "refine_report.json",
+               {"final": {"reprojection_px": {"mean": 22.0}}, "usable_frames": 50, "frames": 100})
+    (tmp_path / "refine" / "contacts.csv").write_text("h\n" + "0,0,0,0,0,0,0,0,0\n" * 3)
+    write_json(tmp_path / "ik" / "ik_report.json", {"marker_rms_m": {"mean": 0.05}})
+    write_json(tmp_path / "dynamics" / "dynamics_report.json",
+               {"solver": {"converged": True, "iterations": 20}, "pelvis_residual_max": {"force_N": 5.0}})
+    t = np.linspace(0, 1, 11)
+    labels = [f"ground_force_{s}_v{a}" for s in "rl" for a in "xyz"]
+    values = np.zeros((11, 6))
+    values[:, [1, 4]] = 0.25 * 60 * 9.81                  # half the body weight in all
+    write_storage(tmp_path / "dynamics" / "grf.mot", TimeSeries(t, labels, values, name="GRF"))
+    flags = {f["flag"] for f in _flags(tmp_path, True, 60.0)}
+    assert flags == {"large reprojection error", "person unusable in many frames",
+                     "no foot contact found: feet unseen or always moving", "IK marker error large",
+                     "pelvis residual force large", "implausible ground reaction force"}
