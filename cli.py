@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 
 from drakecap import __version__
@@ -281,6 +282,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"drakecap: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        # A second interrupt (native code can re-raise a pending one at exit) must not turn the
+        # exit status into a signal death: from here on Ctrl-C is ignored.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         print("drakecap: interrupted; finished outputs are kept, nothing partial was written",
               file=sys.stderr)
         return 130
