@@ -68,3 +68,23 @@ def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
     bone = (r > b + 12) & (r > 120)
     spheres = (g > r + 30) & (g > b + 20)
     assert bone.sum() > 100 and spheres.sum() > 10
+
+
+def test_view_serves_the_replay_on_localhost_only(processed):
+    """`drakecap view` prints a 127.0.0.1 URL that serves Meshcat, and stops on Ctrl-C."""
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    server = subprocess.Popen([sys.executable, "-u", "-m", "drakecap.app.cli", "view", str(processed)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=processed)
+    try:
+        line = next(line for line in server.stdout if line.startswith("drakecap view:"))
+        url = re.search(r"http://[^ ]+", line).group(0)
+        assert url.startswith("http://127.0.0.1:") or url.startswith("http://localhost:")
+        with urllib.request.urlopen(url, timeout=10) as response:
+            assert response.status == 200 and b"meshcat" in response.read().lower()
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=30)
