@@ -140,3 +140,17 @@ def test_keypoints_command_on_the_lab_clip(tmp_path, capsys):
     assert report["camera"].startswith("calibration Calib.qca.txt [cam01]")
     assert video_info(out / "overlay.webm").frame_count == 100
     assert "100 of 100 frames usable" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("clip,cut,message", [
+    (("video", "pose2sim_single_person", "videos", "cam01.mp4"), 200_000, "not a video"),  # index lost
+    (("video", "sports2d_demo", "demo.mp4"), 200_000, "no frames that can be decoded"),
+])
+def test_truncated_files_are_refused(tmp_path, capsys, clip, cut, message):
+    video = needs_shared(*clip)
+    truncated = tmp_path / video.name
+    truncated.write_bytes(video.read_bytes()[:cut])
+    assert main(["keypoints", str(truncated), "-o", str(tmp_path / "out"), "--quiet"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert message in error and len(error.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
