@@ -33,8 +33,11 @@ MAX_MARKER_RMS_M = 0.03
 MAX_RESIDUAL_N = 1.0
 # Averaged over a gait cycle or a repetition, the feet carry the body weight.
 MEAN_GRF_BODY_WEIGHTS = (0.8, 1.2)
+FOOT_LOADED_N = 20.0            # N of vertical force: a foot on the floor
+MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, in these activities: a fault
 MAX_DYNAMICS_S = 3.0            # longest window simulated (s): one repetition is enough
 MAX_GAIT_CYCLE_S = 1.5          # a longer "cycle" means missed heel strikes: simulate this much
+MIN_GAIT_CYCLE_S = 0.7          # heel strikes of one foot closer than this are one strike
 
 
 def run_process(video, out_dir, *, height: float, mass: float, activity: str | None = None,
@@ -214,10 +217,16 @@ def _window(refine: Path, activity: str) -> list[float]:
         contact = np.loadtxt(refine / "contacts.csv", delimiter=",", skiprows=1)
         for heel in (contact[:, 5], contact[:, 7]):              # right heel, else left heel
             strikes = times[np.nonzero(np.diff(heel) > 0)[0] + 1]
+            # A heel bout that breaks for a few frames is no new step: the
+            # cycle is the first pair of strikes a plausible stride apart.
+            for i, first in enumerate(strikes):
+                later = strikes[i + 1:]
+                stride = later[(later - first >= MIN_GAIT_CYCLE_S) & (later - first <= MAX_GAIT_CYCLE_S)]
+                if len(stride):
+                    return [round(float(first), 3), round(float(stride[0]), 3)]
             if len(strikes):
-                end = strikes[1] if len(strikes) > 1 else times[-1]
                 return [round(float(strikes[0]), 3),
-                        round(float(min(end, strikes[0] + MAX_GAIT_CYCLE_S)), 3)]
+                        round(float(min(times[-1], strikes[0] + MAX_GAIT_CYCLE_S)), 3)]
     pelvis = refined["root_position"][:, 2]
     bottom = int(np.argmin(pelvis))
     a = int(np.argmax(pelvis[:bottom + 1]))
@@ -263,7 +272,25 @@ def _flags(out: Path, dynamics: bool, mass: float) -> list[dict]:
             if not low <= mean <= high:
                 flags.append({"flag": "implausible ground reaction force", "mean_vertical_body_weights":
                               round(mean, 3), "expected": [low, high]})
+            airborne = _longest_run((series.column("ground_force_r_vy") < FOOT_LOADED_N)
+                                    & (series.column("ground_force_l_vy") < FOOT_LOADED_N), series.time)
+            if airborne > MAX_FLIGHT_S:
+                flags.append({"flag": "simulated body in flight", "longest_s": round(airborne, 3),
+                              "limit_s": MAX_FLIGHT_S})
     return flags
+
+
+def _longest_run(mask: np.ndarray, time_s: np.ndarray) -> float:
+    """Duration (s) of the longest stretch of True in `mask`."""
+    longest, start = 0.0, None
+    for k, value in enumerate(mask):
+        if value and start is None:
+            start = k
+        if start is not None and (not value or k == len(mask) - 1):
+            end = k if value else k - 1
+            longest = max(longest, float(time_s[end] - time_s[start]))
+            start = None
+    return longest
 
 
 def _outcomes(out: Path, dynamics: bool) -> dict:

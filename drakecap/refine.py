@@ -143,7 +143,8 @@ def _set_contacts(body, state, obs, filter_hz):
         rest = body.rest(state["log_scale"])[1][0, body.foot_index, 2]
     foot = points[:, body.foot_index].numpy()
     state["rest_height"] = rest
-    state["contact"] = fit.contact_probabilities(foot, rest.numpy(), obs.rate, filter_hz)
+    state["contact"] = fit.contact_probabilities(foot, rest.numpy(), fit.foot_image_speed(obs),
+                                                 obs.rate, filter_hz)
     state["bouts"] = fit.contact_bouts(state["contact"])
 
 

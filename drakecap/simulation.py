@@ -26,12 +26,14 @@ from drakecap.kinetics import GRAVITY, MOMENTS_FILE, Kinetics, smooth_derivative
 from drakecap.models.library import load_model
 from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.solvers.dynamics import (
-    DynamicsSolution, SolverOptions, TrackingProblem, TrackingWeights, lift_toes, solve)
+    DynamicsSolution, SolverOptions, TrackingProblem, TrackingWeights, lift_toes, settle_on_floor,
+    solve)
 
 GRF_FILE = "grf.mot"
 SIMULATED_KINEMATICS_FILE = "kinematics_sim.mot"
 REPORT_FILE = "dynamics_report.json"
 STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
+FLOOR_REACH = 0.1            # m: how far the reference may be moved onto the floor
 
 
 def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_dir: str | Path,
@@ -66,6 +68,11 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     # The lifted mtp angles come from a per-frame search: low-pass them like
     # the rest, or their steps would ask for huge toe accelerations.
     x_ref, xd_ref, xdd_ref = smooth_derivatives(knots, x_ref, config.filter_hz)
+    # Lowered onto the floor with the toes lifted, which the lowering may
+    # push back in: lift them once more.
+    x_ref, floor_offset = settle_on_floor(sp, skeleton.contact, knots, x_ref, xd_ref,
+                                          search_m=FLOOR_REACH)
+    x_ref, xd_ref, xdd_ref = smooth_derivatives(knots, lift_toes(sp, x_ref), config.filter_hz)
     weights = TrackingWeights(**vars(config.weights), coordinate_factors=config.coordinate_factors)
     problem = TrackingProblem(sp, knots, x_ref, xd_ref, xdd_ref, skeleton.contact, weights)
     with tqdm(total=config.max_iterations, desc="dynamics", unit="it", disable=quiet) as bar:
@@ -76,6 +83,7 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
                                                 progress=progress))
     problem, solution = _crop(problem, solution, start, end)
     report = _report(problem, solution, activity, kinematics_path, model)
+    report["reference_vertical_shift_m"] = floor_offset
     if not solution.converged:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -106,7 +114,8 @@ def _crop(problem: TrackingProblem, solution: DynamicsSolution, start: float, en
 
 def _check_reference(sp, knots: np.ndarray, x_ref: np.ndarray) -> None:
     """The kinematics must stay inside the model's ranges (1 deg of slack)
-    and put a foot on the floor somewhere in the window."""
+    and put a foot near the floor somewhere in the window: within the
+    reach of `settle_on_floor`, which then puts the body on it."""
     for i, coordinate in enumerate(sp.skeleton.coordinates):
         low, high = coordinate.range
         slack = np.deg2rad(1.0) if coordinate.kind == "rotational" else 0.01
@@ -123,9 +132,9 @@ def _check_reference(sp, knots: np.ndarray, x_ref: np.ndarray) -> None:
         plant.SetPositions(context, sp.q_from_coordinates(values))
         for sphere in sp.skeleton.contact.spheres:
             p_WS = plant.CalcPointsPositions(context, sp.body_frame(sphere.body), np.array(sphere.p_BS), W)
-            if p_WS[2, 0] < sphere.radius + 0.01:
+            if p_WS[2, 0] < sphere.radius + FLOOR_REACH:
                 return
-    raise DrakecapError(f"no foot comes within 1 cm of the floor between {knots[0]:g} and "
+    raise DrakecapError(f"no foot comes within {100 * FLOOR_REACH:g} cm of the floor between {knots[0]:g} and "
                         f"{knots[-1]:g} s: nothing to simulate against (is the floor at height 0?)")
 
 
@@ -174,7 +183,8 @@ def _report(problem, solution, activity, kinematics_path, model) -> dict:
         "inputs": {"kinematics": str(kinematics_path), "model": str(model), "activity": activity},
         "solver": {"converged": solution.converged, "iterations": solution.iterations,
                    "wall_time_s": solution.wall_time_s, "knots": int(len(solution.time)),
-                   "final_violation": solution.history[-1].get("violation") if solution.history else None},
+                   "final_violation": solution.history[-1].get("violation") if solution.history else None,
+                   "history": solution.history},
         "tracking_rms": {n: float(np.sqrt(np.mean(error[:, i] ** 2)) * scale[i])
                          for i, n in enumerate(names)},
         "tracking_rms_units": "deg for rotations, cm for translations",

@@ -33,6 +33,7 @@ Solvers (`SolverOptions.solver`):
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -43,6 +44,7 @@ from scipy.sparse.linalg import splu
 from drakecap.errors import DrakecapError
 from drakecap.models.plant import SkeletonPlant
 from drakecap.models.skeleton import ContactModel
+from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.knot_dynamics import KnotDynamics
 
 GRAVITY = 9.80665
@@ -82,9 +84,19 @@ class TrackingProblem:
 @dataclass
 class SolverOptions:
     solver: str = "gauss-newton"
-    max_iterations: int = 60
+    max_iterations: int = 60         # in all, the continuation's stages included
     tolerance: float = 1e-4          # on the constraint violation, dynamics in body weights
     progress: object = None          # callable(iteration, violation) for a progress bar
+    # Continuation, where solving at once fails within half the iterations:
+    # from the reference again, with residual actuators on the pelvis at
+    # these costs (per N^2 or (Nm)^2 per s, rising), each stage from the
+    # last one's answer, then without. A video's reference can ask the
+    # pelvis for a body weight of force (sliding, bobbing feet); solved at
+    # once, the first steps can jump to far-off flights (seen: a body sunk
+    # 35 cm into the floor, rising too fast for any force).
+    residual_weights: tuple[float, ...] = (1e-4, 1e-2, 1.0)
+    stage_iterations: int = 10       # most iterations per relaxed stage
+    direct_first: bool = True        # False: straight to the continuation
 
 
 @dataclass
@@ -108,14 +120,20 @@ class DynamicsSolution:
 
 
 class Transcription:
-    """The problem on its knots: variable layout, cost, constraints."""
+    """The problem on its knots: variable layout, cost, constraints.
 
-    def __init__(self, problem: TrackingProblem):
+    With `residual_weight` (per N^2 or (Nm)^2 per s) the unactuated
+    coordinates get residual actuators at that cost: a relaxed problem that
+    the solver's continuation passes through on its way to the real one."""
+
+    def __init__(self, problem: TrackingProblem, residual_weight: float | None = None):
         self.problem = problem
+        self.residual_weight = residual_weight
         sp = problem.sp
         self.n = n = len(sp.coordinate_names)
         self.actuated = np.array([i for i, name in enumerate(sp.coordinate_names)
-                                  if name not in problem.unactuated], dtype=int)
+                                  if residual_weight is not None or name not in problem.unactuated],
+                                 dtype=int)
         self.na = len(self.actuated)
         self.m = 3 * n + self.na
         self.K = len(problem.time)
@@ -129,9 +147,11 @@ class Transcription:
         scale = np.array([TRANSLATION_SCALE if c.kind == "translational" else 1.0
                           for c in sp.skeleton.coordinates])
         factor = np.sqrt([w.coordinate_factors.get(name, 1.0) for name in sp.coordinate_names])
+        effort = np.array([residual_weight if sp.coordinate_names[i] in problem.unactuated
+                           else w.effort for i in self.actuated])
         self.w = np.concatenate([np.sqrt(w.coordinates) * scale * factor,
                                  np.sqrt(w.speeds) * factor, np.sqrt(w.accelerations) * factor,
-                                 np.full(self.na, np.sqrt(w.effort))])
+                                 np.sqrt(effort)])
         self.z_ref = np.hstack([problem.x_ref, problem.xd_ref, problem.xdd_ref,
                                 np.zeros((self.K, self.na))]).ravel()
 
@@ -173,14 +193,35 @@ class Transcription:
 def solve(problem: TrackingProblem, options: SolverOptions | None = None) -> DynamicsSolution:
     """Solves the tracking problem from the reference as initial guess."""
     options = options or SolverOptions()
-    transcription = Transcription(problem)
-    start = time.perf_counter()
-    if options.solver == "gauss-newton":
-        z, converged, iterations, history = _gauss_newton_sqp(transcription, options)
-    elif options.solver == "ipopt":
-        z, converged, iterations, history = _ipopt(transcription, options)
-    else:
+    backends = {"gauss-newton": _gauss_newton_sqp, "ipopt": _ipopt}
+    if options.solver not in backends:
         raise DrakecapError(f"unknown dynamics solver {options.solver!r} (gauss-newton, ipopt)")
+    start = time.perf_counter()
+    history = []
+
+    def run(weight, motion, budget):
+        transcription = Transcription(problem, weight)
+        z, converged, _, stage_history = backends[options.solver](
+            transcription, initial_guess(transcription, motion),
+            dataclasses.replace(options, max_iterations=max(budget, 1)))
+        for entry in stage_history:
+            entry["residual_weight"] = weight
+        history.extend(stage_history)
+        return transcription, z, converged
+
+    stages = options.residual_weights
+    converged = False
+    if options.direct_first or not stages:
+        transcription, z, converged = run(None, None, options.max_iterations // 2 if stages else
+                                          options.max_iterations)
+    if not converged and stages:
+        motion = None
+        for weight in stages:
+            relaxed, z, _ = run(weight, motion, min(options.stage_iterations,
+                                                    options.max_iterations - len(history)))
+            motion = relaxed.split(z)[:3]
+        transcription, z, converged = run(None, motion, options.max_iterations - len(history))
+    iterations = len(history) if options.solver == "gauss-newton" else -1
     wall = time.perf_counter() - start
     knots = transcription.evaluate_knots(z)
     x, xd, xdd, u = transcription.split(z)
@@ -223,11 +264,75 @@ def lift_toes(sp: SkeletonPlant, x: np.ndarray, allowed_depth: float = 0.005) ->
     return x
 
 
-def initial_guess(t: Transcription) -> np.ndarray:
-    """The reference, with torques from inverse dynamics of the reference
-    under the contact model (the pelvis rows are what the solver must remove)."""
+def settle_on_floor(sp: SkeletonPlant, contact: ContactModel, time_s: np.ndarray, x: np.ndarray,
+                    xd: np.ndarray, vertical: str = "pelvis_ty",
+                    search_m: float = 0.1) -> tuple[np.ndarray, float]:
+    """Reference coordinates (K, N) raised or lowered as a whole so that the
+    spheres' vertical force, summed over the window, is the one the centre of
+    mass needs: m (g T + change of its vertical speed). The spheres carry the
+    body at about a centimetre of depth, finer than a video's floor estimate
+    (or markers' soft tissue) places the feet; a reference that floats asks
+    the pelvis for forces it does not have. `vertical` names the coordinate
+    that translates the whole body along z. Returns (x, offset in m)."""
+    plant = sp.plant
+    context = plant.CreateDefaultContext()
+    W = plant.world_frame()
+    vertical = sp.coordinate_names.index(vertical)
+    spheres = [(sp.body_frame(s.body), np.array(s.p_BS, dtype=float), s.radius)
+               for s in contact.spheres]
+    trapezoid = np.diff(time_s)
+
+    def integral(values):
+        return float(0.5 * (trapezoid * (values[1:] + values[:-1])).sum())
+
+    def com_vertical_speed(k):
+        G = sp.coupling_jacobian(x[k])
+        plant.SetPositionsAndVelocities(context, np.concatenate([sp.q_from_coordinates(x[k]),
+                                                                 G @ xd[k]]))
+        return plant.CalcCenterOfMassTranslationalVelocityInWorld(context)[2]
+
+    needed = sp.skeleton.mass * (GRAVITY * (time_s[-1] - time_s[0])
+                                 + com_vertical_speed(len(x) - 1) - com_vertical_speed(0))
+
+    def impulse(offset):
+        forces = np.zeros(len(x))
+        for k in range(len(x)):
+            shifted = x[k].copy()
+            shifted[vertical] += offset
+            G = sp.coupling_jacobian(shifted)
+            plant.SetPositionsAndVelocities(context, np.concatenate(
+                [sp.q_from_coordinates(shifted), G @ xd[k]]))
+            for frame, p_BS, radius in spheres:
+                p_WS = plant.CalcPointsPositions(context, frame, p_BS, W)[:, 0]
+                v_WS = frame.CalcSpatialVelocityInWorld(context).Shift(
+                    frame.CalcPoseInWorld(context).rotation().multiply(p_BS)).translational()
+                forces[k] += sphere_force(p_WS, v_WS, radius, contact)[0][2]
+        return integral(forces)
+
+    low, high = -search_m, search_m                 # impulse falls as the body rises
+    if impulse(high) > needed or impulse(low) < needed:
+        raise DrakecapError("no height of the body lets the feet carry its weight: are both feet "
+                            "far from the floor (or deep in it) throughout the window?")
+    for _ in range(20):                             # bisection: 0.2 m / 2^20 = 0.2 um
+        middle = 0.5 * (low + high)
+        if impulse(middle) > needed:
+            low = middle
+        else:
+            high = middle
+    offset = 0.5 * (low + high)
+    x = x.copy()
+    x[:, vertical] += offset
+    return x, offset
+
+
+def initial_guess(t: Transcription, motion: tuple | None = None) -> np.ndarray:
+    """A motion (x, xd, xdd), by default the reference, with torques from its
+    inverse dynamics under the contact model: what is left on unactuated
+    rows is what the solver must remove."""
     z = t.z_ref.copy()
     x, xd, xdd, u = t.split(z)
+    if motion is not None:
+        x[:], xd[:], xdd[:] = motion
     for k in range(t.K):
         u[k] = t.knot.evaluate(x[k], xd[k], xdd[k], np.zeros(t.na), jacobian=False).residual[t.actuated]
     return z
@@ -277,8 +382,26 @@ def _kkt_matrix(t: Transcription, knots, hessian, regularisation):
     return kkt, block
 
 
-def _gauss_newton_sqp(t: Transcription, options: SolverOptions):
-    z = initial_guess(t)
+def _kkt_rhs(t: Transcription, block: int, cost_rows: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The KKT right-hand side in `_kkt_matrix`'s per-knot order: `cost_rows`
+    (K m) against the unknowns, -c against the constraints."""
+    n, m, K = t.n, t.m, t.K
+    rhs = np.zeros(K * block - 2 * n)
+    links = c[K * n:].reshape(K - 1, 2 * n)
+    dynamics = c[:K * n].reshape(K, n)
+    for k in range(K):
+        rhs[k * block:k * block + m] = cost_rows[k * m:(k + 1) * m]
+        rhs[k * block + m:k * block + m + n] = -dynamics[k]
+        if k < K - 1:
+            rhs[k * block + m + n:k * block + m + 3 * n] = -links[k]
+    return rhs
+
+
+def _primal(t: Transcription, block: int, solution: np.ndarray) -> np.ndarray:
+    return np.concatenate([solution[k * block:k * block + t.m] for k in range(t.K)])
+
+
+def _gauss_newton_sqp(t: Transcription, z: np.ndarray, options: SolverOptions):
     knots = t.evaluate_knots(z)
     merit_weight = 1.0
     history = []
@@ -291,41 +414,51 @@ def _gauss_newton_sqp(t: Transcription, options: SolverOptions):
         c = t.violation(knots, z)
         g, H = t.cost_gradient_hessian(z)
         kkt, block = _kkt_matrix(t, knots, H, proximal)
-        rhs = np.zeros(kkt.shape[0])
-        links = c[K * n:].reshape(K - 1, 2 * n)
-        dynamics = c[:K * n].reshape(K, n)
-        for k in range(K):
-            rhs[k * block:k * block + m] = -g[k * m:(k + 1) * m]
-            rhs[k * block + m:k * block + m + n] = -dynamics[k]
-            if k < K - 1:
-                rhs[k * block + m + n:k * block + m + 3 * n] = -links[k]
-        solution = splu(kkt, permc_spec="NATURAL", diag_pivot_thresh=0.0).solve(rhs)
-        dz = np.concatenate([solution[k * block:k * block + m] for k in range(K)])
+        lu = splu(kkt, permc_spec="NATURAL", diag_pivot_thresh=0.0)
+        solution = lu.solve(_kkt_rhs(t, block, -g, c))
+        dz = _primal(t, block, solution)
         multipliers = np.concatenate([solution[k * block + m:(k + 1) * block]
                                       for k in range(K)])
         merit_weight = max(merit_weight, 1.1 * np.abs(multipliers).max())
         merit = t.cost(z) + merit_weight * np.abs(c).sum()
         slope = g @ dz - merit_weight * np.abs(c).sum()
-        step = 1.0
-        while True:
-            z_try = z + step * dz
+
+        def merit_at(z_try):
             c_try = t.violation(t.evaluate_knots(z_try, jacobian=False), z_try)
-            merit_try = t.cost(z_try) + merit_weight * np.abs(c_try).sum()
-            if merit_try <= merit + 1e-4 * step * slope or step < 1e-3:
-                break
+            return t.cost(z_try) + merit_weight * np.abs(c_try).sum(), c_try
+
+        step, corrected = 1.0, False
+        z_try = z + dz
+        merit_try, c_try = merit_at(z_try)
+        if merit_try > merit + 1e-4 * slope:
+            # Second-order correction: the full step's own constraint error,
+            # projected out with the same factorisation. Without it the l1
+            # merit rejects good full steps near the answer (the Maratos
+            # effect: measured, full and 1/16 steps alternating for 40
+            # iterations at 5e-4 violation on a video's gait cycle).
+            z_soc = z_try + _primal(t, block, lu.solve(_kkt_rhs(t, block, np.zeros_like(g), c_try)))
+            merit_soc, c_soc = merit_at(z_soc)
+            if merit_soc <= merit + 1e-4 * slope:
+                z_try, c_try, merit_try, corrected = z_soc, c_soc, merit_soc, True
+        while merit_try > merit + 1e-4 * step * slope and step >= 1e-3:
             step *= 0.5
-        z = z_try
+            z_try = z + step * dz
+            merit_try, c_try = merit_at(z_try)
+        z_previous, z = z, z_try
         knots = t.evaluate_knots(z)
         proximal = max(proximal / 10.0, 1e-8) if step == 1.0 else min(proximal * 10.0, 1e2)
         violation = float(np.abs(c_try).max())
-        step_size = float(np.abs(step * dz).max())
+        step_size = float(np.abs(z_try - z_previous).max())
         cost = t.cost(z)
         history.append({"iteration": iteration, "violation": violation, "step": step,
-                        "step_size": step_size, "cost": cost})
+                        "corrected": corrected, "step_size": step_size, "cost": cost})
         if options.progress is not None:
             options.progress(iteration, violation)
-        cost_change = abs(history[-2]["cost"] - cost) / max(cost, 1e-12) if len(history) > 1 else 1.0
-        if violation < options.tolerance and (step_size < 1e-4 or cost_change < 1e-4):
+        # Against the last three: near the answer full and cut steps can
+        # alternate, the cost see-sawing by 1e-3 while feasible to 1e-6.
+        recent = [h["cost"] for h in history[-4:-1]]
+        cost_change = abs(min(recent) - cost) / max(cost, 1e-12) if recent else 1.0
+        if violation < options.tolerance and (step_size < 1e-4 or cost_change < 1e-3):
             return z, True, iteration, history
     return z, False, options.max_iterations, history
 
@@ -363,14 +496,14 @@ def mathematical_program(t: Transcription):
     return prog, Z
 
 
-def _ipopt(t: Transcription, options: SolverOptions):
+def _ipopt(t: Transcription, z: np.ndarray, options: SolverOptions):
     from pydrake.solvers import IpoptSolver, SolverOptions as DrakeOptions
 
     prog, Z = mathematical_program(t)
     solver_options = DrakeOptions()
     solver_options.SetOption(IpoptSolver().solver_id(), "max_iter", options.max_iterations)
     solver_options.SetOption(IpoptSolver().solver_id(), "tol", options.tolerance)
-    result = IpoptSolver().Solve(prog, initial_guess(t), solver_options)
+    result = IpoptSolver().Solve(prog, z, solver_options)
     z = result.GetSolution(Z).ravel()
     # Drake does not report IPOPT's iteration count; -1 says so.
     return z, bool(result.is_success()), -1, [

@@ -7,7 +7,8 @@ from drakecap.errors import DrakecapError
 from drakecap.models.skeleton import ContactModel, ContactSphere
 from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.dynamics import (
-    SolverOptions, TrackingProblem, TrackingWeights, Transcription, mathematical_program, solve)
+    SolverOptions, TrackingProblem, TrackingWeights, Transcription, mathematical_program, settle_on_floor,
+    solve)
 from drakecap.solvers.knot_dynamics import KnotDynamics
 from test_inverse_dynamics import G, _box_model
 
@@ -30,9 +31,17 @@ def _resting_problem(sp, knots=11):
                            TrackingWeights(accelerations=1e2), unactuated=tuple(sp.coordinate_names))
 
 
-def test_a_resting_box_is_held_by_its_weight_with_no_residual(box_on_spheres):
-    solution = solve(_resting_problem(box_on_spheres))
-    assert solution.converged and solution.iterations < 10
+@pytest.mark.parametrize("direct_first", [True, False], ids=["direct", "through-relaxed-stages"])
+def test_a_resting_box_is_held_by_its_weight_with_no_residual(box_on_spheres, direct_first):
+    options = SolverOptions(direct_first=direct_first)
+    solution = solve(_resting_problem(box_on_spheres), options)
+    stages = [h["residual_weight"] for h in solution.history]
+    assert solution.converged and solution.iterations == len(stages)
+    assert stages[-1] is None                                        # ends on the real problem
+    if direct_first:
+        assert solution.iterations < 10 and set(stages) == {None}
+    else:
+        assert set(stages) == {*options.residual_weights, None}
     vertical = solution.f_W[:, :, 2].sum(axis=1)
     np.testing.assert_allclose(vertical, 10 * G, rtol=1e-4)
     assert np.abs(solution.residual).max() < 1e-3                   # N: 1e-5 body weights
@@ -99,3 +108,20 @@ def test_uneven_knots_are_rejected(box_on_spheres):
     problem.time = problem.time ** 2
     with pytest.raises(DrakecapError, match="evenly spaced"):
         solve(problem, SolverOptions())
+
+
+def test_a_hovering_reference_is_lowered_until_the_spheres_carry_the_weight(box_on_spheres):
+    sp = box_on_spheres
+    K = 11
+    time = np.linspace(0.0, 0.1, K)
+    x = np.zeros((K, 6))
+    x[:, sp.coordinate_names.index("ty")] = 0.1 + 0.02 + 0.005          # spheres 5 mm above the floor
+    lowered, offset = settle_on_floor(sp, sp.skeleton.contact, time, x, np.zeros_like(x), vertical="ty")
+    knot = KnotDynamics(sp, sp.skeleton.contact, np.arange(6))
+    vertical = [knot.evaluate(q, np.zeros(6), np.zeros(6), np.zeros(6), jacobian=False).f_W[:, 2].sum()
+                for q in lowered]
+    np.testing.assert_allclose(vertical, 10 * G, rtol=1e-4)
+    assert -0.02 < offset < -0.005                                      # now a few mm into the floor
+    with pytest.raises(DrakecapError, match="carry its weight"):
+        x[:, sp.coordinate_names.index("ty")] = 1.0                     # 88 cm up: out of reach
+        settle_on_floor(sp, sp.skeleton.contact, time, x, np.zeros_like(x), vertical="ty")

@@ -107,8 +107,12 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     labels = [f"ground_force_{s}_v{a}" for s in "rl" for a in "xyz"]
     values = np.zeros((11, 6))
     values[:, [1, 4]] = 0.25 * 60 * 9.81                  # half the body weight in all
+    values[3:6, [1, 4]] = 0.0                              # and 0.2 s off the floor
     write_storage(tmp_path / "dynamics" / "grf.mot", TimeSeries(t, labels, values, name="GRF"))
     flags = {f["flag"] for f in _flags(tmp_path, True, 60.0)}
     assert flags == {"large reprojection error", "person unusable in many frames",
                      "no foot contact found: feet unseen or always moving", "IK marker error large",
-                     "pelvis residual force large", "implausible ground reaction force"}
+                     "pelvis residual force large", "implausible ground reaction force",
+                     "simulated body in flight"}
+    assert next(f for f in _flags(tmp_path, True, 60.0) if f["flag"] == "simulated body in flight")[
+        "longest_s"] == pytest.approx(0.2)

@@ -147,3 +147,43 @@ def test_contact_bouts_need_hysteresis():
     p = np.array([0.1, 0.7, 0.5, 0.55, 0.7, 0.3, 0.5, 0.65, 0.7, 0.7, 0.1])[:, None]
     assert fit.contact_bouts(p) == [[(1, 5), (7, 10)]]
     assert fit.contact_bouts(np.array([[0.1], [0.9], [0.2]])) == [[]]      # one frame is no bout
+
+
+def test_contacts_follow_the_still_keypoints_despite_a_creeping_3d_foot():
+    """A stance foot whose 3D estimate creeps at 0.5 m/s and bobs by 4 cm (as
+    on video) is still found down while its keypoint is still in the image;
+    the swinging foot, moving 3 body sizes per second, is not."""
+    T = 90
+    rng = np.random.default_rng(1)
+    stance = (np.arange(T) // 30) % 2 == 0                  # right foot down 0-1 s and 2-3 s
+    image_speed = np.where(stance, 0.2, 3.0)[:, None] * np.ones((T, 4))
+    image_speed[:, 2:] = np.where(stance, 3.0, 0.2)[:, None]  # the left foot the other way round
+    foot_W = np.zeros((T, 4, 3))
+    foot_W[:, :, 0] = 0.5 * np.arange(T)[:, None] / RATE      # everything creeps forwards
+    foot_W[:, :, 2] = 0.04 * rng.random((T, 4))
+    foot_W[~stance, :2, 2] += 0.15                            # the right foot swings high
+    foot_W[stance, 2:, 2] += 0.15
+    probability = fit.contact_probabilities(foot_W, np.zeros(4), image_speed, RATE, 6.0)
+    down = probability > 0.5
+    settled = np.r_[5:25, 35:55, 65:85]                      # away from the switches
+    assert (down[settled, :2] == stance[settled, None]).all()
+    assert (down[settled, 2:] == ~stance[settled, None]).all()
+    flying = foot_W.copy()
+    flying[:, :, 2] += 0.3                                    # a jump: both feet far off the floor
+    assert (fit.contact_probabilities(flying, np.zeros(4), image_speed, RATE, 6.0) < 0.1).all()
+
+
+def test_foot_image_speed_is_in_body_sizes_per_second():
+    T = 10
+    uv = np.zeros((T, 33, 2))
+    names = fit.N
+    uv[:, [names.index("left_shoulder"), names.index("right_shoulder")], 1] = -500.0   # 500 px tall
+    feet = [names.index(n) for n in ("right_heel", "right_foot_index", "left_heel", "left_foot_index")]
+    uv[:, :, 0] = 100.0 * np.arange(T)[:, None]           # the body crosses at 100 px per frame
+    uv[:, feet[2:], 0] = 0.0                                  # but for a left foot kept still
+    uv[:, feet[2:], 1] = uv[:, feet[:2], 1]
+    obs = fit.Observations(uv, np.ones((T, 33)), np.zeros((T, 33, 3)), np.eye(3), np.arange(T) / RATE, RATE)
+    speed = fit.foot_image_speed(obs)
+    size = np.hypot(50.0 * np.arange(T), 500.0)              # shoulders to the feet's mean
+    np.testing.assert_allclose(speed[:, :2], np.repeat(100.0 * RATE / size[:, None], 2, axis=1), rtol=1e-9)
+    np.testing.assert_allclose(speed[:, 2:], 0.0, atol=1e-9)

@@ -16,7 +16,7 @@ import torch
 from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 
-from drakecap.body.model import GROUPS, BodyModel, axis_angle_to_matrix
+from drakecap.body.model import FOOT_POINTS, GROUPS, BodyModel, axis_angle_to_matrix
 from drakecap.io.keypoints_file import LANDMARK_NAMES as N
 
 # Lumbopelvic rhythm: of the flexion between trunk and thighs, the lumbar spine takes
@@ -31,8 +31,9 @@ KEYPOINT_WEIGHTS = np.array([0.3 if n in ("nose", "left_ear", "right_ear")
                              else 0.05 if i <= 10
                              else 0.2 if any(h in n for h in ("pinky", "index", "thumb"))
                              else 1.0 for i, n in enumerate(N)])
-CONTACT_HEIGHT = 0.04       # m above the point's rest height: a heel or toe this low may be down
-CONTACT_SPEED = 0.4         # m/s: and this slow
+CONTACT_HEIGHT = 0.10       # m above the frame's lowest heel/toe (over rest heights): may be down
+FLIGHT_HEIGHT = 0.20        # m above its rest height: off the floor
+CONTACT_IMAGE_SPEED = 0.7   # body sizes per second in the image: and this slow
 CONTACT_ON, CONTACT_OFF = 0.6, 0.4
 MIN_BOUT_FRAMES = 3
 
@@ -243,17 +244,34 @@ def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray):
     return R_CW, p_CW, how
 
 
-def contact_probabilities(foot_W: np.ndarray, rest_height: np.ndarray, rate: float,
-                          filter_hz: float) -> np.ndarray:
-    """(T, F) probability that each heel/toe is on the floor, from its height above its
-    rest height and its speed, low-pass filtered."""
+def foot_image_speed(obs: Observations) -> np.ndarray:
+    """(T, 4) speed of each heel/toe keypoint in the image, in body sizes
+    (shoulders to feet, px) per second."""
+    index = [N.index(n) for n in FOOT_POINTS]
+    shoulders = [N.index("left_shoulder"), N.index("right_shoulder")]
+    feet = obs.uv[:, index]
+    size = np.linalg.norm(feet.mean(axis=1) - obs.uv[:, shoulders].mean(axis=1), axis=1)
+    if len(feet) < 2:
+        return np.zeros(feet.shape[:2])
+    return np.linalg.norm(np.gradient(feet, axis=0), axis=2) * obs.rate / np.maximum(size, 1.0)[:, None]
+
+
+def contact_probabilities(foot_W: np.ndarray, rest_height: np.ndarray, image_speed: np.ndarray,
+                          rate: float, filter_hz: float) -> np.ndarray:
+    """(T, 4) probability that each heel/toe is on the floor, low-pass filtered.
+
+    Slow: its keypoint nearly still in the image (the camera is static). A
+    stance foot's 3D estimate from a video creeps at 0.3-0.8 m/s while its
+    keypoint stays within 0.1-0.4 body sizes per second of still; a swinging
+    foot moves at 2-3.5 (measured on the Sports2D demo). Low: within
+    CONTACT_HEIGHT of the frame's lowest heel/toe (above their rest heights)
+    and under FLIGHT_HEIGHT: the floor and the body's depth are centimetres
+    off, so only a loose, relative height test is safe."""
     height = foot_W[:, :, 2] - rest_height
-    speed = np.zeros(height.shape)
-    if len(foot_W) > 1:
-        speed[1:] = np.linalg.norm(np.diff(foot_W, axis=0), axis=2) * rate
-        speed[0] = speed[1]
-    low = 1 / (1 + np.exp((height - CONTACT_HEIGHT) / 0.01))
-    slow = 1 / (1 + np.exp((speed - CONTACT_SPEED) / 0.1))
+    relative = height - height.min(axis=1, keepdims=True)
+    low = (1 / (1 + np.exp((relative - CONTACT_HEIGHT) / 0.02))
+           / (1 + np.exp((height - FLIGHT_HEIGHT) / 0.02)))
+    slow = 1 / (1 + np.exp((image_speed - CONTACT_IMAGE_SPEED) / 0.1))
     return np.clip(low_pass(low * slow, filter_hz, rate), 0.0, 1.0)
 
 
