@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from drakecap.io.opensim_files import read_storage  # noqa: E402
 
 ANGLES = ("hip_flexion", "knee_angle", "ankle_angle")
-MOMENTS = ("hip_flexion_moment", "knee_angle_moment", "ankle_angle_moment")
+MOMENTS = ("hip_flexion_{s}_moment", "knee_angle_{s}_moment", "ankle_angle_{s}_moment")
 
 
 def write_report(out_dir, summary: dict) -> Path:

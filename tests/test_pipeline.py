@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from drakecap.app.cli import main
@@ -116,3 +117,22 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
                      "simulated body in flight"}
     assert next(f for f in _flags(tmp_path, True, 60.0) if f["flag"] == "simulated body in flight")[
         "longest_s"] == pytest.approx(0.2)
+
+
+def test_the_report_plots_the_dynamics_outputs(tmp_path):
+    """GRF and joint moment panels appear from the files `dynamics` writes (their column names)."""
+    from drakecap.io.opensim_files import TimeSeries, write_storage
+    from drakecap.report import write_report
+
+    (tmp_path / "dynamics").mkdir()
+    t = np.linspace(0, 1, 11)
+    grf_labels = [f"ground_force_{s}_v{a}" for s in "rl" for a in "xyz"]
+    write_storage(tmp_path / "dynamics" / "grf.mot", TimeSeries(t, grf_labels, np.ones((11, 6)), name="GRF"))
+    moment_labels = [f"{j}_{s}_moment" for j in ("hip_flexion", "knee_angle", "ankle_angle") for s in "rl"]
+    write_storage(tmp_path / "dynamics" / "joint_moments.sto",
+                  TimeSeries(t, moment_labels, np.ones((11, 6)), name="moments"))
+    summary = {"inputs": {"video": "v.mp4", "mass_kg": 60.0}, "activity": {"name": "walking", "evidence": "-"},
+               "stages": {}, "flags": [], "outcomes": {}}
+    report = write_report(tmp_path, summary).read_text()
+    assert "Vertical ground reaction force" in report
+    assert report.count("<img") == 2 and "Joint moments" in report
