@@ -60,9 +60,15 @@ def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
         pytest.skip("Chromium not installed (Debian package chromium; .ci/run installs it)")
     html, png = tmp_path / "viz.html", tmp_path / "viz.png"
     assert main(["export-html", str(processed), str(html)]) == 0
-    subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-                    "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=8000",
-                    f"--screenshot={png}", html.as_uri()], capture_output=True, timeout=120)
+    try:
+        subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+                        "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=8000",
+                        f"--screenshot={png}", html.as_uri()], capture_output=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        # Seen in full runs on 2 cores: Chromium writes the screenshot, then
+        # does not exit. The picture is what is tested; a missing one fails below.
+        pass
+    assert png.is_file(), "Chromium wrote no screenshot"
     image = cv2.imread(str(png))[:, :, ::-1].astype(int)
     r, g, b = image[..., 0], image[..., 1], image[..., 2]
     bone = (r > b + 12) & (r > 120)
