@@ -63,7 +63,8 @@ def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
     try:
         subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
                         "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=8000",
-                        f"--screenshot={png}", html.as_uri()], capture_output=True, timeout=60)
+                        f"--screenshot={png}", html.as_uri()], capture_output=True, timeout=60,
+                       start_new_session=True, cwd=tmp_path)
     except subprocess.TimeoutExpired:
         # Seen in full runs on 2 cores: Chromium writes the screenshot, then
         # does not exit. The picture is what is tested; a missing one fails below.
