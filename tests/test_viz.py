@@ -63,6 +63,7 @@ def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
     try:
         subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
                         "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=8000",
+                        f"--user-data-dir={tmp_path / 'profile'}",
                         f"--screenshot={png}", html.as_uri()], capture_output=True, timeout=60,
                        start_new_session=True, cwd=tmp_path)
     except subprocess.TimeoutExpired:
