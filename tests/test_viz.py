@@ -47,30 +47,46 @@ def test_view_of_a_folder_without_results_is_one_line(tmp_path, capsys):
     assert "run drakecap process first" in capsys.readouterr().err
 
 
+def _screenshot(chromium, page, png, timeout_s):
+    """Chromium's headless screenshot of `page`; returns the tail of what Chromium printed."""
+    import subprocess
+
+    # The probe's flags: on this closed network Chromium's background connections are refused
+    # or hang, and a shared profile or /dev/shm left by another Chromium can block a new one.
+    command = [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+               "--enable-unsafe-swiftshader", "--disable-dev-shm-usage", "--disable-quic", "--no-first-run",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync",
+               "--window-size=900,700", "--virtual-time-budget=8000", f"--user-data-dir={png.parent / 'profile'}",
+               f"--screenshot={png}", page.as_uri()]
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
+                              start_new_session=True, cwd=png.parent)
+        return done.stderr[-2000:]
+    except subprocess.TimeoutExpired as stuck:
+        # Seen in full runs on 2 cores: Chromium writes the screenshot, then does not exit.
+        # The picture is what is tested; a missing one fails in the caller.
+        return (stuck.stderr or b"")[-2000:].decode(errors="replace")
+
+
 def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
     """Headless Chromium loads the exported page; the screenshot shows the skeleton's bone
     colour (warm beige, where floor and sky are grey) and the green contact spheres."""
     import shutil
-    import subprocess
 
     import cv2
 
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         pytest.skip("Chromium not installed (Debian package chromium; .ci/run installs it)")
+    plain, plain_png = tmp_path / "plain.html", tmp_path / "plain.png"
+    plain.write_text("<html><body style='background:#f00'>drakecap</body></html>")
+    printed = _screenshot(chromium, plain, plain_png, timeout_s=30)
+    if not plain_png.is_file():
+        pytest.skip(f"this Chromium cannot screenshot even a plain page: {printed[-500:]}")
     html, png = tmp_path / "viz.html", tmp_path / "viz.png"
     assert main(["export-html", str(processed), str(html)]) == 0
-    try:
-        subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-                        "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=8000",
-                        f"--user-data-dir={tmp_path / 'profile'}",
-                        f"--screenshot={png}", html.as_uri()], capture_output=True, timeout=60,
-                       start_new_session=True, cwd=tmp_path)
-    except subprocess.TimeoutExpired:
-        # Seen in full runs on 2 cores: Chromium writes the screenshot, then
-        # does not exit. The picture is what is tested; a missing one fails below.
-        pass
-    assert png.is_file(), "Chromium wrote no screenshot"
+    printed = _screenshot(chromium, html, png, timeout_s=60)
+    assert png.is_file(), f"Chromium wrote no screenshot of the replay; it printed: {printed}"
     image = cv2.imread(str(png))[:, :, ::-1].astype(int)
     r, g, b = image[..., 0], image[..., 1], image[..., 2]
     bone = (r > b + 12) & (r > 120)
