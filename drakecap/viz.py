@@ -54,8 +54,9 @@ def build_scene(folder, meshcat: Meshcat) -> float:
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = sp.plant.GetMyMutableContextFromRoot(context)
-    times, coordinates = read_kinematics(paths["kinematics"], skeleton)
-    times = times - times[0]
+    clip_times, coordinates = read_kinematics(paths["kinematics"], skeleton)
+    # The animation starts at 0; the markers and forces keep the clip's clock.
+    times = clip_times - clip_times[0]
 
     # A floor under the whole path, and the camera looking at its middle from the side.
     pelvis = sp.plant.GetBodyByName("pelvis")
@@ -68,7 +69,13 @@ def build_scene(folder, meshcat: Meshcat) -> float:
     extent = np.ptp(pelvis_W[:, :2], axis=0) + 2.0
     meshcat.SetObject("/drakecap/floor", Box(extent[0], extent[1], 0.01), Rgba(0.8, 0.8, 0.8, 1.0))
     meshcat.SetTransform("/drakecap/floor", RigidTransform(centre - [0.0, 0.0, 0.005]))
-    meshcat.SetCameraPose(centre + [0.5, -max(3.0, 1.2 * extent.max()), 1.2], centre + [0.0, 0.0, 0.9])
+    # Looking across the path (a sagittal view of walking); Meshcat keeps the view in its static
+    # export too (a set_target and the camera's position).
+    _, _, axes = np.linalg.svd(pelvis_W[:, :2] - pelvis_W[:, :2].mean(0))
+    across = np.array([-axes[0, 1], axes[0, 0], 0.0]) if np.ptp(pelvis_W[:, :2], axis=0).max() > 0.3 \
+        else np.array([0.0, -1.0, 0.0])
+    meshcat.SetCameraPose(centre + max(3.0, 1.2 * extent.max()) * across + [0.0, 0.0, 1.2],
+                          centre + [0.0, 0.0, 0.9])
     for default in ("/Grid", "/Axes"):          # Meshcat's own grid and triad: our floor replaces them
         meshcat.SetProperty(default, "visible", False)
     for sphere in skeleton.contact.spheres:
@@ -86,7 +93,7 @@ def build_scene(folder, meshcat: Meshcat) -> float:
     rate = 1.0 / np.median(np.diff(times)) if len(times) > 1 else 30.0
     meshcat.StartRecording(frames_per_second=rate, set_visualizations_while_recording=False)
     animation = meshcat.get_mutable_recording()
-    for k, t in enumerate(times):
+    for k, (t, clip_t) in enumerate(zip(times, clip_times)):
         context.SetTime(t)
         sp.plant.SetPositions(plant_context, sp.q_from_coordinates(coordinates[k]))
         diagram.ForcedPublish(context)
@@ -96,14 +103,14 @@ def build_scene(folder, meshcat: Meshcat) -> float:
                                                 np.array(sphere.p_BS), sp.plant.world_frame()).ravel()
             animation.SetTransform(frame, f"/drakecap/contact/{sphere.name}", RigidTransform(p_WS))
         if markers is not None:
-            row = min(int(np.searchsorted(markers.time, t)), len(markers.time) - 1)
+            row = min(int(np.searchsorted(markers.time, clip_t)), len(markers.time) - 1)
             for j, name in enumerate(markers.names):
                 p_W = R_GW.T @ markers.p_GM[row, j]
                 if np.isfinite(p_W).all():
                     animation.SetTransform(frame, f"/drakecap/markers/{name}", RigidTransform(p_W))
         if grf is not None:
             for side in ("r", "l"):
-                _set_arrow(animation, frame, side, grf, t, weight)
+                _set_arrow(animation, frame, side, grf, clip_t, weight)
     meshcat.StopRecording()
     meshcat.PublishRecording()
     return float(times[-1])

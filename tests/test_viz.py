@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from drakecap.app.cli import main
-from drakecap.io.opensim_files import MarkerData, write_trc
+from drakecap.io.opensim_files import R_GW, MarkerData, read_trc, write_trc
 from drakecap.kinematics import write_kinematics
 from drakecap.models.plant import build_plant
 from helpers import synthetic_motion
@@ -42,30 +42,67 @@ def test_export_html_writes_one_self_contained_file(processed, tmp_path, capsys)
     assert "replay written" in capsys.readouterr().out
 
 
+def _commands(html_path) -> list[dict]:
+    """The Meshcat commands a static export carries (base64 msgpack in data: URLs)."""
+    import msgpack
+
+    urls = re.findall(r'fetch\("([^"]*)"\)', html_path.read_text())
+    return [msgpack.unpackb(base64.b64decode(url.split(",", 1)[1]), strict_map_key=False) for url in urls]
+
+
+def test_markers_replay_at_the_clip_time_of_a_simulated_window(processed, generic, tmp_path):
+    """The simulation covers a window of the clip (here frames 6-11): the animation starts at
+    the window, and each marker shows where it was at that time of the clip, not at the
+    clip's start."""
+    import shutil
+
+    folder = tmp_path / "out"
+    shutil.copytree(processed, folder)
+    times = np.arange(12) / 30
+    motion = synthetic_motion(generic, 12)
+    (folder / "dynamics").mkdir()
+    write_kinematics(folder / "dynamics" / "kinematics_sim.mot", generic, times[6:], motion[6:])
+    html = tmp_path / "viz.html"
+    assert main(["export-html", str(folder), str(html)]) == 0
+    markers = read_trc(folder / "refine" / "markers.trc")
+    animation = next(c for c in _commands(html) if c["type"] == "set_animation")["animations"]
+    for j, name in enumerate(markers.names):
+        track = next(a for a in animation if a["path"] == f"/drakecap/markers/{name}")["clip"]["tracks"]
+        keys = next(t for t in track if t["name"] == ".position")["keys"]
+        assert len(keys) == 6
+        np.testing.assert_allclose(keys[0]["value"], R_GW.T @ markers.p_GM[6, j], atol=1e-9)
+        np.testing.assert_allclose(keys[-1]["value"], R_GW.T @ markers.p_GM[11, j], atol=1e-9)
+
+
 def test_view_of_a_folder_without_results_is_one_line(tmp_path, capsys):
     assert main(["export-html", str(tmp_path), str(tmp_path / "x.html")]) == 2
     assert "run drakecap process first" in capsys.readouterr().err
 
 
-def _screenshot(chromium, page, png, timeout_s):
-    """Chromium's headless screenshot of `page`; returns the tail of what Chromium printed."""
+def _screenshot(chromium, page, png, timeout_s, attempts=2):
+    """Chromium's headless screenshot of `page`; returns the tail of what Chromium printed.
+    Seen here: a Chromium that now and then exits without writing one, so it has a second go."""
     import subprocess
 
     # The probe's flags: on this closed network Chromium's background connections are refused
     # or hang, and a shared profile or /dev/shm left by another Chromium can block a new one.
-    command = [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-               "--enable-unsafe-swiftshader", "--disable-dev-shm-usage", "--disable-quic", "--no-first-run",
-               "--disable-background-networking", "--disable-component-update", "--disable-sync",
-               "--window-size=900,700", "--virtual-time-budget=8000", f"--user-data-dir={png.parent / 'profile'}",
-               f"--screenshot={png}", page.as_uri()]
-    try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
-                              start_new_session=True, cwd=png.parent)
-        return done.stderr[-2000:]
-    except subprocess.TimeoutExpired as stuck:
-        # Seen in full runs on 2 cores: Chromium writes the screenshot, then does not exit.
-        # The picture is what is tested; a missing one fails in the caller.
-        return (stuck.stderr or b"")[-2000:].decode(errors="replace")
+    printed = ""
+    for attempt in range(attempts):
+        command = [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+                   "--enable-unsafe-swiftshader", "--disable-dev-shm-usage", "--disable-quic", "--no-first-run",
+                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                   "--window-size=900,700", "--virtual-time-budget=8000",
+                   f"--user-data-dir={png.parent / f'profile{attempt}'}", f"--screenshot={png}", page.as_uri()]
+        try:
+            done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
+                                  start_new_session=True, cwd=png.parent)
+            printed = done.stderr[-2000:]
+        except subprocess.TimeoutExpired as stuck:
+            # Seen in full runs on 2 cores: Chromium writes the screenshot, then does not exit.
+            printed = (stuck.stderr or b"")[-2000:].decode(errors="replace")
+        if png.is_file():
+            break
+    return printed
 
 
 def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
