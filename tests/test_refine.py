@@ -187,3 +187,30 @@ def test_foot_image_speed_is_in_body_sizes_per_second():
     size = np.hypot(50.0 * np.arange(T), 500.0)              # shoulders to the feet's mean
     np.testing.assert_allclose(speed[:, :2], np.repeat(100.0 * RATE / size[:, None], 2, axis=1), rtol=1e-9)
     np.testing.assert_allclose(speed[:, 2:], 0.0, atol=1e-9)
+
+
+def test_floor_of_a_walk_takes_its_tilt_across_the_path_from_the_body():
+    """A 3 m walk whose right heel and toe keypoints sit 1.5 cm higher on the foot than the
+    left's: a plane through the footprints tilts 4 deg across the path; the floor takes that
+    tilt from the body's vertical and the slope along the path from the walk."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    R_CW_true = Rotation.from_euler("xyz", [-100, 5, 30], degrees=True).as_matrix()  # W axes in C
+    x = np.linspace(0.0, 3.0, 90)                            # pelvis along W's x, 1 m/s at 30 fps
+    step = 0.7
+    feet_W = np.zeros((len(x), 4, 3))                        # right heel, toe, left heel, toe
+    for foot, (offset, y, lift) in enumerate(((0.0, -0.1, 0.015), (step / 2, 0.1, 0.0))):
+        footprint = np.floor((x + offset) / step) * step - offset  # the last one planted
+        for k, dx in enumerate((-0.05, 0.15)):
+            feet_W[:, 2 * foot + k] = np.column_stack([footprint + dx, np.full_like(x, y), np.full_like(x, lift)])
+    feet_W += rng.normal(0, 0.002, feet_W.shape)
+    pelvis_W = np.column_stack([x, np.zeros_like(x), np.full_like(x, 0.9)])
+    origin_C = np.array([0.0, 1.0, 5.0])
+    foot_C, pelvis_C = feet_W @ R_CW_true.T + origin_C, pelvis_W @ R_CW_true.T + origin_C
+    up_true = R_CW_true[:, 2]
+    # The body's vertical: 2 deg off, tipped along the path (legs swinging), true across it.
+    up_C = Rotation.from_rotvec(np.radians(2) * R_CW_true[:, 1]).apply(up_true)
+    R_CW, _, how = fit.floor_frame(foot_C, up_C, pelvis_C)
+    assert "path" in how
+    assert np.degrees(np.arccos(R_CW[:, 2] @ up_true)) < 0.5

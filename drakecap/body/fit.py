@@ -218,10 +218,11 @@ def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray):
     """The world frame from the feet: (R_CW, p_CW, how).
 
     foot_C: (T, F, 3) heel and toe positions in C; up_C: (3,) the vertical the body
-    shows (standing_up). The floor is the plane through the lowest foot positions where
-    the feet travel over it (footprints along a path, as in walking: the body's vertical is
-    a few degrees off there, as legs swing); feet that stay in place (squats, sit-to-stand)
-    span too small a patch for its tilt, and the body's vertical is used.
+    shows (standing_up). Where the feet travel over the floor (footprints along a path, as in
+    walking: the body's vertical is a few degrees off there, as legs swing) the floor contains
+    the path's direction through the lowest foot positions and is otherwise the body's
+    horizontal; feet that stay in place (squats, sit-to-stand) span too small a patch for its
+    tilt, and the body's vertical is used.
     """
     points = foot_C.reshape(-1, 3)
     heights = points @ up_C
@@ -233,7 +234,15 @@ def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray):
         candidate = axes[2] * np.sign(axes[2] @ up_C)
         spread = spread / np.sqrt(len(low))                   # standard deviations, m
         if spread[0] > 0.3 and spread[1] > 0.04 and candidate @ normal > np.cos(np.radians(15)):
-            normal, how = candidate, "a plane through the lowest heel and toe positions"
+            # Along the path the footprints span metres, across it only the feet's spacing
+            # (a centimetre of heel height there tilts the plane 3 deg: measured 3.3 deg on a
+            # synthetic walk, which listed the pelvis 5 deg): the floor holds the path's
+            # direction, the pelvis's (its mean height is the floor's over steps), and takes
+            # the tilt across it from the body's vertical.
+            along = np.linalg.svd(pelvis_C - pelvis_C.mean(0), full_matrices=False)[2][0]
+            normal = up_C - (up_C @ along) * along
+            normal /= np.linalg.norm(normal)
+            how = "the body's vertical, tilted to the footprints along the path"
     level = np.percentile(points @ normal, 5)
     view = np.array([0.0, 0.0, 1.0]) - normal[2] * normal      # the optical axis, made horizontal
     x = view / np.linalg.norm(view)
