@@ -12,6 +12,8 @@ dynamics:
   coordinate_factors:         # multipliers of the tracking weights; mtp is locked in IK, free here
     mtp_angle_r: 0.01
     mtp_angle_l: 0.01
+    pelvis_ty: 3.0            # its height carries the centre of mass: walking1's vertical GRF MAE
+                              # 10.7/13.3 -> 8.8/9.3 %BW (10: 8.4/8.0, but KAM and moments worse)
 refine:                       # pose refinement (drakecap refine); each term is divided by its first value
   filter_hz: 6                 # low-pass of the 2D keypoints (paper Table S1)
   iterations: 200             # L-BFGS iterations per stage
