@@ -35,7 +35,11 @@ def _walk(body: BodyModel, T: int, height: float):
                                            0.93 * height / 1.705 + 0.01 * np.cos(2 * phase)]))
     with torch.no_grad():
         joints, points = body(shape, torch.zeros(T, 3, dtype=torch.float64), pelvis, rotations)
-    return shape, joints.numpy(), points.numpy()
+    # On the floor: the lowest heel or toe of the walk touches z = 0 (the swinging legs on a
+    # pelvis at a set height would otherwise dip the toes 2.5 cm into it).
+    floor = points[:, body.foot_index, 2].min()
+    lift = torch.tensor([0.0, 0.0, float(floor)], dtype=torch.float64)
+    return shape, (joints - lift).numpy(), (points - lift).numpy()
 
 
 def _phone(body, points, rng, width=1080, height=1920):
