@@ -102,7 +102,7 @@ def _process(args) -> None:
     summary = run_process(args.video, args.out, height=args.height, mass=args.mass,
                           activity=args.activity, calibration=args.intrinsics, device=args.device,
                           person=_point(args.person), dynamics=not args.no_dynamics,
-                          first=args.first, last=args.last, force=args.force,
+                          first=args.first, last=args.last, force=args.force, window=args.window,
                           progress=not (args.quiet or args.log_json), log=log)
     flags = "; ".join(f["flag"] for f in summary["flags"]) or "none"
     log(f"activity {summary['activity']['name']}; quality flags: {flags}; summary in "
@@ -238,6 +238,8 @@ def _parser() -> argparse.ArgumentParser:
     process.add_argument("--device", help="phone model for intrinsics, e.g. iPhone13,3")
     process.add_argument("--person", metavar="X,Y", help="follow the person nearest this pixel")
     process.add_argument("--no-dynamics", action="store_true", help="stop after kinematics")
+    process.add_argument("--window", type=float, nargs=2, metavar=("START", "END"),
+                         help="simulate these seconds of the video (default: one gait cycle or the deepest repetition)")
     process.add_argument("--from", dest="first", choices=["keypoints", "refine", "ik", "dynamics"],
                          help="rerun from this stage (earlier ones must have run)")
     process.add_argument("--to", dest="last", choices=["keypoints", "refine", "ik", "dynamics"],

@@ -43,8 +43,9 @@ MIN_GAIT_CYCLE_S = 0.7          # heel strikes of one foot closer than this are 
 def run_process(video, out_dir, *, height: float, mass: float, activity: str | None = None,
                 calibration=None, device: str | None = None, person=None, dynamics: bool = True,
                 first: str | None = None, last: str | None = None, force: bool = False,
-                progress: bool = True, log=print) -> dict:
-    """Runs the stages from `first` to `last` (default: all); returns the summary."""
+                window: tuple[float, float] | None = None, progress: bool = True, log=print) -> dict:
+    """Runs the stages from `first` to `last` (default: all); returns the summary. `window`
+    (s from the video's first frame) is what the dynamics simulates, else it is chosen."""
     from drakecap.keypoints import run_keypoints
     from drakecap.kinematics import run_ik
     from drakecap.refine import run_refine
@@ -57,6 +58,8 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     video, out = Path(video), Path(out_dir)
     if not video.is_file():
         raise DrakecapError(f"{video}: no such file")
+    if window is not None and not 0 <= window[0] < window[1]:
+        raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s: it must start at 0 s or later and end after it starts")
     stages = _selected(first, last, dynamics)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"inputs": {"video": str(video.resolve()), "height_m": height, "mass_kg": mass,
@@ -107,7 +110,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     ik = out / "ik"
     failure = None
     if dynamics:
-        window = _window(refine, chosen)
+        window = list(window) if window is not None else _window(refine, chosen)
         summary["dynamics_window_s"] = window
         try:
             stage("dynamics", {"kinematics": _file_hash(ik / "kinematics.mot"), "activity": chosen,

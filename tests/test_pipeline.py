@@ -38,6 +38,12 @@ def test_process_runs_the_stages_then_skips_them(tmp_path, capsys):
     messages = [json.loads(line)["message"] for line in capsys.readouterr().out.splitlines()]
     assert messages[0].startswith("activity") and messages[1].startswith("refine: done")
     assert messages[2].startswith("ik: done")
+    # A window of the user's: passed to the dynamics (here past the clip's end: one line).
+    simulate = [a for a in args if a != "--no-dynamics"] + ["--from", "dynamics", "--window", "50", "60"]
+    assert main(simulate) == 2
+    error = capsys.readouterr().err.strip()
+    assert "window" in error and len(error.splitlines()) == 1
+    assert json.loads((out / "summary.json").read_text())["dynamics_window_s"] == [50.0, 60.0]
 
 
 def test_stage_selection():
@@ -53,6 +59,7 @@ def test_stage_selection():
 @pytest.mark.parametrize("args,message", [
     (["missing.mp4", "--height", "1.7", "--mass", "60"], "no such file"),
     (["VIDEO", "--height", "1.7", "--mass", "60", "--to", "ik", "--from", "dynamics"], "comes after"),
+    (["VIDEO", "--height", "1.7", "--mass", "60", "--window", "2", "1"], "end after it starts"),
 ])
 def test_process_bad_input_is_one_line(tmp_path, capsys, args, message):
     (tmp_path / "clip.mp4").write_bytes(b"not a video")
