@@ -8,7 +8,8 @@ dynamics:
     coordinates: 10000.0      # per rad^2 per s (1 cm of pelvis translation counts as 1 deg)
     speeds: 10.0              # per (rad/s)^2 per s
     accelerations: 10.0       # per (rad/s^2)^2 per s: keeps the centre of mass on the measured path
-    effort: 0.001             # per (Nm)^2 per s (0.1 measured worse here: GRF 12-14 %BW)
+    effort: 0.1               # per (Nm)^2 per s: also settles how the feet share the load (STS1: 0.001 -> 0.1:
+                              # knee extension error l -20.6 -> -13.3 Nm, hip moments 4-18 -> 3-11; 1.0: GRF 17-19 %BW)
   coordinate_factors:         # multipliers of the tracking weights; mtp is locked in IK, free here
     mtp_angle_r: 0.01
     mtp_angle_l: 0.01

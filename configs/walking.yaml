@@ -8,7 +8,8 @@ dynamics:
     coordinates: 10000.0      # per rad^2 per s (1 cm of pelvis translation counts as 1 deg)
     speeds: 10.0              # per (rad/s)^2 per s
     accelerations: 10.0       # per (rad/s^2)^2 per s: keeps the centre of mass on the measured path
-    effort: 0.01              # per (Nm)^2 per s: also settles how the feet share the load
+    effort: 0.03              # per (Nm)^2 per s: also settles how the feet share the load (walking1:
+                              # 0.01 -> 0.03: hip/knee moment MAE 15-22 -> 10-17 Nm, KAM error -1.13 -> -1.30)
   coordinate_factors:         # multipliers of the tracking weights; mtp is locked in IK, free here
     mtp_angle_r: 0.01
     mtp_angle_l: 0.01
