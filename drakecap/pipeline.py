@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import shutil
 import time
 from pathlib import Path
 
@@ -36,6 +37,7 @@ MEAN_GRF_BODY_WEIGHTS = (0.8, 1.2)
 FOOT_LOADED_N = 20.0            # N of vertical force: a foot on the floor
 MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, in these activities: a fault
 MAX_DYNAMICS_S = 3.0            # longest window simulated (s): one repetition is enough
+MIN_REPETITION_S = 0.5          # a squat or a rise takes longer than this
 MAX_GAIT_CYCLE_S = 1.5          # a longer "cycle" means missed heel strikes: simulate this much
 MIN_GAIT_CYCLE_S = 0.7          # heel strikes of one foot closer than this are one strike
 
@@ -110,18 +112,35 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     ik = out / "ik"
     failure = None
     if dynamics:
-        window = list(window) if window is not None else _window(refine, chosen)
-        summary["dynamics_window_s"] = window
+        windows = [list(window)] if window is not None else _windows(refine, chosen)
+        summary["dynamics_window_s"] = windows[0]
+
+        def simulate(folder):
+            # The first window's results are OUT/dynamics/ itself; further repetitions go beside
+            # them, each on its own: one that fails leaves the others standing.
+            for k, (start, end) in enumerate(windows, 1):
+                try:
+                    run_dynamics(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"),
+                                 activity=chosen, out_dir=folder if k == 1 else folder / f"repetition_{k}",
+                                 start=start, end=end, quiet=not progress)
+                except DrakecapError:
+                    if k == 1:
+                        raise
+                    log(f"dynamics: repetition {k} ({start:g}-{end:g} s) failed; see "
+                        f"{folder / f'repetition_{k}'}")
+            for stale in folder.glob("repetition_*"):               # from a run with more of them
+                if int(stale.name.split("_")[1]) > len(windows):
+                    shutil.rmtree(stale)
+
         try:
             stage("dynamics", {"kinematics": _file_hash(ik / "kinematics.mot"), "activity": chosen,
-                               "window": window, "config": _config_hash(chosen)},
-                  lambda folder: run_dynamics(kinematics_path=ik / "kinematics.mot",
-                                              model=str(ik / "model"), activity=chosen, out_dir=folder,
-                                              start=window[0], end=window[1], quiet=not progress))
+                               "windows": windows, "config": _config_hash(chosen)}, simulate)
         except DrakecapError as error:
             # The kinematics stand; the summary says what happened before the run reports failure.
             failure = error
             summary["stages"]["dynamics"] = {"error": str(error)}
+        if len(windows) > 1:
+            summary["repetitions"] = _repetition_outcomes(out / "dynamics", windows)
     summary["flags"] = _flags(out, dynamics, mass)
     if failure is not None:
         summary["flags"].append({"flag": "dynamics failed", "error": str(failure)})
@@ -209,11 +228,12 @@ def _activity(keypoints: Path, given: str | None) -> tuple[str, str]:
     return "other", evidence
 
 
-def _window(refine: Path, activity: str) -> list[float]:
-    """Which part of the trial to simulate: for walking, one gait cycle (right heel strike to
-    the next, from the contact bouts; the left heel where the right never strikes); otherwise the deepest repetition (the pelvis from its
-    highest before its lowest point to its highest after); at most MAX_GAIT_CYCLE_S and
-    MAX_DYNAMICS_S."""
+def _windows(refine: Path, activity: str) -> list[list[float]]:
+    """Which parts of the trial to simulate: for walking, one gait cycle (right heel strike to
+    the next, from the contact bouts; the left heel where the right never strikes); for squats
+    and sit-to-stand every repetition (REPETITIONS); otherwise the deepest one (the pelvis from
+    its highest before its lowest point to its highest after); each at most MAX_GAIT_CYCLE_S
+    and MAX_DYNAMICS_S."""
     refined = np.load(refine / "refined.npz")
     times = refined["times"] - refined["times"][0]
     if activity == "walking":
@@ -226,18 +246,64 @@ def _window(refine: Path, activity: str) -> list[float]:
                 later = strikes[i + 1:]
                 stride = later[(later - first >= MIN_GAIT_CYCLE_S) & (later - first <= MAX_GAIT_CYCLE_S)]
                 if len(stride):
-                    return [round(float(first), 3), round(float(stride[0]), 3)]
+                    return [[round(float(first), 3), round(float(stride[0]), 3)]]
             if len(strikes):
-                return [round(float(strikes[0]), 3),
-                        round(float(min(times[-1], strikes[0] + MAX_GAIT_CYCLE_S)), 3)]
+                return [[round(float(strikes[0]), 3),
+                         round(float(min(times[-1], strikes[0] + MAX_GAIT_CYCLE_S)), 3)]]
     pelvis = refined["root_position"][:, 2]
+    if activity in ("squats", "sts"):
+        # A sit-to-stand's repetition is its rise: seated, the chair (which the model lacks)
+        # carries the body.
+        found = repetitions(times, pelvis, rise_only=activity == "sts")
+        if found:
+            return found
     bottom = int(np.argmin(pelvis))
     a = int(np.argmax(pelvis[:bottom + 1]))
     b = bottom + int(np.argmax(pelvis[bottom:]))
-    if times[b] - times[a] < 0.5:
+    if times[b] - times[a] < MIN_REPETITION_S:
         a, b = 0, len(times) - 1
+    return [_capped(times, a, b)]
+
+
+def repetitions(times: np.ndarray, pelvis: np.ndarray, rise_only: bool = False) -> list[list[float]]:
+    """[start, end] (s) of each repetition: each stretch where the pelvis (T,) is lower than
+    the middle of its range, from its highest point since the last such stretch (`rise_only`:
+    its lowest point in the stretch) to its highest before the next; shorter than
+    MIN_REPETITION_S is no repetition."""
+    low = pelvis < pelvis.min() + 0.5 * np.ptp(pelvis)
+    edges = np.diff(np.concatenate([[0], low.astype(int), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)     # stretches [s, e)
+    found = []
+    for i, (s, e) in enumerate(zip(starts, ends)):
+        previous = ends[i - 1] if i else 0
+        following = starts[i + 1] if i + 1 < len(starts) else len(low)
+        a = (s + int(np.argmin(pelvis[s:e])) if rise_only
+             else previous + int(np.argmax(pelvis[previous:s + 1])))
+        b = e - 1 + int(np.argmax(pelvis[e - 1:following]))
+        if times[b] - times[a] >= MIN_REPETITION_S:
+            found.append(_capped(times, a, b))
+    return found
+
+
+def _capped(times, a: int, b: int) -> list[float]:
     start = float(times[a])
     return [round(start, 3), round(float(min(times[b], start + MAX_DYNAMICS_S)), 3)]
+
+
+def _repetition_outcomes(dynamics: Path, windows: list[list[float]]) -> list[dict]:
+    """Each repetition's window and outcomes, or what became of it, from its report."""
+    rows = []
+    for k, window in enumerate(windows, 1):
+        report = (dynamics if k == 1 else dynamics / f"repetition_{k}") / "dynamics_report.json"
+        row = {"window_s": window}
+        if not report.exists():
+            row["error"] = "no result (see the log)"
+        else:
+            dyn = json.loads(report.read_text())
+            row.update({"outcomes": dyn.get("outcomes", {})} if dyn["solver"]["converged"]
+                       else {"error": f"did not converge in {dyn['solver']['iterations']} iterations"})
+        rows.append(row)
+    return rows
 
 
 def _flags(out: Path, dynamics: bool, mass: float) -> list[dict]:

@@ -36,6 +36,10 @@ def write_report(out_dir, summary: dict) -> Path:
         if flags else "<p>none</p>"))
     if summary.get("outcomes"):
         sections.append(_table("Outcomes", {k: json.dumps(v) for k, v in summary["outcomes"].items()}))
+    if summary.get("repetitions"):
+        sections.append(_table("Repetitions (the first is plotted and replayed)", {
+            "{:g}-{:g} s".format(*row["window_s"]): json.dumps(row.get("outcomes", row.get("error")))
+            for row in summary["repetitions"]}))
     sections.append(_table("Stages (s)", {k: v.get("wall_time_s", v.get("skipped", v.get("error", "")))
                                           for k, v in summary["stages"].items()}))
     kinematics = out / "dynamics" / "kinematics_sim.mot"

@@ -143,3 +143,47 @@ def test_the_report_plots_the_dynamics_outputs(tmp_path):
     report = write_report(tmp_path, summary).read_text()
     assert "Vertical ground reaction force" in report
     assert report.count("<img") == 2 and "Joint moments" in report
+
+
+def test_every_squat_is_a_window():
+    """Three squats (the pelvis dips 0.4 m), the first begun before the clip: a window per dip,
+    from the highest point before it to the highest after."""
+    from drakecap.pipeline import repetitions
+
+    times = np.arange(0, 9.0, 0.01)
+    pelvis = 0.95 - 0.2 * (1 - np.cos(2 * np.pi * (times + 0.6) / 3.0))
+    windows = repetitions(times, pelvis)
+    assert len(windows) == 3
+    assert windows[0][0] == 0.0                       # the clip starts on the way down
+    tops = [2.4, 5.4, 8.4]                            # the pelvis's highest points
+    for (start, end), top in zip(windows[1:], tops):
+        assert start == pytest.approx(top, abs=0.02)
+    for (start, end), top in zip(windows, tops):
+        assert end == pytest.approx(top, abs=0.02)
+    assert repetitions(times, np.full_like(times, 0.95)) == []
+    # Sit-to-stand: the rises, from the lowest point (seated) up.
+    rises = repetitions(times, pelvis, rise_only=True)
+    assert [start for start, _ in rises] == pytest.approx([0.9, 3.9, 6.9], abs=0.02)
+    assert [end for _, end in rises] == pytest.approx(tops, abs=0.02)
+
+
+def test_each_repetition_reports_its_outcome_or_what_became_of_it(tmp_path):
+    from drakecap.pipeline import _repetition_outcomes
+    from drakecap.report import write_report
+
+    dynamics = tmp_path / "dynamics"
+    (dynamics / "repetition_2").mkdir(parents=True)
+    rise = {"knee_extension_moment_mean_Nm": {"r": 40.0, "l": 38.0}}
+    (dynamics / "dynamics_report.json").write_text(json.dumps(
+        {"solver": {"converged": True, "iterations": 9}, "outcomes": rise}))
+    (dynamics / "repetition_2" / "dynamics_report.json").write_text(json.dumps(
+        {"solver": {"converged": False, "iterations": 80}, "outcomes": {}}))
+    windows = [[0.5, 2.0], [3.0, 4.5], [6.0, 7.5]]
+    rows = _repetition_outcomes(dynamics, windows)
+    assert [row["window_s"] for row in rows] == windows
+    assert rows[0]["outcomes"] == rise
+    assert "did not converge in 80" in rows[1]["error"] and "no result" in rows[2]["error"]
+    summary = {"inputs": {"video": "v.mp4", "mass_kg": 60.0}, "activity": {"name": "sts", "evidence": "-"},
+               "stages": {}, "flags": [], "outcomes": rise, "repetitions": rows}
+    report = write_report(tmp_path, summary).read_text()
+    assert "Repetitions" in report and "3-4.5 s" in report and "did not converge" in report
