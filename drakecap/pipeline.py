@@ -36,7 +36,7 @@ MAX_RESIDUAL_N = 1.0
 MEAN_GRF_BODY_WEIGHTS = (0.8, 1.2)
 FOOT_LOADED_N = 20.0            # N of vertical force: a foot on the floor
 MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, in these activities: a fault
-MAX_DYNAMICS_S = 3.0            # longest window simulated (s): one repetition is enough
+MAX_DYNAMICS_S = 3.0            # longest window simulated (s): a repetition fits
 MIN_REPETITION_S = 0.5          # a squat or a rise takes longer than this
 MAX_GAIT_CYCLE_S = 1.5          # a longer "cycle" means missed heel strikes: simulate this much
 MIN_GAIT_CYCLE_S = 0.7          # heel strikes of one foot closer than this are one strike
@@ -231,7 +231,7 @@ def _activity(keypoints: Path, given: str | None) -> tuple[str, str]:
 def _windows(refine: Path, activity: str) -> list[list[float]]:
     """Which parts of the trial to simulate: for walking, one gait cycle (right heel strike to
     the next, from the contact bouts; the left heel where the right never strikes); for squats
-    and sit-to-stand every repetition (REPETITIONS); otherwise the deepest one (the pelvis from
+    and sit-to-stand every repetition (`repetitions`); otherwise the deepest one (the pelvis from
     its highest before its lowest point to its highest after); each at most MAX_GAIT_CYCLE_S
     and MAX_DYNAMICS_S."""
     refined = np.load(refine / "refined.npz")
