@@ -242,7 +242,7 @@ def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray):
             along = np.linalg.svd(pelvis_C - pelvis_C.mean(0), full_matrices=False)[2][0]
             normal = up_C - (up_C @ along) * along
             normal /= np.linalg.norm(normal)
-            how = "the body's vertical, tilted to the footprints along the path"
+            how = "the body's vertical across the walking path, the pelvis's path along it"
     level = np.percentile(points @ normal, 5)
     view = np.array([0.0, 0.0, 1.0]) - normal[2] * normal      # the optical axis, made horizontal
     x = view / np.linalg.norm(view)
