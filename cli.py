@@ -239,7 +239,7 @@ def _parser() -> argparse.ArgumentParser:
     process.add_argument("--person", metavar="X,Y", help="follow the person nearest this pixel")
     process.add_argument("--no-dynamics", action="store_true", help="stop after kinematics")
     process.add_argument("--window", type=float, nargs=2, metavar=("START", "END"),
-                         help="simulate these seconds of the video (default: one gait cycle or the deepest repetition)")
+                         help="simulate these seconds of the video (default: a gait cycle, every squat or rise)")
     process.add_argument("--from", dest="first", choices=["keypoints", "refine", "ik", "dynamics"],
                          help="rerun from this stage (earlier ones must have run)")
     process.add_argument("--to", dest="last", choices=["keypoints", "refine", "ik", "dynamics"],
