@@ -269,12 +269,15 @@ def repetitions(times: np.ndarray, pelvis: np.ndarray, rise_only: bool = False) 
     """[start, end] (s) of each repetition: each stretch where the pelvis (T,) is lower than
     the middle of its range, from its highest point since the last such stretch (`rise_only`:
     its lowest point in the stretch) to its highest before the next; shorter than
-    MIN_REPETITION_S is no repetition."""
+    MIN_REPETITION_S, or with the clip ending before the pelvis is back up, is no
+    repetition."""
     low = pelvis < pelvis.min() + 0.5 * np.ptp(pelvis)
     edges = np.diff(np.concatenate([[0], low.astype(int), [0]]))
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)     # stretches [s, e)
     found = []
     for i, (s, e) in enumerate(zip(starts, ends)):
+        if e == len(low):
+            continue              # the clip ends low (seated): no rise after it
         previous = ends[i - 1] if i else 0
         following = starts[i + 1] if i + 1 < len(starts) else len(low)
         a = (s + int(np.argmin(pelvis[s:e])) if rise_only

@@ -165,6 +165,11 @@ def test_every_squat_is_a_window():
     rises = repetitions(times, pelvis, rise_only=True)
     assert [start for start, _ in rises] == pytest.approx([0.9, 3.9, 6.9], abs=0.02)
     assert [end for _, end in rises] == pytest.approx(tops, abs=0.02)
+    # A clip that ends seated (seen: STS1's last 1.2 s) has no fourth rise.
+    longer = np.arange(0, 10.5, 0.01)
+    seated_end = 0.95 - 0.2 * (1 - np.cos(2 * np.pi * (longer + 0.6) / 3.0))
+    assert len(repetitions(longer, seated_end, rise_only=True)) == 3
+    assert len(repetitions(longer, seated_end)) == 3
 
 
 def test_each_repetition_reports_its_outcome_or_what_became_of_it(tmp_path):
