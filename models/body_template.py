@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import yaml
+from scipy.spatial.transform import Rotation
 
 from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
@@ -70,6 +71,34 @@ HEAD_POINTS = {
 }
 
 
+# The Walker knee turns the tibia about more than its flexion axis (screw home: ~8 deg of
+# internal rotation by 50 deg of flexion, and a varus tilt growing to 18 deg): the vision
+# knee follows it, so that its shank and foot points sit where the model's would.
+KNEE_COUPLING_DEGREE = 4
+
+
+def knee_coupling(sp, context, side: str) -> list[list[float]]:
+    """(degree + 1, 3) polynomial coefficients, lowest first, of the tibia's rotation
+    (axis-angle in W, relative to the default pose, femur held) against knee flexion (rad)."""
+    i = sp.coordinate_names.index(f"knee_angle_{side}")
+    coordinate = sp.skeleton.coordinates[i]
+    tibia = sp.body_frame(f"tibia_{side}")
+
+    def R_WT(angle):
+        values = sp.default_coordinates()
+        values[i] = angle
+        sp.plant.SetPositions(context, sp.q_from_coordinates(values))
+        return tibia.CalcPoseInWorld(context).rotation().matrix()
+
+    angles = np.linspace(max(coordinate.range[0], 0.0), coordinate.range[1], 41)
+    rest = R_WT(0.0)
+    rotvecs = np.array([Rotation.from_matrix(R_WT(a) @ rest.T).as_rotvec() for a in angles])
+    # Through zero, so that the rest pose stays the model's default pose.
+    powers = angles[:, None] ** np.arange(1, KNEE_COUPLING_DEGREE + 1)
+    coefficients = np.vstack([np.zeros(3), np.linalg.lstsq(powers, rotvecs, rcond=None)[0]])
+    return [[round(float(v), 6) for v in row] for row in coefficients]
+
+
 def body_template(skeleton: Skeleton) -> dict:
     """Joint centres and points of `skeleton` standing in its default pose, in W."""
     sp = build_plant(skeleton)
@@ -96,6 +125,9 @@ def body_template(skeleton: Skeleton) -> dict:
     for name, offset in HEAD_POINTS.items():
         points[name] = ("neck", joints["neck"] + np.array(offset))
 
+    coupling = {f"knee_{s}": knee_coupling(sp, context, s) for s in "rl"}
+    plant.SetPositions(context, sp.q_from_coordinates(sp.default_coordinates()))
+
     floor = min(p[2] for _, p in points.values())
     shift = np.array([joints["pelvis"][0], joints["pelvis"][1], floor])
     rnd = lambda p: [round(float(v), 5) for v in p - shift]  # noqa: E731
@@ -107,6 +139,7 @@ def body_template(skeleton: Skeleton) -> dict:
                    for name, (parent, _, group) in JOINTS.items()},
         "points": {name: {"joint": joint, "p_W": rnd(p)} for name, (joint, p) in points.items()},
         "markers": VIRTUAL_MARKERS,
+        "knee_coupling": coupling,
     }
 
 

@@ -59,9 +59,38 @@ def test_posing_moves_the_children_only(body):
     knee, ankle = body.joint_names.index("knee_r"), body.joint_names.index("ankle_r")
     np.testing.assert_allclose(joints[0, knee], rest_j[0, knee])
     shank = (joints[0, ankle] - joints[0, knee]).numpy()
-    assert shank[0] < -0.39 and abs(shank[1]) < 1e-9 and abs(shank[2]) < 0.02   # a hinge: x, z of the
-    np.testing.assert_allclose(points[0, body.point_names.index("left_heel")],       # rotation ignored
+    assert shank[0] < -0.39 and abs(shank[2]) < 0.03             # swung back; x, z of the rotation
+    hinge = rotations.clone()                                     # are ignored:
+    hinge[0, knee - 1] = torch.tensor([0.0, np.pi / 2, 0.0])
+    np.testing.assert_allclose(body(shape, zero, zero, hinge)[1], points)
+    np.testing.assert_allclose(points[0, body.point_names.index("left_heel")],
                                rest_p[0, body.point_names.index("left_heel")])
+
+
+def test_the_knee_turns_the_shank_as_the_models_knee_does(body, generic_plant):
+    """The Walker knee's screw home: the shank's long axis and the ankle's left-right axis
+    (malleoli) at 30, 60 and 90 deg of flexion, the thigh held at rest."""
+    sp = generic_plant
+    context = sp.plant.CreateDefaultContext()
+    zero = torch.zeros(1, 3, dtype=torch.float64)
+    shape = torch.zeros(len(GROUPS), dtype=torch.float64)
+    knee = body.joint_names.index("knee_r")
+    markers = [body.point_names.index(n) for n in ("r_ankle", "r_mankle")]
+    for degrees in (30, 60, 90):
+        rotations = torch.zeros(1, body.n_joints - 1, 3, dtype=torch.float64)
+        rotations[0, knee - 1, 1] = np.radians(degrees)
+        joints, points = body(shape, zero, zero, rotations)
+        values = sp.default_coordinates()
+        values[sp.coordinate_names.index("knee_angle_r")] = np.radians(degrees)
+        sp.plant.SetPositions(context, sp.q_from_coordinates(values))
+        R_WT = sp.body_frame("tibia_r").CalcPoseInWorld(context).rotation().matrix()
+        sp.plant.SetPositions(context, sp.q_from_coordinates(sp.default_coordinates()))
+        R_WT0 = sp.body_frame("tibia_r").CalcPoseInWorld(context).rotation().matrix()
+        ours = (points[0, markers[0]] - points[0, markers[1]]).numpy()
+        _, rest = body(shape, zero, zero, torch.zeros_like(rotations))
+        theirs = R_WT @ R_WT0.T @ (rest[0, markers[0]] - rest[0, markers[1]]).numpy()
+        cosine = ours @ theirs / np.linalg.norm(ours) / np.linalg.norm(theirs)
+        assert np.degrees(np.arccos(min(cosine, 1.0))) < 0.5
 
 
 def test_the_ground_frame_matches_the_plant():

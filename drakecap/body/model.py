@@ -34,7 +34,9 @@ SEGMENT_GROUP = {"pelvis": "pelvis", "hip": "thigh", "knee": "shank", "ankle": "
 FOOT_POINTS = ("right_heel", "right_foot_index", "left_heel", "left_foot_index")
 # Knees and elbows are hinges about the segment's left-right axis (y at rest): keypoints
 # along a limb cannot tell a thigh's (upper arm's) long-axis rotation from a rotation at the
-# knee (elbow), and the hinge's flexion plane is what settles it.
+# knee (elbow), and the hinge's flexion plane is what settles it. A knee's flexion (the y
+# component) also turns the shank as the musculoskeletal model's knee does (the template's
+# `knee_coupling`): else the IK would find that turn at the hip.
 HINGES = ("knee", "elbow")
 
 
@@ -99,6 +101,10 @@ class BodyModel(nn.Module):
             if name.split("_")[0] in HINGES:
                 mask[k] = (0.0, 1.0, 0.0)
         self.register_buffer("rotation_mask", torch.tensor(mask))
+        coupling = template.get("knee_coupling", {})
+        self.coupled = [self.joint_names.index(name) - 1 for name in coupling]
+        self.register_buffer("coupling", torch.tensor(np.array(list(coupling.values())).reshape(
+            len(coupling), -1, 3), dtype=torch.float64))
 
     @property
     def n_joints(self) -> int:
@@ -111,13 +117,19 @@ class BodyModel(nn.Module):
 
         log_scale (G,); root_rotation (T, 3) axis-angle of the pelvis in W; root_position
         (T, 3) the pelvis joint in W; rotations (T, J-1, 3) axis-angle of the other joints
-        relative to their parents (knees and elbows use only the y component);
+        relative to their parents (knees and elbows use only the y component, knees with
+        their coupled turn);
         keypoint_shift (33, 3): where the detector's keypoints sit on their segments relative
         to the template's (rest frame, m), a part of the shape. Returns joints (T, J, 3),
         points (T, P, 3) in W.
         """
         scale = torch.exp(log_scale)
         rotations = rotations * self.rotation_mask
+        if self.coupled:
+            flexion = rotations[:, self.coupled, 1]                                   # (T, C)
+            powers = flexion[..., None] ** torch.arange(self.coupling.shape[1], dtype=flexion.dtype)
+            rotations = rotations.clone()
+            rotations[:, self.coupled] = torch.einsum("tcd,cdk->tck", powers, self.coupling)
         R_local = axis_angle_to_matrix(torch.cat([root_rotation[:, None], rotations], dim=1))
         offsets = self.offsets * scale[self.offset_group][:, None]
         R, p = [], []

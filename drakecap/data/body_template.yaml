@@ -294,3 +294,16 @@ markers: [C7, R_Shoulder, L_Shoulder, R_Sternum, L_Sternum, r.ASIS, L.ASIS, r.PS
   r_calc, r_toe, r_5meta, L_calc, L_toe, L_5meta, R_elbow_lat, R_elbow_med, L_elbow_lat,
   L_elbow_med, R_wrist_radius, R_wrist_ulna, L_wrist_radius, L_wrist_ulna, T6, L4,
   r_bigtoe, L_bigtoe, R_index, R_pinky, L_index, L_pinky, R_HJC, L_HJC]
+knee_coupling:
+  knee_r:
+  - [0.0, 0.0, 0.0]
+  - [0.040521, 1.026445, 0.325782]
+  - [0.150611, -0.039613, -0.265624]
+  - [-0.093879, 0.021693, 0.090238]
+  - [0.019074, -0.004489, -0.01573]
+  knee_l:
+  - [0.0, 0.0, 0.0]
+  - [-0.040521, 1.026445, -0.325782]
+  - [-0.150611, -0.039613, 0.265624]
+  - [0.093879, 0.021693, -0.090238]
+  - [-0.019074, -0.004489, 0.01573]
