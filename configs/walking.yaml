@@ -2,7 +2,7 @@
 dynamics:
   knots_per_second: 100        # mesh density of the tracking problem (OpenCap: 100/s gait, 50/s others)
   filter_hz: 6                # low-pass of the tracked kinematics (paper Table S1)
-  max_iterations: 80
+  max_iterations: 120          # half for solving at once: the demo's cycle took 42 (80 left it 40, then failed)
   padding_s: 0.1              # s simulated on each side of the window, where the trial allows
   weights:
     coordinates: 10000.0      # per rad^2 per s (1 cm of pelvis translation counts as 1 deg)

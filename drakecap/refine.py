@@ -92,8 +92,7 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
     state = _initial_estimate(body, obs, height, settings)
     report = {"activity": activity if config_path is None else str(config_path), "height_m": height,
               "frames": len(obs.times), "usable_frames": int(keypoints.usable.sum()),
-              "floor_from": state.pop("floor_from"), "landmark_depth_scale": obs.depth_scale,
-              "stages": {}}
+              "floor_from": state.pop("floor_from"), "stages": {}}
     report["initial"] = _figures(body, state, obs)
     if refine:
         report["stages"]["shape_and_camera"] = _stage1(body, state, obs, height, settings.stage1,

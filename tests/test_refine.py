@@ -219,15 +219,3 @@ def test_floor_of_a_walk_takes_its_tilt_across_the_path_from_the_body():
     assert "path" in how
     assert np.degrees(np.arccos(R_CW[:, 2] @ up_true)) < 0.5
 
-
-@pytest.mark.parametrize("squash", [1.0, 0.8])
-def test_the_landmarks_depth_scale_is_found_from_the_limbs_lengths(squash):
-    """A network's squashed depth (limbs shorten as they turn towards the camera) is undone."""
-    body = BodyModel()
-    _, _, points = _walk(body, 60, 1.75)
-    view = np.radians(45)
-    R_CW = np.array([[np.sin(view), -np.cos(view), 0.0], [0.0, 0.0, -1.0],
-                     [np.cos(view), np.sin(view), 0.0]])              # 45 deg off the walking line
-    p_C = points[:, body.keypoint_index] @ R_CW.T
-    world = (p_C - p_C[:, [23, 24]].mean(1, keepdims=True)) * [1.0, 1.0, squash]
-    assert fit.depth_scale(world, np.ones((60, 33))) == pytest.approx(1.0 / squash, abs=0.02)

@@ -37,8 +37,6 @@ CONTACT_IMAGE_SPEED = 0.7   # body sizes per second in the image: and this slow
 CONTACT_ON, CONTACT_OFF = 0.6, 0.4
 MIN_BOUT_FRAMES = 3
 
-LIMBS = ("thigh", "shank", "upper_arm", "forearm")
-DEPTH_SCALES = np.round(np.linspace(0.7, 1.5, 81), 3)
 # Segment lengths measured on BlazePose's landmarks, for the initial shape (landmark pairs):
 # the limbs only. BlazePose's hips and shoulders lie outside the joint centres, so pelvis
 # and trunk widths measured on them would be too wide; those groups take the body's
@@ -56,8 +54,7 @@ SEGMENTS = {
 class Observations:
     """uv (T, K, 2) undistorted, low-passed pixels; confidence (T, K) in [0, 1] (0 where unseen),
     BlazePose's visibility times KEYPOINT_WEIGHTS;
-    world (T, K, 3) BlazePose's metric landmarks (C axes, hip-centred), their depth times
-    depth_scale; K (3, 3); times (T,)."""
+    world (T, K, 3) BlazePose's metric landmarks (C axes, hip-centred); K (3, 3); times (T,)."""
 
     uv: np.ndarray
     confidence: np.ndarray
@@ -65,7 +62,6 @@ class Observations:
     K: np.ndarray
     times: np.ndarray
     rate: float
-    depth_scale: float = 1.0
 
 
 def observations(keypoints, camera, filter_hz: float) -> Observations:
@@ -92,32 +88,7 @@ def observations(keypoints, camera, filter_hz: float) -> Observations:
                                  if world_ok.any() else 0.0)
     # BlazePose's depth jitters from frame to frame; the 3D landmarks are filtered like the 2D.
     uv, world = (low_pass(x, filter_hz, rate) for x in (uv, world))
-    depth = depth_scale(world, confidence)
-    world = world * [1.0, 1.0, depth]
-    return Observations(uv, confidence, world, camera.K.copy(), keypoints.times.copy(), rate, depth)
-
-
-def depth_scale(world: np.ndarray, confidence: np.ndarray) -> float:
-    """The factor on the 3D landmarks' depth (C z) that keeps the limbs' lengths most
-    constant over the frames (the sum of their squared coefficients of variation, over
-    DEPTH_SCALES). A monocular network squashes depth (the synthetic benchmark's 0.85 is
-    found as 1.17-1.30); a squashed limb shortens as it turns towards the camera, and the
-    refinement, which starts from this pose, keeps much of what it is given (seen: the
-    pelvis's yaw 3-7 deg off, knees 5-9 deg too straight)."""
-    pairs = [(N.index(a), N.index(b)) for limb in LIMBS for a, b in SEGMENTS[limb]]
-
-    def spread(factor):
-        stretched = world * [1.0, 1.0, factor]
-        total = 0.0
-        for i, j in pairs:
-            good = (confidence[:, i] > 0.5) & (confidence[:, j] > 0.5)
-            if good.sum() < 2:
-                continue
-            lengths = np.linalg.norm(stretched[good, i] - stretched[good, j], axis=1)
-            total += np.var(lengths) / np.mean(lengths) ** 2
-        return total
-
-    return float(min(DEPTH_SCALES, key=spread))
+    return Observations(uv, confidence, world, camera.K.copy(), keypoints.times.copy(), rate)
 
 
 def low_pass(values: np.ndarray, cutoff_hz: float, rate: float) -> np.ndarray:
