@@ -219,3 +219,24 @@ def test_floor_of_a_walk_takes_its_tilt_across_the_path_from_the_body():
     assert "path" in how
     assert np.degrees(np.arccos(R_CW[:, 2] @ up_true)) < 0.5
 
+
+
+def test_a_hidden_limb_is_posed_from_the_networks_guess():
+    """BlazePose's landmarks of a limb it cannot see (low visibility) still bend it: the
+    world-landmark fit follows them rather than leaving the knee near the straight rest pose."""
+    body = BodyModel()
+    T = 60
+    _, _, points = _walk(body, T, 1.75)
+    R_CW = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])   # looking along x
+    p_C = points[:, body.keypoint_index] @ R_CW.T
+    world = p_C - p_C[:, [23, 24]].mean(1, keepdims=True)
+    confidence = np.tile(fit.KEYPOINT_WEIGHTS, (T, 1))
+    left_leg = [i for i, n in enumerate(fit.N) if n.startswith("left_") and
+                any(k in n for k in ("knee", "ankle", "heel", "foot"))]
+    confidence[:, left_leg] *= 0.2
+    obs = fit.Observations(np.zeros((T, 33, 2)), confidence, world, np.eye(3), np.arange(T) / RATE, RATE)
+    posed = fit.fit_to_world_landmarks(body, np.full(len(GROUPS), np.log(1.75 / body.template_height)), obs)
+    knee = body.joint_names.index("knee_l") - 1
+    phase = 2 * np.pi * 0.9 * np.arange(T) / RATE
+    error = np.degrees(np.abs(posed["rotations"][:, knee, 1] - 0.5 * (1 - np.cos(phase))))
+    assert error.mean() < 2.0

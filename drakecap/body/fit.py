@@ -151,7 +151,10 @@ def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, obs: Observat
     body_length = np.mean([np.linalg.norm(rest[i] - rest[j]) for i, j in legs])
     landmark_length = np.median([np.linalg.norm(obs.world[:, i] - obs.world[:, j], axis=1) for i, j in legs])
     target = torch.tensor(obs.world * body_length / landmark_length)
-    weight = torch.tensor(np.clip(obs.confidence, 0.05, 1.0))[..., None]
+    # Per keypoint, not per visibility: a hidden limb's landmarks are the network's guess,
+    # and weighted down they only slow the fit, which stops with the limb near the straight
+    # rest pose (seen: STS1's far knee 4-9 deg too straight, the pelvis 1-2 cm off).
+    weight = torch.tensor(np.clip(np.where(obs.confidence > 0, KEYPOINT_WEIGHTS, 0.0), 0.05, 1.0))[..., None]
     root_rotation = torch.tensor(torso_frames(obs.world), requires_grad=True)
     rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64, requires_grad=True)
     centre = torch.zeros(T, 3, dtype=torch.float64, requires_grad=True)
