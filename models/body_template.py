@@ -126,8 +126,6 @@ def body_template(skeleton: Skeleton) -> dict:
         points[name] = ("neck", joints["neck"] + np.array(offset))
 
     coupling = {f"knee_{s}": knee_coupling(sp, context, s) for s in "rl"}
-    plant.SetPositions(context, sp.q_from_coordinates(sp.default_coordinates()))
-
     floor = min(p[2] for _, p in points.values())
     shift = np.array([joints["pelvis"][0], joints["pelvis"][1], floor])
     rnd = lambda p: [round(float(v), 5) for v in p - shift]  # noqa: E731

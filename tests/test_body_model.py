@@ -109,5 +109,7 @@ def test_shipped_template_is_what_the_model_gives(generic):
         assert list(fresh[kind]) == list(shipped[kind])
         for name in fresh[kind]:
             np.testing.assert_allclose(fresh[kind][name]["p_W"], shipped[kind][name]["p_W"], atol=1e-5)
+    for knee in ("knee_r", "knee_l"):
+        np.testing.assert_allclose(fresh["knee_coupling"][knee], shipped["knee_coupling"][knee], atol=1e-6)
     model_markers = {m.name for m in generic.markers}
     assert set(shipped["markers"]) <= model_markers          # what refine writes, ik can track

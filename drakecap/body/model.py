@@ -101,7 +101,7 @@ class BodyModel(nn.Module):
             if name.split("_")[0] in HINGES:
                 mask[k] = (0.0, 1.0, 0.0)
         self.register_buffer("rotation_mask", torch.tensor(mask))
-        coupling = template.get("knee_coupling", {})
+        coupling = template["knee_coupling"]
         self.coupled = [self.joint_names.index(name) - 1 for name in coupling]
         self.register_buffer("coupling", torch.tensor(np.array(list(coupling.values())).reshape(
             len(coupling), -1, 3), dtype=torch.float64))
@@ -125,11 +125,10 @@ class BodyModel(nn.Module):
         """
         scale = torch.exp(log_scale)
         rotations = rotations * self.rotation_mask
-        if self.coupled:
-            flexion = rotations[:, self.coupled, 1]                                   # (T, C)
-            powers = flexion[..., None] ** torch.arange(self.coupling.shape[1], dtype=flexion.dtype)
-            rotations = rotations.clone()
-            rotations[:, self.coupled] = torch.einsum("tcd,cdk->tck", powers, self.coupling)
+        flexion = rotations[:, self.coupled, 1]                                       # (T, C)
+        powers = flexion[..., None] ** torch.arange(self.coupling.shape[1], dtype=flexion.dtype)
+        rotations = rotations.clone()
+        rotations[:, self.coupled] = torch.einsum("tcd,cdk->tck", powers, self.coupling)
         R_local = axis_angle_to_matrix(torch.cat([root_rotation[:, None], rotations], dim=1))
         offsets = self.offsets * scale[self.offset_group][:, None]
         R, p = [], []
