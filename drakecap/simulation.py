@@ -62,8 +62,13 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     first = max(time_s[0], start - config.padding_s)
     last = min(time_s[-1], end + config.padding_s)
     knots = np.linspace(first, last, max(3, int(round((last - first) * config.knots_per_second)) + 1))
-    x_ref = make_interp_spline(time_s, filtered, k=5)(knots)
-    _check_reference(sp, knots, x_ref)
+    simulated = (time_s >= first - 1e-9) & (time_s <= last + 1e-9)
+    _check_ranges(sp, time_s[simulated], values[simulated])
+    # The low-pass rings where the IK sat on a joint limit (a straight knee):
+    # such overshoot is the filter's, not the subject's, so it is cut off.
+    x_ref = np.clip(make_interp_spline(time_s, filtered, k=5)(knots),
+                    *np.array([c.range for c in skeleton.coordinates]).T)
+    _check_on_floor(sp, knots, x_ref)
     x_ref = lift_toes(sp, x_ref)
     # The lifted mtp angles come from a per-frame search: low-pass them like
     # the rest, or their steps would ask for huge toe accelerations.
@@ -112,20 +117,23 @@ def _crop(problem: TrackingProblem, solution: DynamicsSolution, start: float, en
     return problem, solution
 
 
-def _check_reference(sp, knots: np.ndarray, x_ref: np.ndarray) -> None:
-    """The kinematics must stay inside the model's ranges (1 deg of slack)
-    and put a foot near the floor somewhere in the window: within the
-    reach of `settle_on_floor`, which then puts the body on it."""
+def _check_ranges(sp, time_s: np.ndarray, values: np.ndarray) -> None:
+    """The kinematics must stay inside the model's ranges (1 deg of slack)."""
     for i, coordinate in enumerate(sp.skeleton.coordinates):
         low, high = coordinate.range
         slack = np.deg2rad(1.0) if coordinate.kind == "rotational" else 0.01
-        outside = np.flatnonzero((x_ref[:, i] < low - slack) | (x_ref[:, i] > high + slack))
+        outside = np.flatnonzero((values[:, i] < low - slack) | (values[:, i] > high + slack))
         if len(outside):
             k = outside[0]
             unit, scale = ("deg", np.rad2deg(1.0)) if coordinate.kind == "rotational" else ("m", 1.0)
             raise DrakecapError(
-                f"{coordinate.name} is {x_ref[k, i] * scale:.1f} {unit} at {knots[k]:.2f} s, outside "
+                f"{coordinate.name} is {values[k, i] * scale:.1f} {unit} at {time_s[k]:.2f} s, outside "
                 f"the model's range {low * scale:.1f} to {high * scale:.1f} {unit}")
+
+
+def _check_on_floor(sp, knots: np.ndarray, x_ref: np.ndarray) -> None:
+    """A foot must come near the floor somewhere in the window: within the
+    reach of `settle_on_floor`, which then puts the body on it."""
     plant, context = sp.plant, sp.plant.CreateDefaultContext()
     W = plant.world_frame()
     for values in x_ref:

@@ -210,10 +210,22 @@ class MarkerIK:
             return self._solve_snopt(p_WM, valid, guess), 0
         lower, upper = self.lower[self.free], self.upper[self.free]
         x0 = np.clip(guess[self.free], lower + 1e-9, upper - 1e-9)
-        result = least_squares(self._residual, x0, jac=self._jacobian, bounds=(lower, upper),
-                               args=(p_WM, valid), method="trf", x_scale=1.0,
+        # Coordinates that no seen marker moves (the arms of a marker set
+        # without arm markers) are held: their zero Jacobian columns leave the
+        # trust-region steps rank-deficient, and the fit then crawls (a gait
+        # frame: 500 evaluations instead of 10).
+        moved = np.any(self._jacobian(x0, p_WM, valid) != 0.0, axis=0)
+
+        def full(x_moved):
+            x = x0.copy()
+            x[moved] = x_moved
+            return x
+
+        result = least_squares(lambda x: self._residual(full(x), p_WM, valid), x0[moved],
+                               jac=lambda x: self._jacobian(full(x), p_WM, valid)[:, moved],
+                               bounds=(lower[moved], upper[moved]), method="trf", x_scale=1.0,
                                ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=100)
-        return self._values(result.x), int(result.nfev)
+        return self._values(full(result.x)), int(result.nfev)
 
     def _solve_snopt(self, p_WM, valid, guess):
         """Drake's InverseKinematics program on the plant's positions, with the

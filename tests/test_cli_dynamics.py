@@ -66,8 +66,18 @@ def test_dynamics_rejects_kinematics_out_of_range_or_off_the_floor(squat_kinemat
         path.write_text("\n".join(text[:header + 1] + ["\t".join(row) for row in rows]) + "\n")
         return path
 
+    straightening = variant("straightening.mot", height, lambda v: v + 1.0)
+    lines = straightening.read_text().splitlines()
+    for k in range(header + 1, len(lines)):
+        cells = lines[k].split("\t")
+        cells[knee] = "40.0" if float(cells[0]) > 1.1 else "0.0"
+        lines[k] = "\t".join(cells)
+    straightening.write_text("\n".join(lines) + "\n")
+    # A knee that steps from straight (its limit) to 40 deg: the low-pass rings
+    # below 0 deg, which is the filter's doing and no reason to refuse.
     for path, message in ((variant("bent.mot", knee, lambda v: 170.0), "knee_angle_r is 170.0 deg"),
-                          (variant("flying.mot", height, lambda v: v + 1.0), "no foot comes within")):
+                          (variant("flying.mot", height, lambda v: v + 1.0), "no foot comes within"),
+                          (straightening, "no foot comes within")):
         assert main(["dynamics", str(path), "--model", str(squat_kinematics / "model"),
                      "--activity", "squats", "--start", "1.0", "--end", "1.2", "-o",
                      str(tmp_path / "out"), "--quiet"]) == 2

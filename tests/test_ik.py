@@ -88,6 +88,24 @@ def test_first_frame_is_found_whatever_the_heading(generic, generic_plant):
         assert np.nanmax(solution.marker_error) < 1e-4, heading
 
 
+def test_a_marker_set_without_arm_markers_still_fits_the_legs(generic, generic_plant):
+    """Coordinates no marker moves (here the arms) are held, not solved: their
+    zero Jacobian columns used to stall the first frame at 100 evaluations
+    with centimetres of error (a gait lab's lower-body marker set)."""
+    motion = synthetic_motion(generic, 1, seed=3)
+    markers = synthetic_markers(generic_plant, motion)
+    arm_bodies = ("humerus", "ulna", "radius", "hand")
+    keep = [j for j, m in enumerate(generic.markers) if not m.body.startswith(arm_bodies)]
+    targets = marker_targets(generic_plant, [markers.names[j] for j in keep], markers.p_GM[:, keep],
+                             markers.time)
+    solution = solve_trial(generic_plant, targets)
+    assert np.nanmax(solution.marker_error) < 1e-4
+    assert solution.iterations[0] < 50
+    arms = [i for i, c in enumerate(generic.coordinates) if c.name.startswith(("arm_", "elbow", "pro_sup"))]
+    np.testing.assert_allclose(solution.coordinates[0, arms],
+                               [generic.coordinates[i].default for i in arms], atol=1e-6)
+
+
 def test_unknown_solver_is_rejected(generic_plant):
     with pytest.raises(DrakecapError, match="unknown IK solver"):
         MarkerIK(generic_plant, ["C7"], np.ones(1), solver="magic")
