@@ -8,11 +8,13 @@ from pathlib import Path
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
 
-def lab_validation_arguments(description: str) -> tuple[argparse.Namespace, Path | None]:
-    """--data and --trials; -> (arguments, the subject folder or None if absent)."""
+def lab_validation_arguments(description: str, other_trials: tuple[str, ...] = ()
+                             ) -> tuple[argparse.Namespace, Path | None]:
+    """--data and --trials (the subject's, then `other_trials`, from other
+    data sets); -> (arguments, the subject folder or None if absent)."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
-    parser.add_argument("--trials", nargs="+", default=["walking1", "squats1", "STS1"])
+    parser.add_argument("--trials", nargs="+", default=["walking1", "squats1", "STS1", *other_trials])
     args = parser.parse_args()
     subject = args.data / "mocap/labvalidation_subject4"
     if not subject.is_dir():

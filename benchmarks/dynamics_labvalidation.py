@@ -1,17 +1,18 @@
 """`drakecap dynamics` without force plates against the plates and `drakecap id`
 on the OpenCap lab-validation subject: one gait cycle (walking1), every rise
 of STS1 (from the seated low point up, as `drakecap process` picks them),
-one squat (squats1).
+one squat (squats1); and on the OpenSim gait example (gait2354, a treadmill
+gait cycle with a whole stance of each foot; see gait2354.py).
 
-    python benchmarks/dynamics_labvalidation.py [--data ../shared/data] [--trials walking1 squats1 STS1]
+    python benchmarks/dynamics_labvalidation.py [--data ../shared/data] [--trials walking1 squats1 STS1 gait2354]
 
-Each trial: `drakecap ik` (static1 scaling), then `dynamics` on the window below, then `id` with the
-plates (plate 1 on calcn_r, plate 2 on calcn_l) on the same kinematics and model. Prints, per trial:
-GRF MAE over stance in %BW (vertical, anteroposterior, mediolateral), joint moment MAE against `id`
-(Nm), the first-peak knee adduction moment error (%BW*ht, walking; with the error that the
-kinematics' own centre-of-mass acceleration would give, the floor for tracking them), the
-rising-phase knee extension moment error (Nm, sit-to-stand; per rise, then their MAE), wall time
-and iterations.
+Each trial: `drakecap ik` (static trial scaling), then `dynamics` on the window below, then `id`
+with the plates (lab-validation: plate 1 on calcn_r, plate 2 on calcn_l) on the same kinematics and
+model. Prints, per trial: GRF MAE over stance in %BW (vertical, anteroposterior, mediolateral),
+joint moment MAE against `id` (Nm), the first-peak knee adduction moment error (%BW*ht, walking,
+for stances that the window holds whole; with the error that the kinematics' own centre-of-mass
+acceleration would give, the floor for tracking them), the rising-phase knee extension moment
+error (Nm, sit-to-stand; per rise, then their MAE), wall time and iterations.
 """
 
 from __future__ import annotations
@@ -19,12 +20,14 @@ from __future__ import annotations
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from common import lab_validation_arguments
 from drakecap.config import load_config
+from drakecap.io.external_loads import read_external_loads
 from drakecap.io.opensim_files import read_storage
 from drakecap.kinematics import read_kinematics, run_ik
 from drakecap.kinetics import GRAVITY, run_id, smooth_derivatives
@@ -32,36 +35,73 @@ from drakecap.models.library import load_model
 from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.pipeline import repetitions
 from drakecap.simulation import knee_adduction_moment, rising_phase, run_dynamics, stance_peaks
+import gait2354
 
-ACTIVITY = {"walking1": "walking", "STS1": "sts", "squats1": "squats"}
-WINDOWS = {"walking1": (0.05, 1.25), "squats1": (0.5, 2.5)}     # STS1: every rise
-PLATES = {"r": 1, "l": 2}
+ACTIVITY = {"walking1": "walking", "STS1": "sts", "squats1": "squats", "gait2354": "walking"}
+# gait2354: right heel strike 0.62 s to left toe-off 2.02 s, both stances whole.
+WINDOWS = {"walking1": (0.05, 1.25), "squats1": (0.5, 2.5), "gait2354": (0.55, 2.1)}  # STS1: every rise
+LAB_PLATES = {"ForcePlate1": "calcn_r", "ForcePlate2": "calcn_l", "ForcePlate3": "calcn_l"}
 JOINTS = ["hip_flexion", "hip_adduction", "knee_angle", "ankle_angle"]
+LAB_MASS = 60.0
 
 
-def _plate(grf, number, time_s):
-    """One plate's force, centre of pressure (both W) and free moment at time_s."""
-    def columns(prefix):
-        return np.column_stack([np.interp(time_s, grf.time, np.nan_to_num(grf.column(prefix + a)))
-                                for a in "xyz"])
-    force = columns(f"ground_force_{number}_v") @ R_WG_matrix.T
-    cop = columns(f"ground_force_{number}_p") @ R_WG_matrix.T
-    free = (columns(f"ground_force_{number}_m") @ R_WG_matrix.T)[:, 2]
-    return force, cop, free
+@dataclass
+class Plates:
+    """A trial's force plates: the .mot, its ExternalLoads .xml, and the
+    bodies that override the .xml's (None: the .xml's are right)."""
+
+    grf: Path
+    loads: Path
+    bodies: dict[str, str] | None
+
+    def feet(self, time_s: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per foot ("r", "l"): force (K, 3) and centre of pressure (K, 3) in
+        W, free moment about the vertical (K,), the foot's plates summed."""
+        grf = read_storage(self.grf)
+        loads = read_external_loads(self.loads, grf, self.bodies)
+        feet = {}
+        for side in "rl":
+            mine = [load for load in loads if load.body == f"calcn_{side}"]
+            force, moment = np.zeros((len(time_s), 3)), np.zeros((len(time_s), 3))
+            for load in mine:
+                f = np.column_stack([np.interp(time_s, load.time, np.nan_to_num(c)) for c in load.force.T])
+                p = np.column_stack([np.interp(time_s, load.time, np.nan_to_num(c)) for c in load.p_GP.T])
+                m = np.column_stack([np.interp(time_s, load.time, np.nan_to_num(c)) for c in load.torque.T])
+                force += f @ R_WG_matrix.T
+                moment += np.cross(p @ R_WG_matrix.T, f @ R_WG_matrix.T) + m @ R_WG_matrix.T
+            # The wrench about the origin, back to a point on the floor and a vertical free moment.
+            fz = np.where(np.abs(force[:, 2]) > 1e-6, force[:, 2], np.inf)
+            cop = np.column_stack([-moment[:, 1] / fz, moment[:, 0] / fz, np.zeros(len(time_s))])
+            free = moment[:, 2] - (cop[:, 0] * force[:, 1] - cop[:, 1] * force[:, 0])
+            feet[side] = (force, cop, free)
+        return feet
 
 
 def main() -> int:
-    args, subject = lab_validation_arguments(__doc__.splitlines()[0])
+    args, subject = lab_validation_arguments(__doc__.splitlines()[0], other_trials=("gait2354",))
     if subject is None:
         return 1
     work = Path(tempfile.mkdtemp(prefix="dynamics_bench_"))
     for trial in args.trials:
         activity = ACTIVITY[trial]
         out = work / trial
-        run_ik(markers_path=subject / f"MarkerData/{trial}.trc",
-               static_path=subject / "MarkerData/static1.trc", mass=60.0, out_dir=out, quiet=True)
+        if trial == "gait2354":
+            prepared = gait2354.prepare(args.data, work / "gait2354_data")
+            if prepared is None:
+                print(f"\n== gait2354: no data at {args.data / gait2354.FOLDER}, skipped")
+                continue
+            print(f"\n== gait2354: treadmill belt {prepared.belt_speed:+.2f} m/s (markers and centres "
+                  f"of pressure moved with it), mass {prepared.mass:.1f} kg from the plates")
+            run_ik(markers_path=prepared.markers, static_path=prepared.static, mass=prepared.mass,
+                   model=str(prepared.model), out_dir=out, quiet=True)
+            plates = Plates(prepared.grf, prepared.loads, None)
+        else:
+            run_ik(markers_path=subject / f"MarkerData/{trial}.trc",
+                   static_path=subject / "MarkerData/static1.trc", mass=LAB_MASS, out_dir=out, quiet=True)
+            plates = Plates(subject / f"ID/{trial}_grf.mot", subject / f"ID/{trial}_external_forces.xml",
+                            LAB_PLATES)
         if trial in WINDOWS:
-            _window(subject, trial, activity, out, *WINDOWS[trial])
+            _window(plates, trial, activity, out, *WINDOWS[trial])
             continue
         # Every rise, as `drakecap process` picks them: from the seated low point up.
         skeleton = load_model(str(out / "model"))
@@ -69,7 +109,7 @@ def main() -> int:
         pelvis = x[:, [c.name for c in skeleton.coordinates].index("pelvis_ty")]
         errors = []
         for k, (start, end) in enumerate(repetitions(time_s, pelvis, rise_only=True), 1):
-            errors += _window(subject, trial, activity, out / f"rise_{k}", start, end, out)
+            errors += _window(plates, trial, activity, out / f"rise_{k}", start, end, out)
         if errors:
             print(f"\n== {trial}: knee extension moment over the rise, {len(errors) // 2} rises, both "
                   f"legs: MAE {np.mean(np.abs(errors)):.1f} Nm, largest {np.max(np.abs(errors)):.1f} Nm "
@@ -77,7 +117,7 @@ def main() -> int:
     return 0
 
 
-def _window(subject: Path, trial: str, activity: str, out: Path, start: float, end: float,
+def _window(plates: Plates, trial: str, activity: str, out: Path, start: float, end: float,
             ik: Path | None = None) -> list[float]:
     """`dynamics` and `id` on one window, with the figures printed; -> the
     knee extension moment errors (Nm, r and l) for sit-to-stand."""
@@ -87,32 +127,24 @@ def _window(subject: Path, trial: str, activity: str, out: Path, start: float, e
                           activity=activity, out_dir=out / "dynamics", start=start, end=end,
                           quiet=True)
     wall = time.perf_counter() - began
-    grf_path = subject / f"ID/{trial}_grf.mot"
-    plates = out / f"{trial}_loads.xml"
-    plates.write_text((subject / f"ID/{trial}_external_forces.xml").read_text())
     reference = run_id(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"),
-                       grf_path=grf_path, external_forces_path=plates, out_dir=out / "id",
-                       start=start, end=end, quiet=True,
-                       bodies={"ForcePlate1": "calcn_r", "ForcePlate2": "calcn_l",
-                               "ForcePlate3": "calcn_l"})
+                       grf_path=plates.grf, external_forces_path=plates.loads, out_dir=out / "id",
+                       start=start, end=end, quiet=True, bodies=plates.bodies)
     sim_grf = read_storage(out / "dynamics/grf.mot")
     sim_moments = read_storage(out / "dynamics/joint_moments.sto")
-    grf = read_storage(grf_path)
     skeleton = load_model(str(ik / "model"))
     weight = skeleton.mass * GRAVITY
     print(f"\n== {trial} ({activity}, {start:g}-{end:g} s): {report['solver']['iterations']} "
           f"iterations, {wall:.0f} s, converged {report['solver']['converged']}")
     t = sim_grf.time
-    for side, number in PLATES.items():
-        plate_G = np.column_stack([np.interp(t, grf.time, np.nan_to_num(grf.column(f"ground_force_{number}_v{a}")))
-                                   for a in "xyz"])
-        ours_G = np.column_stack([sim_grf.column(f"ground_force_{side}_v{a}") for a in "xyz"])
-        stance = plate_G[:, 1] > 20.0
+    for side, (plate_W, _, _) in plates.feet(t).items():
+        ours_W = np.column_stack([sim_grf.column(f"ground_force_{side}_v{a}") for a in "xyz"]) @ R_WG_matrix.T
+        stance = plate_W[:, 2] > 20.0
         if stance.sum() < 3:
             continue
-        mae = 100 * np.mean(np.abs(ours_G - plate_G)[stance], axis=0) / weight
-        print(f"GRF {side}: MAE over stance vertical {mae[1]:.1f} %BW, anteroposterior "
-              f"{mae[0]:.1f} %BW, mediolateral {mae[2]:.1f} %BW")
+        mae = 100 * np.mean(np.abs(ours_W - plate_W)[stance], axis=0) / weight
+        print(f"GRF {side}: MAE over stance vertical {mae[2]:.1f} %BW, anteroposterior "
+              f"{mae[0]:.1f} %BW, mediolateral {mae[1]:.1f} %BW")
     moment_errors = []
     for joint in JOINTS:
         for side in "rl":
@@ -122,7 +154,7 @@ def _window(subject: Path, trial: str, activity: str, out: Path, start: float, e
             moment_errors.append((np.mean(np.abs(ours - theirs)), name))
     print("joint moment MAE vs id: " + ", ".join(f"{n} {e:.1f} Nm" for e, n in moment_errors))
     if activity == "walking":
-        _knee_adduction(skeleton, ik, grf, reference.time, report)
+        _knee_adduction(skeleton, ik, plates, reference.time, report)
     errors = []
     if activity == "sts":
         speed = np.gradient(np.interp(reference.time, t, read_storage(out / "dynamics/kinematics_sim.mot")
@@ -137,12 +169,12 @@ def _window(subject: Path, trial: str, activity: str, out: Path, start: float, e
     return errors
 
 
-def _knee_adduction(skeleton, ik: Path, grf, time_s: np.ndarray, report: dict) -> None:
-    """First-peak KAM errors; and the floor that the kinematics set: the KAM
-    with each plate's force replaced by what the kinematics' centre of mass
-    asks of that foot, m (g + a) less the other plate's force, at the plate's
-    centre of pressure. A tracking simulation can only find the force the
-    kinematics carry."""
+def _knee_adduction(skeleton, ik: Path, plates: Plates, time_s: np.ndarray, report: dict) -> None:
+    """First-peak KAM errors, for stances the window holds whole; and the
+    floor that the kinematics set: the KAM with each plate's force replaced
+    by what the kinematics' centre of mass asks of that foot, m (g + a) less
+    the other foot's plate force, at the plate's centre of pressure. A
+    tracking simulation can only find the force the kinematics carry."""
     sp = build_plant(skeleton)
     time_ik, x_ik = read_kinematics(ik / "kinematics.mot", skeleton)
     config = load_config("walking").dynamics
@@ -156,17 +188,24 @@ def _knee_adduction(skeleton, ik: Path, grf, time_s: np.ndarray, report: dict) -
     step = np.median(np.diff(time_s))
     a_Wcom = np.gradient(np.gradient(np.array(p_Wcom), step, axis=0), step, axis=0)
     needed = skeleton.mass * (a_Wcom + [0.0, 0.0, GRAVITY])
-    for side, number in PLATES.items():
-        force, cop, free = _plate(grf, number, time_s)
-        other, _, _ = _plate(grf, PLATES["l" if side == "r" else "r"], time_s)
-        measured = stance_peaks(knee_adduction_moment(sp, x, force, cop, free, side), force[:, 2])
-        floor = stance_peaks(knee_adduction_moment(sp, x, needed - other, cop, free, side), force[:, 2])
-        simulated = report["outcomes"]["knee_adduction_moment_pct_bw_ht"][side]["first_peak"]
-        if measured["first_peak"] is not None and simulated is not None:
-            print(f"KAM first peak {side}: simulated {simulated:.2f}, from plates "
-                  f"{measured['first_peak']:.2f} %BW*ht, error {simulated - measured['first_peak']:+.2f} "
-                  f"(target |error| < 0.5); from the kinematics' own m (g + a): error "
-                  f"{floor['first_peak'] - measured['first_peak']:+.2f}")
+    feet = plates.feet(time_s)
+    for side, (force, cop, free) in feet.items():
+        other = feet["l" if side == "r" else "r"][0]
+        measured = stance_peaks(knee_adduction_moment(sp, x, force, cop, free, side), force[:, 2], time_s)
+        floor = stance_peaks(knee_adduction_moment(sp, x, needed - other, cop, free, side), force[:, 2],
+                             time_s)
+        simulated = report["outcomes"]["knee_adduction_moment_pct_bw_ht"][side]
+        if measured["first_peak"] is None or simulated["first_peak"] is None:
+            continue
+        if not (measured["whole_stance"] and simulated["whole_stance"]):
+            print(f"KAM {side}: the window cuts this foot's stance ({measured['stance_s'][0]:.2f}-"
+                  f"{measured['stance_s'][1]:.2f} s on the plate): no first peak to score")
+            continue
+        error = simulated["first_peak"] - measured["first_peak"]
+        print(f"KAM first peak {side} (stance {measured['stance_s'][0]:.2f}-{measured['stance_s'][1]:.2f} s): "
+              f"simulated {simulated['first_peak']:.2f}, from plates {measured['first_peak']:.2f} %BW*ht, "
+              f"error {error:+.2f} (target |error| < 0.5); from the kinematics' own m (g + a): error "
+              f"{floor['first_peak'] - measured['first_peak']:+.2f}")
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ GRF_FILE = "grf.mot"
 SIMULATED_KINEMATICS_FILE = "kinematics_sim.mot"
 REPORT_FILE = "dynamics_report.json"
 STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
+MIN_STANCE_S = 0.1           # shorter loaded bouts are touches, not stances (seen: 0.06 s in a swing)
 FLOOR_REACH = 0.1            # m: how far the reference may be moved onto the floor
 
 
@@ -86,8 +87,9 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
             bar.set_postfix(violation=f"{violation:.1e}")
         solution = solve(problem, SolverOptions(solver=solver, max_iterations=config.max_iterations,
                                                 progress=progress))
+    padded = (problem, solution)
     problem, solution = _crop(problem, solution, start, end)
-    report = _report(problem, solution, activity, kinematics_path, model)
+    report = _report(problem, solution, activity, kinematics_path, model, padded)
     report["reference_vertical_shift_m"] = floor_offset
     if not solution.converged:
         out = Path(out_dir)
@@ -181,7 +183,7 @@ def ground_reactions(solution: DynamicsSolution, bodies: list[str]) -> TimeSerie
     return TimeSeries(solution.time, labels, np.hstack(columns), name="GRF")
 
 
-def _report(problem, solution, activity, kinematics_path, model) -> dict:
+def _report(problem, solution, activity, kinematics_path, model, padded) -> dict:
     skeleton = problem.sp.skeleton
     names = problem.sp.coordinate_names
     error = solution.x - problem.x_ref
@@ -199,18 +201,20 @@ def _report(problem, solution, activity, kinematics_path, model) -> dict:
         "pelvis_residual_max": {"force_N": float(np.abs(residual[:, 3:]).max()),
                                 "moment_Nm": float(np.abs(residual[:, :3]).max())},
     }
-    report["outcomes"] = _outcomes(problem, solution, activity)
+    report["outcomes"] = _outcomes(problem, solution, activity, padded)
     return report
 
 
-def _outcomes(problem, solution, activity) -> dict:
+def _outcomes(problem, solution, activity, padded) -> dict:
+    """Outcomes over the window; a stance's peaks may come from the padded
+    span, so that a gait cycle from a heel strike holds that stance whole."""
     kinetics = _kinetics(problem, solution)
     skeleton = problem.sp.skeleton
     bodies = [s.body for s in skeleton.contact.spheres]
     outcomes = {}
     if activity == "walking":
         outcomes["knee_adduction_moment_pct_bw_ht"] = {
-            side: _kam_peaks(problem, solution, bodies, side) for side in ("r", "l")}
+            side: _kam_peaks(problem, solution, padded, bodies, side) for side in ("r", "l")}
     if activity == "sts":
         names = problem.sp.coordinate_names
         rise = rising_phase(solution.xd[:, names.index("pelvis_ty")])
@@ -241,20 +245,38 @@ def knee_adduction_moment(sp, x: np.ndarray, force_W: np.ndarray, cop_W: np.ndar
     return kam * 100.0 / (skeleton.mass * GRAVITY * skeleton.height)
 
 
-def stance_peaks(series: np.ndarray, vertical_force: np.ndarray) -> dict:
-    """Largest values in the first and second halves of the stance."""
-    stance = np.flatnonzero(vertical_force > STANCE_FORCE)
-    if len(stance) < 4:
-        return {"first_peak": None, "second_peak": None}
+def stance_peaks(series: np.ndarray, vertical_force: np.ndarray, time_s: np.ndarray,
+                 window: tuple[float, float] | None = None) -> dict:
+    """Largest values in the first and second halves of one stance, among
+    those that reach into `window` (default: all of time_s): the longest that
+    time_s holds whole (begins and ends inside it), else the longest cut
+    one, flagged, whose "first half" may be anything."""
+    window = window or (time_s[0], time_s[-1])
+    loaded = np.flatnonzero(vertical_force > STANCE_FORCE)
+    bouts = [b for b in np.split(loaded, np.flatnonzero(np.diff(loaded) > 1) + 1)
+             if len(b) >= 4 and time_s[b[-1]] - time_s[b[0]] >= MIN_STANCE_S
+             and time_s[b[-1]] >= window[0] and time_s[b[0]] <= window[1]]
+    if not bouts:
+        return {"first_peak": None, "second_peak": None, "stance_s": None, "whole_stance": False}
+    whole = [b for b in bouts if b[0] > 0 and b[-1] < len(series) - 1]
+    stance = max(whole or bouts, key=len)
     half = len(stance) // 2
     return {"first_peak": float(series[stance[:half]].max()),
-            "second_peak": float(series[stance[half:]].max())}
+            "second_peak": float(series[stance[half:]].max()),
+            "stance_s": [float(time_s[stance[0]]), float(time_s[stance[-1]])],
+            "whole_stance": bool(whole)}
 
 
-def _kam_peaks(problem, solution, bodies, side) -> dict:
-    force, cop, free = foot_loads(solution, bodies, side)
-    kam = knee_adduction_moment(problem.sp, solution.x, force, cop, free, side)
-    return stance_peaks(kam, force[:, 2])
+def _kam_peaks(problem, solution, padded, bodies, side) -> dict:
+    """A stance that the padded span holds whole; else the window's longest
+    cut one (the padding's own transients kept out of it)."""
+    def peaks(problem, solution, window=None):
+        force, cop, free = foot_loads(solution, bodies, side)
+        kam = knee_adduction_moment(problem.sp, solution.x, force, cop, free, side)
+        return stance_peaks(kam, force[:, 2], solution.time, window)
+
+    whole = peaks(*padded, (solution.time[0], solution.time[-1]))
+    return whole if whole["whole_stance"] else peaks(problem, solution)
 
 
 def rising_phase(pelvis_speed: np.ndarray) -> np.ndarray:

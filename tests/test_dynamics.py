@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from drakecap.errors import DrakecapError
+from drakecap.simulation import stance_peaks
 from drakecap.models.skeleton import ContactModel, ContactSphere
 from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.dynamics import (
@@ -125,3 +126,29 @@ def test_a_hovering_reference_is_lowered_until_the_spheres_carry_the_weight(box_
     with pytest.raises(DrakecapError, match="carry its weight"):
         x[:, sp.coordinate_names.index("ty")] = 1.0                     # 88 cm up: out of reach
         settle_on_floor(sp, sp.skeleton.contact, time, x, np.zeros_like(x), vertical="ty")
+
+
+def test_stance_peaks_come_from_a_stance_the_window_holds_whole():
+    """A gait window cuts one stance at its start and holds the next whole:
+    the peaks are the whole one's; with none whole, the longest cut one,
+    flagged, and not a brief touch of the swinging foot."""
+    t = np.linspace(0.0, 1.0, 101)
+    kam = np.zeros(101)
+    kam[5], kam[50], kam[80] = 9.0, 2.0, 3.0     # the cut stance's value is no first peak
+    force = np.zeros(101)
+    force[:20], force[40:90] = 500.0, 600.0
+    peaks = stance_peaks(kam, force, t)
+    assert (peaks["first_peak"], peaks["second_peak"]) == (2.0, 3.0)
+    assert peaks["whole_stance"] and peaks["stance_s"] == pytest.approx([0.4, 0.89])
+    force[:] = 0.0
+    force[:30], force[90:], force[50:54] = 500.0, 500.0, 100.0     # and a 0.03 s touch
+    kam[52] = 7.0
+    peaks = stance_peaks(kam, force, t)
+    assert not peaks["whole_stance"] and peaks["stance_s"] == pytest.approx([0.0, 0.29])
+    assert peaks["first_peak"] == 9.0
+    # A gait cycle from a heel strike: the stance begins in the padding
+    # before the window, so the padded span holds it whole.
+    force[:] = 0.0
+    force[5:60] = 500.0
+    peaks = stance_peaks(kam, force, t, window=(0.1, 1.0))
+    assert peaks["whole_stance"] and peaks["stance_s"] == pytest.approx([0.05, 0.59])
