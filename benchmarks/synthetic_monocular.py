@@ -18,7 +18,9 @@ and translation (Procrustes, all frames), then tracked by IK. Paper's figures: 4
 11.0 cm for CV+IK.
 
 It also runs on the real 4-camera clip: the monocular result on cam01 against a
-triangulation of BlazePose's keypoints in cam02-04 (with the clip's Qualisys calibration).
+triangulation of BlazePose's keypoints in cam02-04 (with the clip's Qualisys calibration):
+limb keypoint distances, and the legs' orientations that distances hardly see (the knee's
+flexion plane, the foot's heading).
 """
 
 from __future__ import annotations
@@ -293,7 +295,32 @@ def multicamera(folder: Path):
             label = "refined" if refine else "CV+IK  "
             print(f"pose2sim cam01 {label}: limb keypoints against the cam02-04 triangulation, after "
                   f"a rigid alignment: {100 * error.mean():.1f} cm mean, {100 * np.median(error):.1f} cm "
-                  f"median ({ok.sum()} points; height taken as {height:.2f} m from the triangulation)")
+                  f"median ({ok.sum()} points; height taken as {height:.2f} m from the triangulation); "
+                  + "; ".join(_leg_orientation_errors(
+                      refined["points"][:, BodyModel().keypoint_index] @ R.T, truth)))
+
+
+def _leg_orientation_errors(ours: np.ndarray, lab: np.ndarray) -> list[str]:
+    """What the distances hardly see: per leg, the angle between the knee's flexion
+    planes (hip-knee-ankle, where both knees bend over 25 deg: the thigh's twist and
+    adduction) and between the feet's headings (heel to foot index, horizontal).
+    ours, lab: (T, 33, 3), ours rotated onto the lab's axes."""
+    def angle(u, v):
+        cosine = np.sum(u * v, -1) / (np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1))
+        return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+    figures = []
+    for side in ("left", "right"):
+        hip, knee, ankle, heel, toe = (LANDMARK_NAMES.index(f"{side}_{p}")
+                                       for p in ("hip", "knee", "ankle", "heel", "foot_index"))
+        flexion = [180.0 - angle(P[:, hip] - P[:, knee], P[:, ankle] - P[:, knee]) for P in (ours, lab)]
+        bent = (flexion[0] > 25.0) & (flexion[1] > 25.0)
+        plane = [np.cross(P[bent, hip] - P[bent, knee], P[bent, ankle] - P[bent, knee]) for P in (ours, lab)]
+        seen = np.isfinite(lab[:, heel, 0]) & np.isfinite(lab[:, toe, 0])
+        heading = [(P[seen, toe] - P[seen, heel]) * [1.0, 1.0, 0.0] for P in (ours, lab)]
+        figures.append(f"{side} knee plane {np.mean(angle(*plane)):.1f} deg ({bent.sum()} frames), "
+                       f"foot heading {np.mean(angle(*heading)):.1f} deg")
+    return figures
 
 
 if __name__ == "__main__":
