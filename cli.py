@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 
@@ -293,5 +294,21 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def run() -> None:
+    """The console script: main's exit status; after Ctrl-C, 130 even at exit.
+
+    Python ends itself with SIGINT at exit (status -2) when a KeyboardInterrupt once ended
+    an evaluation run from native code (pybind11 can run Python that way), however it was
+    handled afterwards: measured, interrupted 0.4-0.6 s into the refinement, 2 of 7 runs
+    printed our message and still died by the signal (none of 8 with os._exit, which leaves
+    before that check)."""
+    status = main()
+    if status == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

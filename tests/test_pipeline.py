@@ -89,7 +89,7 @@ def test_an_interrupted_run_keeps_finished_stages_and_no_partial_files(tmp_path)
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
     _, error = process.communicate(timeout=120)
-    assert process.returncode == 130 and "interrupted" in error
+    assert process.returncode == 130 and "interrupted" in error, (process.returncode, error[-3000:])
     assert (out / "keypoints" / "stage.json").is_file() and (out / "keypoints" / "keypoints.npz").is_file()
     leftovers = [p for p in out.rglob("*") if p.name.startswith(".staging") or p.suffix == ".part"]
     assert leftovers == [] and not (out / "ik").exists() and not (out / "summary.json").exists()
