@@ -302,9 +302,10 @@ def multicamera(folder: Path):
 
 def _leg_orientation_errors(ours: np.ndarray, lab: np.ndarray) -> list[str]:
     """What the distances hardly see: per leg, the angle between the knee's flexion
-    planes (hip-knee-ankle, where both knees bend over 25 deg: the thigh's twist and
-    adduction) and between the feet's headings (heel to foot index, horizontal).
-    ours, lab: (T, 33, 3), ours rotated onto the lab's axes."""
+    planes (hip-knee-ankle, where the lab's knee bends over 25 deg, so that every variant is
+    scored on the same frames: the thigh's twist and adduction) and between the feet's
+    headings (heel to foot index, horizontal). ours, lab: (T, 33, 3), ours rotated onto the
+    lab's axes."""
     def angle(u, v):
         cosine = np.sum(u * v, -1) / (np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1))
         return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
@@ -313,8 +314,7 @@ def _leg_orientation_errors(ours: np.ndarray, lab: np.ndarray) -> list[str]:
     for side in ("left", "right"):
         hip, knee, ankle, heel, toe = (LANDMARK_NAMES.index(f"{side}_{p}")
                                        for p in ("hip", "knee", "ankle", "heel", "foot_index"))
-        flexion = [180.0 - angle(P[:, hip] - P[:, knee], P[:, ankle] - P[:, knee]) for P in (ours, lab)]
-        bent = (flexion[0] > 25.0) & (flexion[1] > 25.0)
+        bent = 180.0 - angle(lab[:, hip] - lab[:, knee], lab[:, ankle] - lab[:, knee]) > 25.0
         plane = [np.cross(P[bent, hip] - P[bent, knee], P[bent, ankle] - P[bent, knee]) for P in (ours, lab)]
         seen = np.isfinite(lab[:, heel, 0]) & np.isfinite(lab[:, toe, 0])
         heading = [(P[seen, toe] - P[seen, heel]) * [1.0, 1.0, 0.0] for P in (ours, lab)]
