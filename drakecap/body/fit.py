@@ -27,9 +27,14 @@ LUMBAR_SHARE = 0.18
 # Reprojection weights per keypoint: the face (11 landmarks) and hands (6) outnumber the
 # limbs and trunk, and their positions on our skeleton are the least certain (they hang on
 # one neck and two wrist joints); the nose and ears keep some weight for the head.
+# The toes (foot_index) share the hands' 0.2, which they had got by matching "index":
+# at 1.0 the synthetic benchmark's squats and sit-to-stand gain (their ankles dorsiflex
+# 30 deg, which the heel alone cannot show: 5.3/5.4 -> 4.0/4.7 deg) but walking1 loses
+# (5.1 -> 5.7) and cam01's left foot heading against its triangulation goes 12.2 -> 24.0
+# deg: BlazePose's real toe point is not the generator's (session 5's triangulation).
 KEYPOINT_WEIGHTS = np.array([0.3 if n in ("nose", "left_ear", "right_ear")
                              else 0.05 if i <= 10
-                             else 0.2 if any(h in n for h in ("pinky", "index", "thumb"))
+                             else 0.2 if n.split("_", 1)[1] in ("pinky", "index", "thumb", "foot_index")
                              else 1.0 for i, n in enumerate(N)])
 CONTACT_HEIGHT = 0.10       # m above the frame's lowest heel/toe (over rest heights): may be down
 FLIGHT_HEIGHT = 0.20        # m above its rest height: off the floor
