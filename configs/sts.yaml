@@ -26,5 +26,6 @@ refine:                       # pose refinement (drakecap refine); each term is 
     foot_velocity: 1.0        # heel/toe speed weighted by contact probability (Table S1)
     foot_slide: 100.0         # heel/toe spread within each contact bout (Table S1: contact position)
     flat_floor: 50.0          # spread of heel/toe heights over all contacts (paper Table S1)
+    foot_roll: 10.0           # a flat foot tilted across its width (fifth metatarsal vs big toe): ours
     smoothness: 10.0          # joint linear velocity (Table S1)
     lumbopelvic: 1.0          # lumbar flexion ~ 0.18 x hip flexion: keypoints cannot split pelvis tilt from it

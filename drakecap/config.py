@@ -53,6 +53,7 @@ class PoseWeights:
     foot_velocity: float
     foot_slide: float
     flat_floor: float
+    foot_roll: float
     smoothness: float
     lumbopelvic: float
 

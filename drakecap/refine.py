@@ -8,7 +8,9 @@ in place of SMPL:
   orientation is known), the floor and gravity from the feet;
 - stage 1, shape and camera extrinsics (pose held): reprojection, height, shape;
 - stage 2, pose, root translation and camera (shape held): reprojection, camera
-  deviation from stage 1, foot-contact velocity, foot slide, flat floor, smoothness.
+  deviation from stage 1, foot-contact velocity, foot slide, flat floor, smoothness,
+  and two priors of ours: lumbopelvic rhythm, and feet level across their width while
+  flat on the floor (BlazePose's heel, toe and ankle hardly show a foot's roll).
 Each term is divided by its value at the start of its stage (or a floor, where that is
 near zero); the whole sequence is solved at once with L-BFGS. The weights are the
 activity's `refine:` settings (configs/).
@@ -41,7 +43,7 @@ STATIC_FRAMES = 10
 # Where a term starts near zero, it is divided by this instead (its units).
 FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "camera": 0.05 ** 2,
           "foot_velocity": 0.05 ** 2, "foot_slide": 0.01 ** 2, "flat_floor": 0.01 ** 2,
-          "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2}
+          "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2, "foot_roll": 0.05 ** 2}
 
 
 @dataclass
@@ -215,6 +217,17 @@ def _stage2(body, state, obs, settings: RefineConfig, progress) -> dict:
     names = ("root_rotation", "root_position", "rotations", "camera_rotvec", "p_CW")
     for name in names:
         state[name] = state[name].clone().requires_grad_(True)
+    # Across each foot: fifth metatarsal and big toe (r, l), square to heel-toe (FOOT_POINTS).
+    lateral, medial = ([body.point_names.index(n) for n in names]
+                       for names in (("r_5meta", "L_5meta"), ("r_bigtoe", "L_bigtoe")))
+    heel, toe = [body.foot_index[0], body.foot_index[2]], [body.foot_index[1], body.foot_index[3]]
+
+    def across(points):
+        return fit.foot_across(points[..., lateral, :], points[..., medial, :], points[..., heel, :],
+                               points[..., toe, :])
+
+    rest_rise = across(body.rest(state["log_scale"])[1][0])[:, 2]
+    flat = torch.minimum(probability[:, [0, 2]], probability[:, [1, 3]])
 
     def terms():
         joints, points = _pose(body, state)
@@ -229,6 +242,7 @@ def _stage2(body, state, obs, settings: RefineConfig, progress) -> dict:
             "flat_floor": fit.flat_floor(foot, probability, state["rest_height"]),
             "smoothness": fit.smoothness(joints, obs.rate),
             "lumbopelvic": fit.lumbopelvic(body, state["rotations"]),
+            "foot_roll": fit.foot_roll(across(points), rest_rise, flat),
         }
 
     result = _minimise([state[n] for n in names], terms, weights.__dict__, settings.iterations,

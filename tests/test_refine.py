@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
 from drakecap.app.cli import main
 from drakecap.body import fit
@@ -240,3 +241,21 @@ def test_a_hidden_limb_is_posed_from_the_networks_guess():
     phase = 2 * np.pi * 0.9 * np.arange(T) / RATE
     error = np.degrees(np.abs(posed["rotations"][:, knee, 1] - 0.5 * (1 - np.cos(phase))))
     assert error.mean() < 2.0
+
+
+def test_foot_roll_is_a_flat_foots_tilt_across_its_width():
+    """Zero for a foot level across its width whatever its heading and pitch (less the rest
+    pose's own tilt), sin^2 of the roll where heel and toe are down, nothing in the air."""
+    body = BodyModel()
+    rest = body.rest(torch.zeros(len(GROUPS), dtype=torch.float64))[1][0]
+    foot = rest[[body.point_names.index(n) for n in ("r_5meta", "r_bigtoe", "right_heel", "right_foot_index")]]
+    rest_rise = fit.foot_across(*foot[:, None])[:, 2]
+
+    def roll(yaw, pitch, angle, down):
+        R = torch.tensor(Rotation.from_euler("ZYX", [yaw, pitch, angle]).as_matrix())
+        across = fit.foot_across(*(foot @ R.T)[:, None, None])
+        return float(fit.foot_roll(across, rest_rise, torch.full((1, 1), down, dtype=torch.float64)))
+
+    assert roll(0.7, 0.3, 0.0, 1.0) < np.sin(np.radians(0.5)) ** 2
+    assert roll(0.7, 0.3, 0.2, 1.0) ** 0.5 == pytest.approx(np.sin(0.2), rel=0.1)
+    assert roll(0.7, 0.3, 0.2, 0.0) == 0.0

@@ -351,6 +351,25 @@ def flat_floor(foot_W: torch.Tensor, probability: torch.Tensor, rest_height: tor
     return (weight * (height - mean) ** 2).sum() / weight.sum().clamp(min=1e-9)
 
 
+def foot_across(lateral_W: torch.Tensor, medial_W: torch.Tensor, heel_W: torch.Tensor,
+                toe_W: torch.Tensor) -> torch.Tensor:
+    """(..., 3) unit vector across each foot, medial to lateral, square to its heel-toe line.
+    All inputs (..., 3)."""
+    along = toe_W - heel_W
+    along = along / along.norm(dim=-1, keepdim=True)
+    across = lateral_W - medial_W
+    across = across - (across * along).sum(-1, keepdim=True) * along
+    return across / across.norm(dim=-1, keepdim=True)
+
+
+def foot_roll(across_W: torch.Tensor, rest_rise: torch.Tensor, probability: torch.Tensor) -> torch.Tensor:
+    """Mean squared roll (sin^2) of each foot while flat on the floor: the vertical
+    component of its across-foot axis less the rest pose's, weighted by the probability
+    that heel and toe are both down. across_W (T, 2, 3); rest_rise (2,); probability (T, 2)."""
+    tilt = across_W[..., 2] - rest_rise
+    return (probability * tilt ** 2).sum() / probability.sum().clamp(min=1e-9)
+
+
 def lumbopelvic(body: BodyModel, rotations: torch.Tensor) -> torch.Tensor:
     """Mean squared departure (rad^2) of the lumbar flexion from LUMBAR_SHARE of the hips'.
 
