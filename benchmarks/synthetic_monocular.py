@@ -214,6 +214,7 @@ def main():
     if not (args.trial / "MarkerData").is_dir():
         print(f"no lab-validation data at {args.trial}: nothing to benchmark")
         return
+    results = {"refined": [], "CV+IK  ": []}
     for trial in args.name:
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
@@ -223,12 +224,19 @@ def main():
                 out.mkdir()
                 r = evaluate(args.trial, trial, refine, reference, out, np.random.default_rng(args.seed))
                 label = "refined" if refine else "CV+IK  "
+                results[label].append(r)
+                per_10s = r["refine_s"] * 10 * RATE / r["frames"]
                 print(f"{trial} {label}: rotational DOF MAE {r['dof_deg']:.1f} deg, pelvis translation "
                       f"MAE {r['pelvis_cm']:.1f} cm, drift {r['drift_cm']:.1f} cm, marker MAE "
                       f"{r['marker_cm']:.1f} cm, reprojection {r['reprojection_px']:.1f} px; "
-                      f"{r['frames']} frames refined in {r['refine_s']:.1f} s")
+                      f"{r['frames']} frames refined in {r['refine_s']:.1f} s ({per_10s:.1f} s per 10 s of video)")
                 worst = sorted(r["dofs"].items(), key=lambda kv: -kv[1])[:4]
                 print("    largest: " + ", ".join(f"{k} {v:.1f}" for k, v in worst))
+    for label, rows in results.items():
+        if len(rows) > 1:
+            print(f"mean {label}: rotational DOF MAE {np.mean([r['dof_deg'] for r in rows]):.2f} deg, pelvis "
+                  f"translation MAE {np.mean([r['pelvis_cm'] for r in rows]):.2f} cm over {len(rows)} trials "
+                  f"(paper: 4.8 deg, 3.4 cm refined; 9.3 deg, 11.0 cm CV+IK)")
 
 
 
