@@ -138,7 +138,7 @@ def _window(plates: Plates, trial: str, activity: str, out: Path, start: float, 
           f"iterations, {wall:.0f} s, converged {report['solver']['converged']}")
     t = sim_grf.time
     for side, (plate_W, _, _) in plates.feet(t).items():
-        ours_W = np.column_stack([sim_grf.column(f"ground_force_{side}_v{a}") for a in "xyz"]) @ R_WG_matrix.T
+        ours_W = _simulated_foot(sim_grf, side, t)[0]
         stance = plate_W[:, 2] > 20.0
         if stance.sum() < 3:
             continue
@@ -154,7 +154,7 @@ def _window(plates: Plates, trial: str, activity: str, out: Path, start: float, 
             moment_errors.append((np.mean(np.abs(ours - theirs)), name))
     print("joint moment MAE vs id: " + ", ".join(f"{n} {e:.1f} Nm" for e, n in moment_errors))
     if activity == "walking":
-        _knee_adduction(skeleton, ik, plates, reference.time, report)
+        _knee_adduction(skeleton, ik, plates, reference.time, report, sim_grf)
     errors = []
     if activity == "sts":
         speed = np.gradient(np.interp(reference.time, t, read_storage(out / "dynamics/kinematics_sim.mot")
@@ -169,12 +169,23 @@ def _window(plates: Plates, trial: str, activity: str, out: Path, start: float, 
     return errors
 
 
-def _knee_adduction(skeleton, ik: Path, plates: Plates, time_s: np.ndarray, report: dict) -> None:
+def _simulated_foot(sim_grf, side: str, time_s: np.ndarray):
+    """One foot's simulated force and centre of pressure (K, 3) in W, and free moment (K,), on time_s."""
+    column = lambda name: np.interp(time_s, sim_grf.time, sim_grf.column(name))  # noqa: E731
+    force, cop, torque = (np.column_stack([column(f"ground_{kind}_{side}_{a}") for a in axes]) @ R_WG_matrix.T
+                          for kind, axes in (("force", ("vx", "vy", "vz")), ("force", ("px", "py", "pz")),
+                                             ("torque", ("x", "y", "z"))))
+    return force, cop, torque[:, 2]
+
+
+def _knee_adduction(skeleton, ik: Path, plates: Plates, time_s: np.ndarray, report: dict, sim_grf) -> None:
     """First-peak KAM errors, for stances the window holds whole; and the
     floor that the kinematics set: the KAM with each plate's force replaced
     by what the kinematics' centre of mass asks of that foot, m (g + a) less
     the other foot's plate force, at the plate's centre of pressure. A
-    tracking simulation can only find the force the kinematics carry."""
+    tracking simulation can only find the force the kinematics carry. Also
+    where the error comes from: the simulated force at the plate's centre of
+    pressure, and the plate's force at the simulated centre of pressure."""
     sp = build_plant(skeleton)
     time_ik, x_ik = read_kinematics(ik / "kinematics.mot", skeleton)
     config = load_config("walking").dynamics
@@ -191,9 +202,12 @@ def _knee_adduction(skeleton, ik: Path, plates: Plates, time_s: np.ndarray, repo
     feet = plates.feet(time_s)
     for side, (force, cop, free) in feet.items():
         other = feet["l" if side == "r" else "r"][0]
+        sim_force, sim_cop, sim_free = _simulated_foot(sim_grf, side, time_s)
         measured = stance_peaks(knee_adduction_moment(sp, x, force, cop, free, side), force[:, 2], time_s)
         floor = stance_peaks(knee_adduction_moment(sp, x, needed - other, cop, free, side), force[:, 2],
                              time_s)
+        force_only = stance_peaks(knee_adduction_moment(sp, x, sim_force, cop, free, side), force[:, 2], time_s)
+        cop_only = stance_peaks(knee_adduction_moment(sp, x, force, sim_cop, sim_free, side), force[:, 2], time_s)
         simulated = report["outcomes"]["knee_adduction_moment_pct_bw_ht"][side]
         if measured["first_peak"] is None or simulated["first_peak"] is None:
             continue
@@ -205,7 +219,9 @@ def _knee_adduction(skeleton, ik: Path, plates: Plates, time_s: np.ndarray, repo
         print(f"KAM first peak {side} (stance {measured['stance_s'][0]:.2f}-{measured['stance_s'][1]:.2f} s): "
               f"simulated {simulated['first_peak']:.2f}, from plates {measured['first_peak']:.2f} %BW*ht, "
               f"error {error:+.2f} (target |error| < 0.5); from the kinematics' own m (g + a): error "
-              f"{floor['first_peak'] - measured['first_peak']:+.2f}")
+              f"{floor['first_peak'] - measured['first_peak']:+.2f}; the simulated force at the plate's centre "
+              f"of pressure: {force_only['first_peak'] - measured['first_peak']:+.2f}, the plate's force at the "
+              f"simulated one: {cop_only['first_peak'] - measured['first_peak']:+.2f}")
 
 
 if __name__ == "__main__":
