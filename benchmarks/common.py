@@ -1,8 +1,10 @@
-"""What the lab-validation benchmarks share: their command line."""
+"""What the lab-validation benchmarks share: their command line, and the shape of a trial
+prepared from another data set."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
@@ -21,3 +23,16 @@ def lab_validation_arguments(description: str, other_trials: tuple[str, ...] = (
         print(f"no lab-validation data at {subject}: nothing to benchmark")
         return args, None
     return args, subject
+
+
+@dataclasses.dataclass
+class PreparedTrial:
+    """A trial from another data set written in LaiUhlrich2022's terms (the
+    OpenSim files `ik`, `dynamics` and `id` take), and the subject's mass (kg)."""
+
+    markers: Path
+    static: Path
+    model: Path
+    grf: Path
+    loads: Path
+    mass: float

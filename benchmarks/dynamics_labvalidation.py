@@ -1,10 +1,12 @@
 """`drakecap dynamics` without force plates against the plates and `drakecap id`
 on the OpenCap lab-validation subject: one gait cycle (walking1), every rise
 of STS1 (from the seated low point up, as `drakecap process` picks them),
-one squat (squats1); and on the OpenSim gait example (gait2354, a treadmill
-gait cycle with a whole stance of each foot; see gait2354.py).
+one squat (squats1); on the OpenSim gait example (gait2354, a treadmill
+gait cycle with a whole stance of each foot; see gait2354.py); and on
+opensim-core's C3D test walk (walking2, overground, a stance of each foot on
+a plate; see walking2.py).
 
-    python benchmarks/dynamics_labvalidation.py [--data ../shared/data] [--trials walking1 squats1 STS1 gait2354]
+    python benchmarks/dynamics_labvalidation.py [--data ../shared/data] [--trials walking1 squats1 STS1 gait2354 walking2]
 
 Each trial: `drakecap ik` (static trial scaling), then `dynamics` on the window below, then `id`
 with the plates (lab-validation: plate 1 on calcn_r, plate 2 on calcn_l) on the same kinematics and
@@ -36,10 +38,15 @@ from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.pipeline import repetitions
 from drakecap.simulation import knee_adduction_moment, rising_phase, run_dynamics, stance_peaks
 import gait2354
+import walking2
 
-ACTIVITY = {"walking1": "walking", "STS1": "sts", "squats1": "squats", "gait2354": "walking"}
-# gait2354: right heel strike 0.62 s to left toe-off 2.02 s, both stances whole.
-WINDOWS = {"walking1": (0.05, 1.25), "squats1": (0.5, 2.5), "gait2354": (0.55, 2.1)}  # STS1: every rise
+ACTIVITY = {"walking1": "walking", "STS1": "sts", "squats1": "squats", "gait2354": "walking",
+            "walking2": "walking"}
+# gait2354: right heel strike 0.62 s to left toe-off 2.02 s; walking2: left heel strike 2.25 s to
+# right toe-off 3.25 s (the markers end at 3.34); both stances whole in each.
+WINDOWS = {"walking1": (0.05, 1.25), "squats1": (0.5, 2.5), "gait2354": (0.55, 2.1),
+           "walking2": (2.15, 3.25)}  # STS1: every rise
+PREPARED = {"gait2354": gait2354, "walking2": walking2}   # trials made from other data sets
 LAB_PLATES = {"ForcePlate1": "calcn_r", "ForcePlate2": "calcn_l", "ForcePlate3": "calcn_l"}
 JOINTS = ["hip_flexion", "hip_adduction", "knee_angle", "ankle_angle"]
 LAB_MASS = 60.0
@@ -78,20 +85,19 @@ class Plates:
 
 
 def main() -> int:
-    args, subject = lab_validation_arguments(__doc__.splitlines()[0], other_trials=("gait2354",))
+    args, subject = lab_validation_arguments(__doc__.splitlines()[0], other_trials=tuple(PREPARED))
     if subject is None:
         return 1
     work = Path(tempfile.mkdtemp(prefix="dynamics_bench_"))
     for trial in args.trials:
         activity = ACTIVITY[trial]
         out = work / trial
-        if trial == "gait2354":
-            prepared = gait2354.prepare(args.data, work / "gait2354_data")
+        if trial in PREPARED:
+            prepared = PREPARED[trial].prepare(args.data, work / f"{trial}_data")
             if prepared is None:
-                print(f"\n== gait2354: no data at {args.data / gait2354.FOLDER}, skipped")
+                print(f"\n== {trial}: no data at {args.data / PREPARED[trial].FOLDER}, skipped")
                 continue
-            print(f"\n== gait2354: treadmill belt {prepared.belt_speed:+.2f} m/s (markers and centres "
-                  f"of pressure moved with it), mass {prepared.mass:.1f} kg from the plates")
+            print(f"\n== {trial}: {prepared.summary()}")
             run_ik(markers_path=prepared.markers, static_path=prepared.static, mass=prepared.mass,
                    model=str(prepared.model), out_dir=out, quiet=True)
             plates = Plates(prepared.grf, prepared.loads, None)

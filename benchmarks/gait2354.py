@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common import PreparedTrial
 from drakecap.io.opensim_files import MarkerData, read_storage, read_trc, write_storage, write_trc
 from drakecap.kinetics import GRAVITY
 from drakecap.models.library import load_model
@@ -71,16 +72,14 @@ RENAMED, ADDED = _renamed(), _added()
 
 
 @dataclasses.dataclass
-class Gait2354:
+class Gait2354(PreparedTrial):
     """The prepared trial: files in LaiUhlrich2022's terms, in the belt's frame."""
 
-    markers: Path
-    static: Path
-    model: Path
-    grf: Path
-    loads: Path
-    mass: float
     belt_speed: float
+
+    def summary(self) -> str:
+        return (f"treadmill belt {self.belt_speed:+.2f} m/s (markers and centres of pressure moved with it), "
+                f"mass {self.mass:.1f} kg from the plates")
 
 
 def prepare(data: Path, work: Path) -> Gait2354 | None:
