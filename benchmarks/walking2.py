@@ -11,7 +11,13 @@ What the data needs first, all done here and nowhere in the package:
   rest are added to their bodies and placed from the scaling frame, as scaling
   places every marker. The lab's hip centres are the model's.
 - There is no static trial: scaling takes one frame of the walk, at the right
-  foot's mid-stance, with the static task's standing-pose targets dropped.
+  foot's mid-stance. The standing-pose targets give way to what that frame
+  is: the right foot flat on the floor (the ankle at the shank's forward
+  tilt), the left swinging near neutral (ankle at 0), subtalar angles 0; the
+  static IK leaves the heel and toe markers out, so these targets, not the
+  markers (this lab's heel marker sits higher on the heel than the model's:
+  fitted, the feet stood 12 deg toe-down and rolled 25 deg), set the feet
+  where every foot marker is then placed.
 - Plates: ezc3d's force and moment about each plate's centre, less their
   unloaded offsets (13.8 and 20.2 N of vertical force), then the centre of
   pressure and free moment from them; zero where the plate carries under
@@ -99,7 +105,7 @@ def prepare(data: Path, work: Path) -> Walking2 | None:
     write_trc(paths.static, MarkerData(np.arange(5) / markers.rate, markers.names,
                                        np.repeat(markers.p_GM[mid:mid + 1], 5, axis=0), markers.rate))
     write_storage(paths.grf, plates)
-    _model_with_added_markers().save(paths.model)
+    _model_with_added_markers(_shank_tilt(markers, mid)).save(paths.model)
     return paths
 
 
@@ -155,9 +161,20 @@ def _mass(plates: TimeSeries, markers: MarkerData, stances: dict) -> float:
     return float(np.trapezoid(vertical, plates.time) / (GRAVITY * stride))
 
 
-def _model_with_added_markers():
+def _shank_tilt(markers: MarkerData, frame: int) -> float:
+    """The right shank's forward tilt from vertical (rad) in a frame, along the walk (+x)."""
+    p = {n: markers.p_GM[frame, markers.names.index(n)] for n in ("r_knee", "r_mknee", "r_ankle", "r_mankle")}
+    shank = 0.5 * (p["r_knee"] + p["r_mknee"]) - 0.5 * (p["r_ankle"] + p["r_mankle"])   # G: y up
+    return float(np.arctan2(shank[0], shank[1]))
+
+
+def _model_with_added_markers(ankle_r: float):
     skeleton = copy.deepcopy(load_model("LaiUhlrich2022"))
     for name, (body, weight) in ADDED.items():
         skeleton.markers.append(Marker(name, body, [0.0, 0.0, 0.0], weight))
-    skeleton.static_pose.coordinate_targets.clear()
+    static = skeleton.static_pose
+    static.coordinate_targets = {"ankle_angle_r": [ankle_r, 1.0], "ankle_angle_l": [0.0, 1.0],
+                                 "subtalar_angle_r": [0.0, 1.0], "subtalar_angle_l": [0.0, 1.0]}
+    for name in ("r_calc", "r_toe", "L_calc", "L_toe"):
+        static.marker_weights[name] = 0.0
     return skeleton
