@@ -10,14 +10,15 @@ What the data needs first, all done here and nowhere in the package:
   knee marker, the second metatarsal head its toe marker); clusters and the
   rest are added to their bodies and placed from the scaling frame, as scaling
   places every marker. The lab's hip centres are the model's.
-- There is no static trial: scaling takes one frame of the walk, at the right
-  foot's mid-stance. The standing-pose targets give way to what that frame
-  is: the right foot flat on the floor (the ankle at the shank's forward
-  tilt), the left swinging near neutral (ankle at 0), subtalar angles 0; the
-  static IK leaves the heel and toe markers out, so these targets, not the
-  markers (this lab's heel marker sits higher on the heel than the model's:
-  fitted, the feet stood 12 deg toe-down and rolled 25 deg), set the feet
-  where every foot marker is then placed.
+- There is no static trial: scaling takes one frame of the walk, where the
+  right foot is flat (its heel and toe markers both lowest). The
+  standing-pose targets give way to what that frame is: the right foot flat
+  on the floor (the ankle at the shank's forward tilt); the swinging left
+  ankle at its angle in its own foot-flat frame, plus how much the shank-to-foot marker angle has changed
+  since; subtalar angles 0. The static IK leaves the heel and toe markers
+  out, so these targets, not the markers (this lab's heel marker sits higher
+  on the heel than the model's: fitted, the feet stood 12 deg toe-down and
+  rolled 25 deg), set the feet where every foot marker is then placed.
 - Plates: ezc3d's force and moment about each plate's centre, less their
   unloaded offsets (13.8 and 20.2 N of vertical force), then the centre of
   pressure and free moment from them; zero where the plate carries under
@@ -101,11 +102,12 @@ def prepare(data: Path, work: Path) -> Walking2 | None:
                      grf=work / "walking2_grf.mot", loads=data / GAIT2354_FOLDER / LOADS_FILE,
                      mass=_mass(plates, markers, stances), stances=stances)
     write_trc(paths.markers, markers)
-    mid = np.argmin(np.abs(markers.time - np.mean(stances["r"])))
+    right, left = (_foot_flat(markers, side, stances[side]) for side in "rl")
     write_trc(paths.static, MarkerData(np.arange(5) / markers.rate, markers.names,
-                                       np.repeat(markers.p_GM[mid:mid + 1], 5, axis=0), markers.rate))
+                                       np.repeat(markers.p_GM[right:right + 1], 5, axis=0), markers.rate))
     write_storage(paths.grf, plates)
-    _model_with_added_markers(_shank_tilt(markers, mid)).save(paths.model)
+    _model_with_added_markers(_ankle_angle(markers, right, "r", right),
+                              _ankle_angle(markers, right, "l", left)).save(paths.model)
     return paths
 
 
@@ -161,19 +163,34 @@ def _mass(plates: TimeSeries, markers: MarkerData, stances: dict) -> float:
     return float(np.trapezoid(vertical, plates.time) / (GRAVITY * stride))
 
 
-def _shank_tilt(markers: MarkerData, frame: int) -> float:
-    """The right shank's forward tilt from vertical (rad) in a frame, along the walk (+x)."""
-    p = {n: markers.p_GM[frame, markers.names.index(n)] for n in ("r_knee", "r_mknee", "r_ankle", "r_mankle")}
-    shank = 0.5 * (p["r_knee"] + p["r_mknee"]) - 0.5 * (p["r_ankle"] + p["r_mankle"])   # G: y up
-    return float(np.arctan2(shank[0], shank[1]))
+def _foot_flat(markers: MarkerData, side: str, stance: tuple[float, float]) -> int:
+    """The frame of a stance where heel and toe markers are both lowest (the
+    foot flat: this subject's heel rises from a third of the stance)."""
+    prefix = "r" if side == "r" else "L"
+    inside = np.flatnonzero((markers.time >= stance[0]) & (markers.time <= stance[1]))
+    heights = [markers.p_GM[inside, markers.names.index(f"{prefix}_{n}"), 1] for n in ("calc", "toe")]
+    return int(inside[np.argmin(sum(h - h.min() for h in heights))])
 
 
-def _model_with_added_markers(ankle_r: float):
+def _ankle_angle(markers: MarkerData, frame: int, side: str, flat: int) -> float:
+    """The ankle's angle (rad, dorsiflexion +) in `frame`: the shank's forward
+    tilt from vertical in `flat`, a frame with the foot flat on the floor, plus
+    how much the angle between shank and heel-toe line has closed since."""
+    prefix = "r" if side == "r" else "L"
+    p = {n: markers.p_GM[:, markers.names.index(f"{prefix}_{n}")] for n in ("knee", "mknee", "ankle", "mankle",
+                                                                             "calc", "toe")}
+    shank = 0.5 * (p["knee"] + p["mknee"]) - 0.5 * (p["ankle"] + p["mankle"])     # (T, 3) in G, y up
+    foot = p["toe"] - p["calc"]
+    between = np.arccos(np.sum(shank * foot, 1) / np.linalg.norm(shank, axis=1) / np.linalg.norm(foot, axis=1))
+    return float(np.arctan2(shank[flat, 0], shank[flat, 1]) + between[flat] - between[frame])
+
+
+def _model_with_added_markers(ankle_r: float, ankle_l: float):
     skeleton = copy.deepcopy(load_model("LaiUhlrich2022"))
     for name, (body, weight) in ADDED.items():
         skeleton.markers.append(Marker(name, body, [0.0, 0.0, 0.0], weight))
     static = skeleton.static_pose
-    static.coordinate_targets = {"ankle_angle_r": [ankle_r, 1.0], "ankle_angle_l": [0.0, 1.0],
+    static.coordinate_targets = {"ankle_angle_r": [ankle_r, 1.0], "ankle_angle_l": [ankle_l, 1.0],
                                  "subtalar_angle_r": [0.0, 1.0], "subtalar_angle_l": [0.0, 1.0]}
     for name in ("r_calc", "r_toe", "L_calc", "L_toe"):
         static.marker_weights[name] = 0.0
