@@ -79,35 +79,83 @@ def test_view_of_a_folder_without_results_is_one_line(tmp_path, capsys):
     assert "run drakecap process first" in capsys.readouterr().err
 
 
-def _screenshot(chromium, page, png, timeout_s, attempts=2):
-    """Chromium's headless screenshot of `page`; returns the tail of what Chromium printed.
-    Seen here: a Chromium that now and then exits without writing one, so it has a second go."""
-    import subprocess
+def _screenshots(chromium, page, workdir, timeout_s):
+    """PNG screenshots of `page` as headless Chromium draws it, one about every half second
+    until `timeout_s`, taken over Chromium's DevTools pipe (fds 3 and 4, NUL-framed JSON).
 
-    # The probe's flags: on this closed network Chromium's background connections are refused
-    # or hang, and a shared profile or /dev/shm left by another Chromium can block a new one.
-    printed = ""
-    for attempt in range(attempts):
-        command = [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-                   "--enable-unsafe-swiftshader", "--disable-dev-shm-usage", "--disable-quic", "--no-first-run",
-                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                   "--window-size=900,700", "--virtual-time-budget=8000",
-                   f"--user-data-dir={png.parent / f'profile{attempt}'}", f"--screenshot={png}", page.as_uri()]
+    Not `--screenshot` with a virtual-time budget: seen here, that Chromium now and then hangs
+    without writing one."""
+    import base64
+    import json
+    import os
+    import select
+    import signal
+    import subprocess
+    import time
+
+    to_browser, commands = os.pipe()
+    replies, from_browser = os.pipe()
+
+    def pipe_on_fds_3_and_4():
+        os.dup2(to_browser, 3)
+        os.dup2(from_browser, 4)
+
+    # On this closed network Chromium's background connections are refused or hang, and a
+    # shared profile or /dev/shm left by another Chromium can block a new one.
+    command = [chromium, "--headless=new", "--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+               "--disable-dev-shm-usage", "--no-first-run", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync", "--disable-breakpad", "--window-size=900,700",
+               "--remote-debugging-pipe", f"--user-data-dir={workdir / 'profile'}", page.as_uri()]
+    # Chromium's helpers outlive it and keep inherited pipes open: its output goes to a file,
+    # and its whole process group goes at the end.
+    with open(workdir / "chromium.log", "wb") as log:
+        browser = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=log, start_new_session=True,
+                                   preexec_fn=pipe_on_fds_3_and_4, pass_fds=(3, 4))
+    os.close(to_browser)
+    os.close(from_browser)
+    deadline = time.monotonic() + timeout_s
+    received = b""
+    next_id = 0
+
+    def call(method, session_id=None, **params):
+        nonlocal received, next_id
+        next_id += 1
+        message = {"id": next_id, "method": method, "params": params}
+        if session_id:
+            message["sessionId"] = session_id
+        os.write(commands, json.dumps(message).encode() + b"\0")
+        while True:
+            while b"\0" not in received:
+                ready, _, _ = select.select([replies], [], [], max(0.0, deadline - time.monotonic()))
+                chunk = os.read(replies, 1 << 20) if ready else b""
+                if not chunk:
+                    raise ConnectionError(f"Chromium gave no reply to {method}")
+                received += chunk
+            reply, received = received.split(b"\0", 1)
+            reply = json.loads(reply)
+            if reply.get("id") == next_id:  # anything else is an event
+                return reply["result"]
+
+    try:
+        page_target = next(t for t in call("Target.getTargets")["targetInfos"] if t["type"] == "page")
+        session_id = call("Target.attachToTarget", targetId=page_target["targetId"], flatten=True)["sessionId"]
+        while time.monotonic() < deadline:
+            yield base64.b64decode(call("Page.captureScreenshot", session_id, format="png")["data"])
+            time.sleep(0.5)
+    finally:
         try:
-            done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
-                                  start_new_session=True, cwd=png.parent)
-            printed = done.stderr[-2000:]
-        except subprocess.TimeoutExpired as stuck:
-            # Seen in full runs on 2 cores: Chromium writes the screenshot, then does not exit.
-            printed = (stuck.stderr or b"")[-2000:].decode(errors="replace")
-        if png.is_file():
-            break
-    return printed
+            os.killpg(browser.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        browser.wait()
+        os.close(commands)
+        os.close(replies)
 
 
 def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
-    """Headless Chromium loads the exported page; the screenshot shows the skeleton's bone
-    colour (warm beige, where floor and sky are grey) and the green contact spheres."""
+    """Headless Chromium loads the exported page; within a minute a screenshot shows the
+    skeleton's bone colour (warm beige, where floor and sky are grey) and the green contact
+    spheres."""
     import shutil
 
     import cv2
@@ -115,20 +163,23 @@ def test_the_skeleton_is_drawn_in_a_real_browser(processed, tmp_path):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         pytest.skip("Chromium not installed (Debian package chromium; .ci/run installs it)")
-    plain, plain_png = tmp_path / "plain.html", tmp_path / "plain.png"
-    plain.write_text("<html><body style='background:#f00'>drakecap</body></html>")
-    printed = _screenshot(chromium, plain, plain_png, timeout_s=30)
-    if not plain_png.is_file():
-        pytest.skip(f"this Chromium cannot screenshot even a plain page: {printed[-500:]}")
-    html, png = tmp_path / "viz.html", tmp_path / "viz.png"
+    html = tmp_path / "viz.html"
     assert main(["export-html", str(processed), str(html)]) == 0
-    printed = _screenshot(chromium, html, png, timeout_s=60)
-    assert png.is_file(), f"Chromium wrote no screenshot of the replay; it printed: {printed}"
-    image = cv2.imread(str(png))[:, :, ::-1].astype(int)
-    r, g, b = image[..., 0], image[..., 1], image[..., 2]
-    bone = (r > b + 12) & (r > 120)
-    spheres = (g > r + 30) & (g > b + 20)
-    assert bone.sum() > 100 and spheres.sum() > 10
+    bone = spheres = None
+    try:
+        for png in _screenshots(chromium, html, tmp_path, timeout_s=60):
+            image = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1].astype(int)
+            r, g, b = image[..., 0], image[..., 1], image[..., 2]
+            bone = int(((r > b + 12) & (r > 120)).sum())
+            spheres = int(((g > r + 30) & (g > b + 20)).sum())
+            if bone > 100 and spheres > 10:
+                break
+    except ConnectionError as stuck:
+        if bone is None:
+            pytest.skip(f"this Chromium gives no screenshot: {stuck}; it printed: "
+                        f"{(tmp_path / 'chromium.log').read_text(errors='replace')[-500:]}")
+        raise
+    assert bone is not None and bone > 100 and spheres > 10, f"last screenshot: {bone} bone, {spheres} sphere pixels"
 
 
 def test_view_serves_the_replay_on_localhost_only(processed):
