@@ -203,24 +203,29 @@ def solve(problem: TrackingProblem, options: SolverOptions | None = None) -> Dyn
         transcription = Transcription(problem, weight)
         z, converged, _, stage_history = backends[options.solver](
             transcription, initial_guess(transcription, motion),
-            dataclasses.replace(options, max_iterations=max(budget, 1)))
+            dataclasses.replace(options, max_iterations=budget))
         for entry in stage_history:
             entry["residual_weight"] = weight
         history.extend(stage_history)
         return transcription, z, converged
 
+    def left():
+        return options.max_iterations - len(history)
+
     stages = options.residual_weights
     converged = False
     if options.direct_first or not stages:
-        transcription, z, converged = run(None, None, options.max_iterations // 2 if stages else
-                                          options.max_iterations)
+        budget = options.max_iterations // 2 if stages else options.max_iterations
+        if budget > 0:
+            transcription, z, converged = run(None, None, budget)
     if not converged and stages:
         motion = None
         for weight in stages:
-            relaxed, z, _ = run(weight, motion, min(options.stage_iterations,
-                                                    options.max_iterations - len(history)))
+            if left() < 2:                          # the last iteration is the real problem's
+                break
+            relaxed, z, _ = run(weight, motion, min(options.stage_iterations, left() - 1))
             motion = relaxed.split(z)[:3]
-        transcription, z, converged = run(None, motion, options.max_iterations - len(history))
+        transcription, z, converged = run(None, motion, max(left(), 1))
     iterations = len(history) if options.solver == "gauss-newton" else -1
     wall = time.perf_counter() - start
     knots = transcription.evaluate_knots(z)

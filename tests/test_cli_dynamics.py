@@ -83,3 +83,21 @@ def test_dynamics_rejects_kinematics_out_of_range_or_off_the_floor(squat_kinemat
                      str(tmp_path / "out"), "--quiet"]) == 2
         assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_run_that_does_not_converge_leaves_only_its_report(squat_kinematics, tmp_path, capsys):
+    """Stopped after one iteration: a one-line error, the report saying so,
+    and none of the result files."""
+    from importlib import resources
+
+    settings = (resources.files("drakecap.configs") / "squats.yaml").read_text()
+    one = tmp_path / "one_iteration.yaml"
+    one.write_text(settings.replace("max_iterations: 80", "max_iterations: 1", 1))
+    out = tmp_path / "out"
+    assert main(["dynamics", str(squat_kinematics / "kinematics.mot"), "--model", str(squat_kinematics / "model"),
+                 "--activity", "squats", "--config", str(one), "--start", "1.0", "--end", "1.5",
+                 "-o", str(out), "--quiet"]) == 2
+    assert "did not converge in 1 iterations" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["dynamics_report.json"]
+    report = json.loads((out / "dynamics_report.json").read_text())
+    assert report["solver"]["converged"] is False and report["solver"]["iterations"] == 1

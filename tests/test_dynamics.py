@@ -49,6 +49,30 @@ def test_a_resting_box_is_held_by_its_weight_with_no_residual(box_on_spheres, di
     assert np.abs(solution.f_W[:, :, :2]).max() < 1e-3                # no friction at rest
 
 
+def test_a_box_held_still_in_the_air_falls_freely_instead(box_on_spheres):
+    """A reference that hovers 1 m up, far from the floor, asks for a force
+    nothing can give (no spheres touch, no residuals allowed): the solution
+    falls at g on every knot, as close to the reference as a fall can be."""
+    sp = box_on_spheres
+    K = 11
+    time = np.linspace(0.0, 0.2, K)
+    x = np.zeros((K, 6))
+    ty = sp.coordinate_names.index("ty")
+    x[:, ty] = 1.0
+    problem = TrackingProblem(sp, time, x, np.zeros_like(x), np.zeros_like(x), sp.skeleton.contact,
+                              TrackingWeights(accelerations=1e2), unactuated=tuple(sp.coordinate_names))
+    solution = solve(problem)
+    assert solution.converged
+    np.testing.assert_allclose(solution.xdd[:, ty], -G, atol=1e-6)
+    others = [i for i in range(6) if i != ty]
+    assert np.abs(solution.xdd[:, others]).max() < 1e-6
+    assert np.abs(solution.f_W).max() < 1e-9 and np.abs(solution.residual).max() < 1e-6
+    # The best fit of a fall to a still reference: thrown up, at rest mid-window, about it on average.
+    fall = solution.x[:, ty]
+    assert solution.xd[0, ty] > 0.5 and abs(solution.xd[K // 2, ty]) < 1e-3
+    assert fall[0] == pytest.approx(fall[-1], abs=1e-6) and abs(fall.mean() - 1.0) < 1e-3
+
+
 def test_ipopt_solves_the_same_program(box_on_spheres):
     """The MathematicalProgram handed to IPOPT has the Gauss-Newton solution
     as a feasible point with the same cost, and IPOPT finds it too."""
