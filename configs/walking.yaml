@@ -3,7 +3,9 @@ dynamics:
   knots_per_second: 100        # mesh density of the tracking problem (OpenCap: 100/s gait, 50/s others)
   filter_hz: 6                # low-pass of the tracked kinematics (paper Table S1)
   max_iterations: 120          # half for solving at once: the demo's cycle took 42 (80 left it 40, then failed)
-  padding_s: 0.1              # s simulated on each side of the window, where the trial allows
+  padding_s: 0.3              # s simulated on each side of the window, where the trial allows: the free
+                              # first state's transient lasts up to 0.25 s (0.1 left walking2's right foot
+                              # 4.5-8 cm in the floor at the window's start; gait2354 vGRF 9.1/8.6 -> 6.3/6.2)
   weights:
     coordinates: 10000.0      # per rad^2 per s (1 cm of pelvis translation counts as 1 deg)
     speeds: 10.0              # per (rad/s)^2 per s

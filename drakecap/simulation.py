@@ -34,6 +34,7 @@ SIMULATED_KINEMATICS_FILE = "kinematics_sim.mot"
 REPORT_FILE = "dynamics_report.json"
 STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
 MIN_STANCE_S = 0.1           # shorter loaded bouts are touches, not stances (seen: 0.06 s in a swing)
+MIN_SWING_S = 0.1            # unloaded before and after a stance that a simulation holds whole
 FLOOR_REACH = 0.1            # m: how far the reference may be moved onto the floor
 
 
@@ -246,11 +247,12 @@ def knee_adduction_moment(sp, x: np.ndarray, force_W: np.ndarray, cop_W: np.ndar
 
 
 def stance_peaks(series: np.ndarray, vertical_force: np.ndarray, time_s: np.ndarray,
-                 window: tuple[float, float] | None = None) -> dict:
+                 window: tuple[float, float] | None = None, unloaded_s: float = 0.0) -> dict:
     """Largest values in the first and second halves of one stance, among
     those that reach into `window` (default: all of time_s): the longest that
-    time_s holds whole (begins and ends inside it), else the longest cut
-    one, flagged, whose "first half" may be anything."""
+    time_s holds whole (begins and ends inside it, with the foot unloaded for
+    `unloaded_s` before and after), else the longest cut one, flagged, whose
+    "first half" may be anything."""
     window = window or (time_s[0], time_s[-1])
     loaded = np.flatnonzero(vertical_force > STANCE_FORCE)
     bouts = [b for b in np.split(loaded, np.flatnonzero(np.diff(loaded) > 1) + 1)
@@ -258,7 +260,8 @@ def stance_peaks(series: np.ndarray, vertical_force: np.ndarray, time_s: np.ndar
              and time_s[b[-1]] >= window[0] and time_s[b[0]] <= window[1]]
     if not bouts:
         return {"first_peak": None, "second_peak": None, "stance_s": None, "whole_stance": False}
-    whole = [b for b in bouts if b[0] > 0 and b[-1] < len(series) - 1]
+    whole = [b for b in bouts if b[0] > 0 and b[-1] < len(series) - 1
+             and time_s[b[0]] - time_s[0] >= unloaded_s and time_s[-1] - time_s[b[-1]] >= unloaded_s]
     stance = max(whole or bouts, key=len)
     half = len(stance) // 2
     return {"first_peak": float(series[stance[:half]].max()),
@@ -270,12 +273,15 @@ def stance_peaks(series: np.ndarray, vertical_force: np.ndarray, time_s: np.ndar
 def _kam_peaks(problem, solution, padded, bodies, side) -> dict:
     """A stance that the padded span holds whole; else the window's longest
     cut one (the padding's own transients kept out of it)."""
-    def peaks(problem, solution, window=None):
+    def peaks(problem, solution, window=None, unloaded_s=0.0):
         force, cop, free = foot_loads(solution, bodies, side)
         kam = knee_adduction_moment(problem.sp, solution.x, force, cop, free, side)
-        return stance_peaks(kam, force[:, 2], solution.time, window)
+        return stance_peaks(kam, force[:, 2], solution.time, window, unloaded_s)
 
-    whole = peaks(*padded, (solution.time[0], solution.time[-1]))
+    # A foot that the free first state leaves unloaded for a few knots fakes a
+    # heel strike (seen: the Sports2D demo's left, "whole" from 0.03 s into
+    # the padding, a 0.13 s stance), so a whole stance needs a swing around it.
+    whole = peaks(*padded, (solution.time[0], solution.time[-1]), MIN_SWING_S)
     return whole if whole["whole_stance"] else peaks(problem, solution)
 
 

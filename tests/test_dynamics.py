@@ -171,8 +171,13 @@ def test_stance_peaks_come_from_a_stance_the_window_holds_whole():
     assert not peaks["whole_stance"] and peaks["stance_s"] == pytest.approx([0.0, 0.29])
     assert peaks["first_peak"] == 9.0
     # A gait cycle from a heel strike: the stance begins in the padding
-    # before the window, so the padded span holds it whole.
+    # before the window, so the padded span holds it whole...
     force[:] = 0.0
-    force[5:60] = 500.0
-    peaks = stance_peaks(kam, force, t, window=(0.1, 1.0))
-    assert peaks["whole_stance"] and peaks["stance_s"] == pytest.approx([0.05, 0.59])
+    force[15:60] = 500.0
+    peaks = stance_peaks(kam, force, t, window=(0.3, 1.0), unloaded_s=0.1)
+    assert peaks["whole_stance"] and peaks["stance_s"] == pytest.approx([0.15, 0.59])
+    # ...but not where the foot is unloaded for less than that swing before it.
+    force[:] = 0.0
+    force[3:60] = 500.0
+    assert not stance_peaks(kam, force, t, window=(0.3, 1.0), unloaded_s=0.1)["whole_stance"]
+    assert stance_peaks(kam, force, t, window=(0.3, 1.0))["whole_stance"]
