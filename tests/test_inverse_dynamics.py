@@ -68,6 +68,26 @@ def test_a_falling_box_needs_no_force_and_a_resting_one_its_weight(tmp_path):
     assert resting[0, sp.coordinate_names.index("ty")] == pytest.approx(10 * G)
 
 
+def test_a_box_read_from_millisecond_times_needs_no_force_to_glide_and_fall(tmp_path):
+    """A box gliding at 1.1 m/s (a treadmill walk's pelvis, the belt taken
+    out) as it falls, written at 60 Hz with OpenSim's millisecond times: read
+    back and differentiated it needs no force, as it would on exact times."""
+    sp = _box_model(tmp_path)
+    time = np.arange(60) / 60.0
+    x = _still(sp, 60, ty=10.0)
+    x[:, sp.coordinate_names.index("tx")] = 1.1 * time
+    x[:, sp.coordinate_names.index("ty")] -= 0.5 * G * time ** 2
+    labels = "\t".join(["time", *sp.coordinate_names])
+    rows = [f"{t:.3f}\t" + "\t".join(f"{v:.9f}" for v in values) for t, values in zip(time, x)]
+    path = tmp_path / "glide.mot"
+    path.write_text(f"glide\nversion=1\nnRows={len(rows)}\nnColumns=7\ninDegrees=no\nendheader\n{labels}\n"
+                    + "\n".join(rows) + "\n")
+    series = read_storage(path)
+    values, speeds, accelerations = smooth_derivatives(series.time, series.values, None)
+    gliding = generalized_forces(sp, values, speeds, accelerations, [])
+    assert np.abs(gliding[5:-5]).max() < 0.05                       # N (read as written: 480 N)
+
+
 PENDULUM = """<?xml version="1.0"?><OpenSimDocument Version="40000"><Model name="pendulum">
 <gravity>0 -9.80665 0</gravity><BodySet><objects><Body name="link"><mass>2</mass>
 <mass_center>0 -0.5 0</mass_center><inertia>0.01 0.01 0.01 0 0 0</inertia></Body></objects></BodySet>

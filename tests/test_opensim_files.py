@@ -27,6 +27,25 @@ def test_trc_round_trip_keeps_values_units_and_gaps(tmp_path, units):
     np.testing.assert_allclose(back.p_GM, markers.p_GM, atol=1e-6, equal_nan=True)
 
 
+def test_times_rounded_to_the_millisecond_read_back_on_their_even_grid(tmp_path):
+    """OpenSim's example walk writes 60 Hz as 0.017, 0.033, 0.05 s: read, they
+    are the 1/60 s grid again; a column with a dropped frame stays as it is."""
+    markers = _markers()
+    write_trc(tmp_path / "x.trc", markers)
+    text = (tmp_path / "x.trc").read_text().splitlines()
+    rows = [line.split("\t") for line in text[6:]]
+    for row in rows:
+        row[1] = f"{float(row[1]):.3f}"
+    (tmp_path / "rounded.trc").write_text("\n".join(text[:6] + ["\t".join(r) for r in rows]) + "\n")
+    time = read_trc(tmp_path / "rounded.trc").time
+    np.testing.assert_allclose(np.diff(time), 1 / 60.0, atol=1e-12)
+    np.testing.assert_allclose(time, np.arange(20) / 60.0, atol=1e-4)
+    dropped = np.delete(np.arange(21) / 60.0, 7)
+    series = TimeSeries(time=np.round(dropped, 3), labels=["a"], values=np.zeros((20, 1)))
+    write_storage(tmp_path / "dropped.mot", series)
+    np.testing.assert_allclose(read_storage(tmp_path / "dropped.mot").time, np.round(dropped, 3), atol=1e-9)
+
+
 def test_trc_header_errors_are_clear(tmp_path):
     path = tmp_path / "bad.trc"
     write_trc(path, _markers())

@@ -20,6 +20,7 @@ from drakecap.errors import DrakecapError
 # z right. p_G = R_GW p_W; the plant's R_WG (models/plant.py) is its transpose.
 R_GW = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
+ROUNDING_S = 6e-4            # s: a time column written to the millisecond, and a little more
 _LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "dm": 1e-1, "in": 0.0254, "ft": 0.3048}
 
 
@@ -102,7 +103,21 @@ def read_trc(path: str | Path) -> MarkerData:
     if len(rows) == 0:
         raise DrakecapError(f"{path}: no data rows")
     p_GM = table[:, 2:].reshape(len(rows), num_markers, 3) * _LENGTH_UNITS[units]
-    return MarkerData(time=table[:, 1], names=names, p_GM=p_GM, rate=rate)
+    return MarkerData(time=recorded_times(table[:, 1], rate), names=names, p_GM=p_GM, rate=rate)
+
+
+def recorded_times(time_s: np.ndarray, rate: float | None = None) -> np.ndarray:
+    """The even grid (at `rate`, if given) that a time column was recorded on,
+    where it differs from one only by rounding (OpenSim's example walk at
+    60 Hz: 0.017, 0.033, 0.05 s); else the column as it is. Derivatives
+    taken against the rounded times jitter: 0.3 ms on 16.7 ms frames put
+    +-450 N of fore-aft residual on a 1.1 m/s pelvis in inverse dynamics."""
+    if len(time_s) < 3:
+        return time_s
+    k = np.arange(len(time_s))
+    step = 1.0 / rate if rate else np.polyfit(k, time_s, 1)[0]
+    grid = np.mean(time_s - k * step) + k * step
+    return grid if np.abs(time_s - grid).max() <= min(ROUNDING_S, 0.2 * step) else time_s
 
 
 def write_trc(path: str | Path, markers: MarkerData, units: str = "m") -> None:
@@ -165,7 +180,7 @@ def read_storage(path: str | Path, rotational: set[str] | None = None) -> TimeSe
     header.pop("inDegrees", None)
     for key in ("nRows", "nColumns", "version", "DataType"):
         header.pop(key, None)
-    return TimeSeries(time=values[:, 0], labels=labels[1:], values=data, name=name,
+    return TimeSeries(time=recorded_times(values[:, 0]), labels=labels[1:], values=data, name=name,
                       header=header)
 
 
