@@ -160,7 +160,7 @@ def _window(plates: Plates, trial: str, activity: str, out: Path, start: float, 
             moment_errors.append((np.mean(np.abs(ours - theirs)), name))
     print("joint moment MAE vs id: " + ", ".join(f"{n} {e:.1f} Nm" for e, n in moment_errors))
     if activity == "walking":
-        _knee_adduction(skeleton, ik, plates, reference.time, report, sim_grf)
+        _knee_adduction(skeleton, ik, plates, reference, report, sim_grf)
     errors = []
     if activity == "sts":
         speed = np.gradient(np.interp(reference.time, t, read_storage(out / "dynamics/kinematics_sim.mot")
@@ -184,14 +184,19 @@ def _simulated_foot(sim_grf, side: str, time_s: np.ndarray):
     return force, cop, torque[:, 2]
 
 
-def _knee_adduction(skeleton, ik: Path, plates: Plates, time_s: np.ndarray, report: dict, sim_grf) -> None:
+def _knee_adduction(skeleton, ik: Path, plates: Plates, reference, report: dict, sim_grf) -> None:
     """First-peak KAM errors, for stances the window holds whole; and the
     floor that the kinematics set: the KAM with each plate's force replaced
     by what the kinematics' centre of mass asks of that foot, m (g + a) less
     the other foot's plate force, at the plate's centre of pressure. A
     tracking simulation can only find the force the kinematics carry. Also
     where the error comes from: the simulated force at the plate's centre of
-    pressure, and the plate's force at the simulated centre of pressure."""
+    pressure, and the plate's force at the simulated centre of pressure.
+    And what the data leave unbalanced in the frontal plane: the pelvis list
+    residual that `id` with the plates needs over the stance's first half,
+    which a simulation without residuals has to put elsewhere (the knee's
+    frontal moment among them)."""
+    time_s = reference.time
     sp = build_plant(skeleton)
     time_ik, x_ik = read_kinematics(ik / "kinematics.mot", skeleton)
     config = load_config("walking").dynamics
@@ -228,6 +233,10 @@ def _knee_adduction(skeleton, ik: Path, plates: Plates, time_s: np.ndarray, repo
               f"{floor['first_peak'] - measured['first_peak']:+.2f}; the simulated force at the plate's centre "
               f"of pressure: {force_only['first_peak'] - measured['first_peak']:+.2f}, the plate's force at the "
               f"simulated one: {cop_only['first_peak'] - measured['first_peak']:+.2f}")
+        first_half = (time_s >= measured["stance_s"][0]) & (time_s <= np.mean(measured["stance_s"]))
+        unbalanced = float(reference.column("pelvis_list")[first_half].mean())
+        print(f"  id with the plates: pelvis list residual {unbalanced:+.1f} Nm over the stance's first half, "
+              f"{100 * unbalanced / (skeleton.mass * GRAVITY * skeleton.height):+.2f} %BW*ht")
 
 
 if __name__ == "__main__":
