@@ -18,7 +18,7 @@ def _ik(args) -> None:
 
     result = run_ik(markers_path=args.markers, static_path=args.static, mass=args.mass,
                     height=args.height, out_dir=args.out, model=args.model,
-                    solver=args.solver, quiet=args.quiet)
+                    solver=args.solver, static_on_floor=args.static_on_floor, quiet=args.quiet)
     rms = result.report["marker_rms_m"]
     print(f"IK of {result.report['frames']} frames at {result.report['frames_per_second']:.0f} "
           f"frames/s: marker RMS {100 * rms['mean']:.2f} cm mean, {100 * rms['max']:.2f} cm max; "
@@ -164,6 +164,9 @@ def _parser() -> argparse.ArgumentParser:
     ik = commands.add_parser("ik", help="scale the model and run marker inverse kinematics")
     ik.add_argument("markers", help="marker trial (.trc or .c3d)")
     ik.add_argument("--static", help="static trial for scaling (.trc or .c3d)")
+    ik.add_argument("--static-on-floor", action="store_true",
+                    help="the static trial stands on z = 0 (drakecap refine's static.trc): stand the "
+                         "model's feet there")
     ik.add_argument("--mass", type=float, required=True, help="subject mass (kg)")
     ik.add_argument("--height", type=float, help="subject height (m); needed without --static")
     ik.add_argument("--model", default="LaiUhlrich2022",

@@ -98,8 +98,10 @@ def read_markers(path: str | Path) -> MarkerData:
 def run_ik(*, markers_path: str | Path, out_dir: str | Path, mass: float,
            height: float | None = None, static_path: str | Path | None = None,
            model: str = DEFAULT_MODEL, solver: str = "gauss-newton",
-           quiet: bool = False) -> KinematicsResult:
-    """Scales the model (static trial, or height and mass) and runs IK."""
+           static_on_floor: bool = False, quiet: bool = False) -> KinematicsResult:
+    """Scales the model (static trial, or height and mass) and runs IK;
+    `static_on_floor`: the static trial stands on z = 0 (the video's rest
+    pose), so the model's feet are put there too."""
     check_subject(mass, height)
     trial = read_markers(markers_path)
     static = read_markers(static_path) if static_path is not None else None
@@ -108,7 +110,7 @@ def run_ik(*, markers_path: str | Path, out_dir: str | Path, mass: float,
         generic, mass=mass, height=height,
         static_names=static.names if static else None,
         static_p_GM=static.p_GM if static else None,
-        static_time=static.time if static else None)
+        static_time=static.time if static else None, feet_on_floor=static_on_floor)
     sp = build_plant(skeleton)
     targets = marker_targets(sp, trial.names, trial.p_GM, trial.time)
     start = time.perf_counter()

@@ -108,7 +108,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     stage("ik", {"markers": _file_hash(refine / "markers.trc"), "static": _file_hash(refine / "static.trc"),
                  "mass": mass},
           lambda folder: run_ik(markers_path=refine / "markers.trc", static_path=refine / "static.trc",
-                                mass=mass, out_dir=folder, quiet=not progress))
+                                mass=mass, out_dir=folder, static_on_floor=True, quiet=not progress))
     ik = out / "ik"
     failure = None
     if dynamics:

@@ -39,6 +39,7 @@ from drakecap.io.outputs import staged_output, write_json
 
 MIN_HEIGHT, MAX_HEIGHT = 0.5, 2.5
 MIN_USABLE_FRAMES = 10
+HEELS = [0, 2]                   # right_heel, left_heel in FOOT_POINTS
 STATIC_FRAMES = 10
 # Where a term starts near zero, it is divided by this instead (its units).
 FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "camera": 0.05 ** 2,
@@ -100,6 +101,7 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
         report["stages"]["shape_and_camera"] = _stage1(body, state, obs, height, settings.stage1,
                                                        settings.iterations, progress)
         report["stages"]["pose"] = _stage2(body, state, obs, settings, progress)
+    report["floor_moved_m"] = _stand_on_floor(body, state, obs, settings.filter_hz)
     report["final"] = _figures(body, state, obs)
     report["refined"] = refine
     report["wall_time_s"] = round(time.perf_counter() - start, 2)
@@ -137,6 +139,26 @@ def _initial_estimate(body: BodyModel, obs: Observations, height: float, setting
     }
     _set_contacts(body, state, obs, settings.filter_hz)
     return state
+
+
+def _stand_on_floor(body, state, obs, filter_hz) -> float:
+    """Moves the floor (z = 0) to where the feet stand: the median over the
+    frames of the lower heel above its rest height (not the toes: the
+    template's rigid foot dips its toe tip below its rest height when the
+    heel rises, and took the synthetic walks 2-3 cm into the floor). The first floor
+    is the lowest 5 % of the initial estimate's feet, whose depth jumps from
+    frame to frame; the refined feet stood 8 cm above it in the Sports2D demo.
+    Body and camera move together, so the image is unchanged.
+    -> how far the floor moved up (m)."""
+    with torch.no_grad():
+        _, points = _pose(body, state)
+    above_rest = points[:, body.foot_index, 2].numpy() - state["rest_height"].numpy()
+    lift = float(np.median(above_rest[:, HEELS].min(axis=1)))
+    R_CW = fit.axis_angle_to_matrix(state["camera_rotvec"]) @ state["R_CW0"]
+    state["root_position"] = state["root_position"] - torch.tensor([0.0, 0.0, lift], dtype=torch.float64)
+    state["p_CW"] = state["p_CW"] + lift * R_CW[:, 2]
+    _set_contacts(body, state, obs, filter_hz)
+    return round(lift, 4)
 
 
 def _set_contacts(body, state, obs, filter_hz):

@@ -30,6 +30,7 @@ from drakecap.solvers.ik import MarkerIK, marker_targets
 
 MASS_RANGE = (10.0, 300.0)      # kg
 HEIGHT_RANGE = (0.5, 2.5)       # m
+VERTICAL = "pelvis_ty"          # the coordinate that moves the whole body up (OpenSim's y)
 
 
 @dataclass
@@ -156,9 +157,12 @@ def _stretched_inertia(inertia6, f: np.ndarray, mass_ratio: float) -> np.ndarray
 
 
 def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
-                  time: np.ndarray) -> tuple[Skeleton, float, dict[str, float]]:
+                  time: np.ndarray, feet_on_floor: bool = False) -> tuple[Skeleton, float, dict[str, float]]:
     """Solves the static pose and moves the static trial's markers onto the
-    model where they were seen. -> (skeleton, marker RMS before, pose)."""
+    model where they were seen. With `feet_on_floor` (a static trial known to
+    stand on z = 0, as the video's rest pose does), the pose is first moved
+    up or down until the lowest contact sphere touches the floor.
+    -> (skeleton, marker RMS before, pose)."""
     sp = build_plant(skeleton)
     mean_p_GM = np.nanmean(p_GM, axis=0, keepdims=True)                 # (1, M, 3)
     weights = skeleton.static_pose.marker_weights or None
@@ -172,6 +176,15 @@ def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
     rms = float(np.sqrt(np.mean(errors ** 2)))
     plant, context = sp.plant, sp.plant.CreateDefaultContext()
     plant.SetPositions(context, sp.q_from_coordinates(values))
+    if feet_on_floor and skeleton.contact.spheres and VERTICAL in sp.coordinate_names:
+        # The template's foot markers sit 3 cm lower on the foot than the model's: placed from
+        # the markers alone, the model's feet stood 4-5 cm into the video's floor.
+        lowest = min(plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS, dtype=float),
+                                               plant.world_frame())[2, 0] - s.radius
+                     for s in skeleton.contact.spheres)
+        values = values.copy()
+        values[sp.coordinate_names.index(VERTICAL)] -= lowest
+        plant.SetPositions(context, sp.q_from_coordinates(values))
     placed = copy.deepcopy(skeleton)
     model_names = {m.name for m in placed.markers}
     for j, name in enumerate(static_names):
@@ -187,8 +200,10 @@ def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
 
 def scale_to_subject(skeleton: Skeleton, *, mass: float, height: float | None = None,
                      static_names: list[str] | None = None, static_p_GM: np.ndarray | None = None,
-                     static_time: np.ndarray | None = None) -> tuple[Skeleton, ScalingReport]:
-    """Scales from a static trial when given, else from height and mass."""
+                     static_time: np.ndarray | None = None,
+                     feet_on_floor: bool = False) -> tuple[Skeleton, ScalingReport]:
+    """Scales from a static trial when given, else from height and mass;
+    `feet_on_floor`: see place_markers."""
     check_subject(mass, height)
     height_ratio = 1.0 if height is None else height / skeleton.height
     if static_p_GM is None:
@@ -202,5 +217,5 @@ def scale_to_subject(skeleton: Skeleton, *, mass: float, height: float | None = 
     scaled = scale_skeleton(skeleton, factors, mass)
     if height is not None:
         scaled.height = height
-    placed, rms, pose = place_markers(scaled, static_names, static_p_GM, static_time)
+    placed, rms, pose = place_markers(scaled, static_names, static_p_GM, static_time, feet_on_floor)
     return placed, ScalingReport(mass, height, factors, ratios, rms, pose)

@@ -36,9 +36,10 @@ def _walk(body: BodyModel, T: int, height: float):
                                            0.93 * height / 1.705 + 0.01 * np.cos(2 * phase)]))
     with torch.no_grad():
         joints, points = body(shape, torch.zeros(T, 3, dtype=torch.float64), pelvis, rotations)
-    # On the floor: the lowest heel or toe of the walk touches z = 0 (the swinging legs on a
-    # pelvis at a set height would otherwise dip the toes 2.5 cm into it).
-    floor = points[:, body.foot_index, 2].min()
+    # On the floor: the lower heel at its rest height in the median frame, as a walker's
+    # stance heel is for most of a gait cycle (where the refinement puts the floor).
+    rest = body.rest(shape)[1][0, body.foot_index, 2]
+    floor = (points[:, body.foot_index, 2] - rest)[:, [0, 2]].min(dim=1).values.median()
     lift = torch.tensor([0.0, 0.0, float(floor)], dtype=torch.float64)
     return shape, (joints - lift).numpy(), (points - lift).numpy()
 

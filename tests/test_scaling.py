@@ -71,6 +71,37 @@ def test_marker_placement_moves_markers_to_where_they_were_seen(generic):
     np.testing.assert_allclose(p, shifted[0, static.index("r_thigh1")], atol=1e-9)
 
 
+def _lowest_sphere(skeleton, coordinates: dict) -> float:
+    sp = build_plant(skeleton)
+    context = sp.plant.CreateDefaultContext()
+    sp.plant.SetPositions(context, sp.q_from_coordinates(np.array([coordinates[n] for n in sp.coordinate_names])))
+    return min(sp.plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS),
+                                            sp.plant.world_frame())[2, 0] - s.radius
+               for s in skeleton.contact.spheres)
+
+
+def test_a_static_trial_on_the_floor_puts_the_models_feet_there(generic):
+    """Markers seen 3 cm higher than the model carries them (the video template's
+    foot markers sit lower on the foot): told the static stands on z = 0, scaling
+    stands the model's lowest contact sphere on it and places the markers from there."""
+    assert generic.contact.spheres
+    sp = build_plant(generic)
+    static = synthetic_markers(sp, np.tile(sp.default_coordinates(), (3, 1)))
+    raised = static.p_GM + [0.0, 0.03, 0.0]                          # G is y up
+    kwargs = dict(mass=generic.mass, height=generic.height, static_names=static.names,
+                  static_p_GM=raised, static_time=static.time)
+    plain, report = scale_to_subject(generic, **kwargs)
+    on_floor, report_on_floor = scale_to_subject(generic, feet_on_floor=True, **kwargs)
+    assert _lowest_sphere(on_floor, report_on_floor.static_coordinates) == pytest.approx(0.0, abs=1e-9)
+    default = dict(zip(sp.coordinate_names, sp.default_coordinates()))
+    assert _lowest_sphere(plain, report.static_coordinates) == pytest.approx(
+        _lowest_sphere(generic, default) + 0.03, abs=2e-3)                # as seen: 3 cm up
+    placed = build_plant(on_floor)
+    q = np.array([report_on_floor.static_coordinates[n] for n in placed.coordinate_names])
+    p = placed.marker_positions(q[None], ["r_calc"])[0, 0]
+    np.testing.assert_allclose(p, raised[0, static.index("r_calc")], atol=1e-9)
+
+
 @pytest.mark.parametrize("mass, height, message", [(5.0, 1.7, "mass"), (70.0, 3.1, "height")])
 def test_impossible_subjects_are_rejected(generic, mass, height, message):
     with pytest.raises(DrakecapError, match=message):
