@@ -181,7 +181,8 @@ def _ankle_angle(markers: MarkerData, frame: int, side: str, flat: int) -> float
                                                                              "calc", "toe")}
     shank = 0.5 * (p["knee"] + p["mknee"]) - 0.5 * (p["ankle"] + p["mankle"])     # (T, 3) in G, y up
     foot = p["toe"] - p["calc"]
-    between = np.arccos(np.sum(shank * foot, 1) / np.linalg.norm(shank, axis=1) / np.linalg.norm(foot, axis=1))
+    between = np.arccos(np.clip(np.sum(shank * foot, 1) / np.linalg.norm(shank, axis=1) / np.linalg.norm(foot, axis=1),
+                              -1.0, 1.0))
     return float(np.arctan2(shank[flat, 0], shank[flat, 1]) + between[flat] - between[frame])
 
 

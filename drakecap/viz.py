@@ -81,6 +81,9 @@ def build_scene(folder, meshcat: Meshcat) -> float:
     for sphere in skeleton.contact.spheres:
         meshcat.SetObject(f"/drakecap/contact/{sphere.name}", Sphere(sphere.radius), SPHERE_COLOUR)
     markers = read_trc(paths["markers"]) if paths["markers"] else None
+    # The marker sample nearest each time, whichever way the two clocks round.
+    marker_half_step = 0.5 * float(np.median(np.diff(markers.time))) if markers is not None and \
+        len(markers.time) > 1 else 0.0
     if markers is not None:
         for name in markers.names:
             meshcat.SetObject(f"/drakecap/markers/{name}", Sphere(0.012), MARKER_COLOUR)
@@ -93,17 +96,20 @@ def build_scene(folder, meshcat: Meshcat) -> float:
     rate = 1.0 / np.median(np.diff(times)) if len(times) > 1 else 30.0
     meshcat.StartRecording(frames_per_second=rate, set_visualizations_while_recording=False)
     animation = meshcat.get_mutable_recording()
-    for k, (t, clip_t) in enumerate(zip(times, clip_times)):
-        context.SetTime(t)
+    for k, clip_t in enumerate(clip_times):
+        # Meshcat files a time under frame floor(t * rate): a time k / rate that rounds a hair
+        # low would land on the frame before and overwrite it, so each sample is put at the
+        # middle of its own frame.
+        context.SetTime((round(times[k] * rate) + 0.5) / rate)
         sp.plant.SetPositions(plant_context, sp.q_from_coordinates(coordinates[k]))
         diagram.ForcedPublish(context)
-        frame = animation.frame(t)
+        frame = animation.frame(context.get_time())
         for sphere in skeleton.contact.spheres:
             p_WS = sp.plant.CalcPointsPositions(plant_context, sp.body_frame(sphere.body),
                                                 np.array(sphere.p_BS), sp.plant.world_frame()).ravel()
             animation.SetTransform(frame, f"/drakecap/contact/{sphere.name}", RigidTransform(p_WS))
         if markers is not None:
-            row = min(int(np.searchsorted(markers.time, clip_t)), len(markers.time) - 1)
+            row = min(int(np.searchsorted(markers.time, clip_t - marker_half_step)), len(markers.time) - 1)
             for j, name in enumerate(markers.names):
                 p_W = R_GW.T @ markers.p_GM[row, j]
                 if np.isfinite(p_W).all():

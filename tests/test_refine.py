@@ -219,7 +219,7 @@ def test_floor_of_a_walk_takes_its_tilt_across_the_path_from_the_body():
     up_C = Rotation.from_rotvec(np.radians(2) * R_CW_true[:, 1]).apply(up_true)
     R_CW, _, how = fit.floor_frame(foot_C, up_C, pelvis_C)
     assert "path" in how
-    assert np.degrees(np.arccos(R_CW[:, 2] @ up_true)) < 0.5
+    assert np.degrees(np.arccos(np.clip(R_CW[:, 2] @ up_true, -1.0, 1.0))) < 0.5
 
 
 
