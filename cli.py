@@ -69,7 +69,7 @@ def _keypoints(args) -> None:
     keypoints = run_keypoints(args.video, args.out, calibration=args.intrinsics, device=args.device,
                               camera_name=args.camera_name, person=_point(args.person),
                               overlay=args.overlay,
-                              progress=not args.quiet)
+                              progress=not args.quiet, threads=args.threads)
     info = keypoints.info
     print(f"{int(keypoints.usable.sum())} of {len(keypoints.times)} frames usable; person: "
           f"track {info['person']['chosen']['track']}, {info['person']['why']}; "
@@ -80,7 +80,8 @@ def _refine(args) -> None:
     from drakecap.refine import run_refine
 
     report = run_refine(args.keypoints, args.camera, args.height, args.out, activity=args.activity,
-                        config_path=args.config, refine=not args.no_refine, progress=not args.quiet)
+                        config_path=args.config, refine=not args.no_refine, progress=not args.quiet,
+                        threads=args.threads)
     error = report["final"]["reprojection_px"]
     what = "refined" if report["refined"] else "initial estimate (--no-refine)"
     print(f"{what}: {report['frames']} frames, reprojection error {error['mean']:.1f} px mean "
@@ -104,7 +105,8 @@ def _process(args) -> None:
                           activity=args.activity, calibration=args.intrinsics, device=args.device,
                           person=_point(args.person), dynamics=not args.no_dynamics,
                           first=args.first, last=args.last, force=args.force, window=args.window,
-                          progress=not (args.quiet or args.log_json), log=log)
+                          progress=not (args.quiet or args.log_json), log=log,
+                          threads=args.threads)
     flags = "; ".join(f["flag"] for f in summary["flags"]) or "none"
     log(f"activity {summary['activity']['name']}; quality flags: {flags}; summary in "
         f"{args.out}/summary.json")
@@ -153,6 +155,8 @@ def _outputs(command: argparse.ArgumentParser, run) -> None:
     """The options every stage command shares, and what it runs."""
     command.add_argument("-o", "--out", required=True, help="output folder")
     command.add_argument("--quiet", action="store_true", help="no progress bars")
+    command.add_argument("--threads", type=int, metavar="N",
+                         help="threads for the Torch and OpenCV stages (default: $DRAKECAP_THREADS, else 1)")
     command.set_defaults(run=run)
 
 

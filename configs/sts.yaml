@@ -15,10 +15,8 @@ dynamics:
     mtp_angle_l: 0.01
 refine:                       # pose refinement (drakecap refine); each term is divided by its first value
   filter_hz: 4                 # low-pass of the 2D keypoints (paper Table S1)
-  iterations: 1000            # L-BFGS iterations per stage. A long clip with the feet planted
-                              # needs them: the initial estimate's toes dip 25 deg at a squat's bottom,
-                              # 200 left 15 (synthetic squats1 / STS1: 200: 5.3 / 5.4 deg, 400: 4.7 /
-                              # 5.1, 1000: 3.9 / 4.6; walking1 gets worse past 400: 1000: 5.4)
+  solver: gauss-newton        # or lbfgs (solvers/least_squares.py)
+  iterations: 20              # most iterations per stage
   stage1:                     # body shape and camera extrinsics, pose held
     reprojection: 1.0         # confidence-weighted pixel error
     height: 1.0               # the body's standing height against the one given
@@ -32,3 +30,4 @@ refine:                       # pose refinement (drakecap refine); each term is 
     foot_roll: 10.0           # a flat foot tilted across its width (fifth metatarsal vs big toe): ours
     smoothness: 10.0          # joint linear velocity (Table S1)
     lumbopelvic: 1.0          # lumbar flexion ~ 0.18 x hip flexion: keypoints cannot split pelvis tilt from it
+    pose_prior: 10.0          # hips' and ankles' rotations near the fit to the 3D landmarks, per (7.5 deg)^2

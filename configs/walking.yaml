@@ -19,7 +19,8 @@ dynamics:
                               # 10.7/13.3 -> 8.8/9.3 %BW (10: 8.4/8.0, but KAM and moments worse)
 refine:                       # pose refinement (drakecap refine); each term is divided by its first value
   filter_hz: 6                 # low-pass of the 2D keypoints (paper Table S1)
-  iterations: 200             # L-BFGS iterations per stage
+  solver: gauss-newton        # or lbfgs (solvers/least_squares.py)
+  iterations: 20              # most iterations per stage
   stage1:                     # body shape and camera extrinsics, pose held
     reprojection: 1.0         # confidence-weighted pixel error
     height: 1.0               # the body's standing height against the one given
@@ -33,3 +34,4 @@ refine:                       # pose refinement (drakecap refine); each term is 
     foot_roll: 10.0           # a flat foot tilted across its width (fifth metatarsal vs big toe): ours
     smoothness: 10.0          # joint linear velocity (Table S1)
     lumbopelvic: 1.0          # lumbar flexion ~ 0.18 x hip flexion: keypoints cannot split pelvis tilt from it
+    pose_prior: 10.0          # hips' and ankles' rotations near the fit to the 3D landmarks, per (7.5 deg)^2

@@ -56,14 +56,26 @@ class PoseWeights:
     foot_roll: float
     smoothness: float
     lumbopelvic: float
+    pose_prior: float
+
+
+REFINE_SOLVERS = ("gauss-newton", "lbfgs")
 
 
 @dataclass
 class RefineConfig:
+    """`solver`: "gauss-newton" or "lbfgs" (solvers/least_squares.py); `iterations`: its
+    most iterations per stage."""
+
     filter_hz: float
     stage1: ShapeWeights
     stage2: PoseWeights
-    iterations: int = 200
+    solver: str = "gauss-newton"
+    iterations: int = 50
+
+    def __post_init__(self):
+        if self.solver not in REFINE_SOLVERS:
+            raise DrakecapError(f"refine solver {self.solver!r}: choose from {', '.join(REFINE_SOLVERS)}")
 
 
 @dataclass
@@ -125,5 +137,7 @@ def _value(hint, value, key):
     if hint is float and isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
     if hint is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if hint is str and isinstance(value, str):
         return value
     raise DrakecapError(f"{key} must be {hint.__name__}, found {value!r}")

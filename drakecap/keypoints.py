@@ -27,6 +27,7 @@ from drakecap.io.video import frames, video_info
 from drakecap.pose.blazepose import MIN_PRESENCE, BlazePose, RoiSmoother, roi_from_points
 from drakecap.pose.tracking import (FOLLOW_GATE, choose_track, is_following, link_tracks,
                                      pick_detection)
+from drakecap.threads import set_threads
 
 SCAN_RATE_HZ = 5.0
 # Frame filter, after OpenCap Monocular: the person fills 15-95 % of the image height,
@@ -49,10 +50,11 @@ CONNECTIONS = (
 def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
                   camera_name: str | None = None, person: tuple[float, float] | None = None,
                   overlay: bool = False, progress: bool = True,
-                  model: BlazePose | None = None) -> Keypoints:
+                  model: BlazePose | None = None, threads: int | None = None) -> Keypoints:
     """Writes OUT/keypoints.npz, OUT/camera.yaml, OUT/keypoints_report.json
     (and OUT/overlay.webm with `overlay`); returns the keypoints. `model`: a BlazePose to
-    reuse across videos (building one takes about a second)."""
+    reuse across videos (building one takes about a second); `threads`: see drakecap.threads."""
+    set_threads(threads)
     info = video_info(video)
     camera = camera_for_video(info.width, info.height, calibration, device,
                               camera_name or Path(video).stem)

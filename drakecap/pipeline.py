@@ -45,7 +45,8 @@ MIN_GAIT_CYCLE_S = 0.7          # heel strikes of one foot closer than this are 
 def run_process(video, out_dir, *, height: float, mass: float, activity: str | None = None,
                 calibration=None, device: str | None = None, person=None, dynamics: bool = True,
                 first: str | None = None, last: str | None = None, force: bool = False,
-                window: tuple[float, float] | None = None, progress: bool = True, log=print) -> dict:
+                window: tuple[float, float] | None = None, progress: bool = True, log=print,
+                threads: int | None = None) -> dict:
     """Runs the stages from `first` to `last` (default: all); returns the summary. `window`
     (s from the video's first frame) is what the dynamics simulates, else it is chosen."""
     from drakecap.keypoints import run_keypoints
@@ -94,7 +95,8 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     stage("keypoints", {"video": _file_hash(video), "calibration": _file_hash(calibration),
                         "device": device, "person": person},
           lambda folder: run_keypoints(video, folder, calibration=calibration, device=device,
-                                       person=person, overlay=True, progress=progress))
+                                       person=person, overlay=True, progress=progress,
+                                       threads=threads))
     keypoints = out / "keypoints"
     chosen, evidence = _activity(keypoints, activity)
     summary["activity"] = {"name": chosen, "evidence": evidence}
@@ -103,7 +105,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                      "camera": _file_hash(keypoints / "camera.yaml"), "height": height,
                      "activity": chosen, "config": _config_hash(chosen)},
           lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
-                                    folder, activity=chosen, progress=progress))
+                                    folder, activity=chosen, progress=progress, threads=threads))
     refine = out / "refine"
     stage("ik", {"markers": _file_hash(refine / "markers.trc"), "static": _file_hash(refine / "static.trc"),
                  "mass": mass},

@@ -9,11 +9,14 @@ in place of SMPL:
 - stage 1, shape and camera extrinsics (pose held): reprojection, height, shape;
 - stage 2, pose, root translation and camera (shape held): reprojection, camera
   deviation from stage 1, foot-contact velocity, foot slide, flat floor, smoothness,
-  and two priors of ours: lumbopelvic rhythm, and feet level across their width while
-  flat on the floor (BlazePose's heel, toe and ankle hardly show a foot's roll).
+  and three priors of ours: lumbopelvic rhythm, feet level across their width while
+  flat on the floor (BlazePose's heel, toe and ankle hardly show a foot's roll), and the
+  hips' and ankles' rotations near the initial fit to the 3D landmarks (what the 2D
+  keypoints see least of: a thigh's twist, a foot's roll).
 Each term is divided by its value at the start of its stage (or a floor, where that is
-near zero); the whole sequence is solved at once with L-BFGS. The weights are the
-activity's `refine:` settings (configs/).
+near zero); each stage is solved over the whole sequence at once by Gauss-Newton
+(solvers/least_squares.py) with the skeleton's analytic Jacobian, or by L-BFGS
+(`solver: lbfgs`). The weights are the activity's `refine:` settings (configs/).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
+from torch.autograd.functional import jacobian
 from tqdm import tqdm
 
 from drakecap.body import fit
@@ -36,6 +40,8 @@ from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import Keypoints
 from drakecap.io.opensim_files import R_GW, MarkerData, write_trc
 from drakecap.io.outputs import staged_output, write_json
+from drakecap.solvers.least_squares import LeastSquares, Linearized, solve
+from drakecap.threads import set_threads
 
 MIN_HEIGHT, MAX_HEIGHT = 0.5, 2.5
 MIN_USABLE_FRAMES = 10
@@ -43,8 +49,10 @@ HEELS = [0, 2]                   # right_heel, left_heel in FOOT_POINTS
 STATIC_FRAMES = 10
 # Where a term starts near zero, it is divided by this instead (its units).
 FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "camera": 0.05 ** 2,
-          "foot_velocity": 0.05 ** 2, "foot_slide": 0.01 ** 2, "flat_floor": 0.01 ** 2,
+          "foot_velocity": 0.05 ** 2, "foot_slide": 0.01 ** 2, "flat_floor": 0.01 ** 2, "pose_prior": 0.13 ** 2,
           "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2, "foot_roll": 0.05 ** 2}
+# A stage stops early when an iteration lowers its objective by less than this share.
+TOLERANCE = 1e-6
 
 
 @dataclass
@@ -74,9 +82,11 @@ class Refined:
 
 
 def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: str = "other",
-               config_path=None, refine: bool = True, progress: bool = True) -> dict:
+               config_path=None, refine: bool = True, progress: bool = True,
+               threads: int | None = None) -> dict:
     """Writes OUT/refined.npz, markers.trc, static.trc, contacts.csv, refine_report.json;
-    returns the report."""
+    returns the report. `threads`: see drakecap.threads."""
+    set_threads(threads)
     if not MIN_HEIGHT <= height <= MAX_HEIGHT:
         raise DrakecapError(f"height {height:g} m is outside {MIN_HEIGHT}-{MAX_HEIGHT} m (give it in metres)")
     settings = load_config(config_path or activity).refine
@@ -99,7 +109,7 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
     report["initial"] = _figures(body, state, obs)
     if refine:
         report["stages"]["shape_and_camera"] = _stage1(body, state, obs, height, settings.stage1,
-                                                       settings.iterations, progress)
+                                                       settings, progress)
         report["stages"]["pose"] = _stage2(body, state, obs, settings, progress)
     report["floor_moved_m"] = _stand_on_floor(body, state, obs, settings.filter_hz)
     report["final"] = _figures(body, state, obs)
@@ -177,68 +187,114 @@ def _pose(body, state):
                 state["keypoint_shift"])
 
 
-def _minimise(parameters, terms, weights: dict, iterations: int, label: str, progress: bool) -> dict:
-    """L-BFGS on sum(weight * term / its value at the start); -> each term before and after."""
-    with torch.no_grad():
-        first = {k: float(v) for k, v in terms().items()}
-    scale = {k: max(first[k], FLOORS[k]) for k in first}
-    optimizer = torch.optim.LBFGS(parameters, max_iter=iterations, history_size=50,
-                                  line_search_fn="strong_wolfe", tolerance_grad=1e-10,
-                                  tolerance_change=1e-12)
-    bar = tqdm(total=int(iterations * 1.25), desc=label, unit="eval", disable=not progress, leave=False)
+def _minimise(problem: "_Problem", weights: dict, settings: RefineConfig, label: str, progress: bool):
+    """Minimises sum(weight * term / its value at the start) over the problem's frames X
+    (T, n) and globals g, each term the sum of squares of its residuals; -> X, g and a
+    report of each term before and after."""
+    def values(X, g):
+        with torch.no_grad():
+            return {k: float((r ** 2).sum()) for k, (r, _) in problem.terms(X, g).items()}
 
-    def closure():
-        optimizer.zero_grad()
-        values = terms()
-        loss = sum(weights[k] * values[k] / scale[k] for k in values if weights[k])
-        loss.backward()
-        bar.update()
-        return loss
-
-    optimizer.step(closure)
-    bar.close()
-    with torch.no_grad():
-        last = {k: float(v) for k, v in terms().items()}
-    total = lambda values: sum(weights[k] * values[k] / scale[k] for k in values)  # noqa: E731
+    first = values(problem.X, problem.g)
+    normalised = {k: weights[k] / max(first[k], FLOORS[k]) for k in first}
+    least_squares = LeastSquares(problem.terms, normalised, problem.X, problem.g, problem.linearize)
+    with tqdm(total=settings.iterations, desc=label, unit="it", disable=not progress, leave=False) as bar:
+        solution = solve(least_squares, settings.solver, settings.iterations, tolerance=TOLERANCE,
+                         progress=lambda _: bar.update())
+    last = values(solution.frames, solution.globals)
+    total = lambda v: sum(normalised[k] * v[k] for k in v)  # noqa: E731
     report = {k: {"before": first[k], "after": last[k], "weight": weights[k]} for k in first}
     report["objective"] = {"before": total(first), "after": total(last)}
+    report["solver"] = {"name": settings.solver, "iterations": solution.iterations,
+                        "converged": solution.converged, "wall_time_s": round(solution.wall_time_s, 2)}
+    return solution.frames, solution.globals, report
+
+
+@dataclass
+class _Problem:
+    """A stage's problem as solvers/least_squares.py takes it: `terms(X, g)` -> {name:
+    (residuals, span)}, `linearize(X, g)` -> {name: Linearized}; the starting frames X
+    and globals g; and the layouts that unpack them."""
+
+    terms: object
+    linearize: object
+    X: torch.Tensor
+    g: torch.Tensor
+    globals: "_Layout"
+    frames: "_FrameLayout | None" = None
+
+
+def _stage1(body, state, obs, height, weights, settings, progress) -> dict:
+    problem = _shape_problem(body, state, obs, height)
+    _, g, report = _minimise(problem, {"reprojection": weights.reprojection, "height": weights.height,
+                                       "shape": weights.shape}, settings, "refine: shape and camera", progress)
+    state.update(problem.globals.unpack(g))
     return report
 
 
-def _stage1(body, state, obs, height, weights, iterations, progress) -> dict:
+def _shape_problem(body, state, obs, height) -> _Problem:
+    """Shape, keypoint shifts and camera, the pose held: every unknown is global."""
     uv, confidence, K = _observed(obs)
-    names = ("log_scale", "keypoint_shift", "camera_rotvec", "p_CW")
-    for name in names:
-        state[name] = state[name].clone().requires_grad_(True)
+    layout = _Layout(state, ("log_scale", "keypoint_shift", "camera_rotvec", "p_CW"))
+    g0 = layout.pack(state)
 
-    def terms():
-        _, points = _pose(body, state)
-        camera = (state["camera_rotvec"], state["R_CW0"], state["p_CW"], K)
-        scale = state["log_scale"]
-        # Shape: proportions near the template's, keypoints near the template's places on
-        # their segments (m^2, the two on comparable scales: 0.1 of log-scale ~ 3 cm).
-        shape = ((scale - scale.mean()) ** 2).mean() + (state["keypoint_shift"] ** 2).sum(-1).mean() / 0.3 ** 2
-        return {"reprojection": fit.reprojection(points[:, body.keypoint_index], camera, uv, confidence),
-                "height": (body.height(scale) - height) ** 2,
-                "shape": shape}
+    def shape(v):
+        # Proportions near the template's, keypoints near the template's places on their
+        # segments (m^2, the two on comparable scales: 0.1 of log-scale ~ 3 cm).
+        scale = v["log_scale"]
+        return torch.cat([(scale - scale.mean()) / len(scale) ** 0.5,
+                          v["keypoint_shift"].reshape(-1) / 0.3 / len(v["keypoint_shift"]) ** 0.5])
 
-    result = _minimise([state[n] for n in names], terms,
-                       {"reprojection": weights.reprojection, "height": weights.height,
-                        "shape": weights.shape}, iterations, "refine: shape and camera", progress)
-    for name in names:
-        state[name] = state[name].detach()
-    return result
+    def posed(v):
+        return body(v["log_scale"], state["root_rotation"], state["root_position"], state["rotations"],
+                    v["keypoint_shift"])[1][:, body.keypoint_index]
+
+    def terms(_, g):
+        v = layout.unpack(g)
+        camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
+        return {"reprojection": (fit.reprojection(posed(v), camera, uv, confidence), 0),
+                "height": ((body.height(v["log_scale"]) - height)[None], 0),
+                "shape": (shape(v), 0)}
+
+    columns = layout.columns()
+    shape_columns = torch.cat([columns["log_scale"], columns["keypoint_shift"]])
+    camera_columns = torch.cat([columns["camera_rotvec"], columns["p_CW"]])
+    J_shape = jacobian(lambda x: shape(layout.unpack(torch.cat([x, g0[len(x):]]))), g0[:len(shape_columns)])
+
+    def linearize(_, g):
+        v = layout.unpack(g)
+        points, d_points = body.shape_jacobian(v["log_scale"], state["root_rotation"], state["root_position"],
+                                               state["rotations"], v["keypoint_shift"], which=body.keypoint_index)
+        points = points[:, body.keypoint_index]
+        camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
+        J_points, J_camera = fit.reprojection_jacobian(points, d_points, camera, confidence)
+        return {"reprojection": Linearized(fit.reprojection(points, camera, uv, confidence).reshape(1, -1), 0, None,
+                                           torch.cat([shape_columns, camera_columns]),
+                                           torch.cat([J_points, J_camera], -1).reshape(1, -1, len(g))),
+                "height": Linearized((body.height(v["log_scale"]) - height).reshape(1, 1), 0, None,
+                                     columns["log_scale"], jacobian(body.height, v["log_scale"]).reshape(1, 1, -1)),
+                "shape": Linearized(shape(v)[None], 0, None, shape_columns, J_shape[None])}
+
+    return _Problem(terms, linearize, torch.zeros(0, 0, dtype=torch.float64), g0, layout)
 
 
 def _stage2(body, state, obs, settings: RefineConfig, progress) -> dict:
-    uv, confidence, K = _observed(obs)
-    weights = settings.stage2
     _set_contacts(body, state, obs, settings.filter_hz)
+    problem = _pose_problem(body, state, obs)
+    X, g, report = _minimise(problem, settings.stage2.__dict__, settings, "refine: pose", progress)
+    state.update(problem.globals.unpack(g))
+    state["root_rotation"], state["root_position"], state["rotations"] = problem.frames.unpack(X)
+    _set_contacts(body, state, obs, settings.filter_hz)
+    return report
+
+
+def _pose_problem(body, state, obs) -> _Problem:
+    """Pose and root per frame; camera, contact-bout centres and the floor's level global."""
+    uv, confidence, K = _observed(obs)
     probability = torch.tensor(state["contact"])
     camera1 = (state["camera_rotvec"].clone(), state["p_CW"].clone())
-    names = ("root_rotation", "root_position", "rotations", "camera_rotvec", "p_CW")
-    for name in names:
-        state[name] = state[name].clone().requires_grad_(True)
+    rotations1 = state["rotations"].clone()
+    prior = _prior_mask(body)
     # Across each foot: fifth metatarsal and big toe (r, l), square to heel-toe (FOOT_POINTS).
     lateral, medial = ([body.point_names.index(n) for n in names]
                        for names in (("r_5meta", "L_5meta"), ("r_bigtoe", "L_bigtoe")))
@@ -250,29 +306,142 @@ def _stage2(body, state, obs, settings: RefineConfig, progress) -> dict:
 
     rest_rise = across(body.rest(state["log_scale"])[1][0])[:, 2]
     flat = torch.minimum(probability[:, [0, 2]], probability[:, [1, 3]])
+    bout = fit.bout_index(state["bouts"], len(obs.times))
+    with torch.no_grad():
+        foot = _pose(body, state)[1][:, body.foot_index]
+    # The bouts' centres and the floor's level start where they are best (their means).
+    state["bout_centres"] = fit.bout_centres(foot, bout)
+    weight = probability / probability.sum().clamp(min=1e-9)
+    state["floor_level"] = ((weight * (foot[..., 2] - state["rest_height"])).sum())[None]
+    frames = _FrameLayout(len(obs.times), body.n_joints - 1)
+    layout = _Layout(state, ("camera_rotvec", "p_CW", "bout_centres", "floor_level"))
 
-    def terms():
-        joints, points = _pose(body, state)
+    def blocks(joints, points, rotations, v):
         foot = points[:, body.foot_index]
-        camera = (state["camera_rotvec"], state["R_CW0"], state["p_CW"], K)
+        camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
         return {
-            "reprojection": fit.reprojection(points[:, body.keypoint_index], camera, uv, confidence),
-            "camera": ((state["camera_rotvec"] - camera1[0]) ** 2).sum()
-                      + ((state["p_CW"] - camera1[1]) ** 2).sum() / 0.1 ** 2,
-            "foot_velocity": fit.foot_velocity(foot, probability, obs.rate),
-            "foot_slide": fit.foot_slide(foot, state["bouts"]),
-            "flat_floor": fit.flat_floor(foot, probability, state["rest_height"]),
-            "smoothness": fit.smoothness(joints, obs.rate),
-            "lumbopelvic": fit.lumbopelvic(body, state["rotations"]),
-            "foot_roll": fit.foot_roll(across(points), rest_rise, flat),
+            "reprojection": (fit.reprojection(points[:, body.keypoint_index], camera, uv, confidence), 1),
+            "camera": (torch.cat([v["camera_rotvec"] - camera1[0], (v["p_CW"] - camera1[1]) / 0.1]), 0),
+            "foot_velocity": (fit.foot_velocity(foot, probability, obs.rate), 2),
+            "foot_slide": (fit.foot_slide(foot, bout, v["bout_centres"]), 1),
+            "flat_floor": (fit.flat_floor(foot, probability, state["rest_height"], v["floor_level"]), 1),
+            "smoothness": (fit.smoothness(joints, obs.rate), 2),
+            "lumbopelvic": (fit.lumbopelvic(body, rotations), 1),
+            "foot_roll": (fit.foot_roll(across(points), rest_rise, flat), 1),
+            "pose_prior": (fit.pose_prior(rotations, rotations1, prior), 1),
         }
 
-    result = _minimise([state[n] for n in names], terms, weights.__dict__, settings.iterations,
-                       "refine: pose", progress)
-    for name in names:
-        state[name] = state[name].detach()
-    _set_contacts(body, state, obs, settings.filter_hz)
-    return result
+    def terms(X, g):
+        root_rotation, root_position, rotations = frames.unpack(X)
+        joints, points = body(state["log_scale"], root_rotation, root_position, rotations, state["keypoint_shift"])
+        return blocks(joints, points, rotations, layout.unpack(g))
+
+    columns = layout.columns()
+    camera_columns = torch.cat([columns["camera_rotvec"], columns["p_CW"]])
+    n = frames.width
+    derived = body.keypoint_index + lateral + medial       # the points whose derivatives the terms need
+    # lumbopelvic and pose_prior are linear in the rotations: rows of derivatives (of one
+    # frame's term: both divide by the square root of the frame count), every frame alike.
+    T = len(obs.times)
+    rotation_rows = {name: jacobian(lambda x: term(frames.unpack(x[None])[2]).reshape(-1),
+                                    torch.zeros(n, dtype=torch.float64)) / T ** 0.5
+                     for name, term in (("lumbopelvic", lambda r: fit.lumbopelvic(body, r)),
+                                        ("pose_prior", lambda r: fit.pose_prior(r, torch.zeros_like(r), prior)))}
+    none = torch.zeros(0, dtype=torch.long)
+
+    def linearize(X, g):
+        """The blocks and their derivatives, from the skeleton's own Jacobian."""
+        root_rotation, root_position, rotations = frames.unpack(X)
+        v = layout.unpack(g)
+        joints, points, d_joints, d_points = body.posed_with_jacobian(
+            state["log_scale"], root_rotation, root_position, rotations, state["keypoint_shift"], which=derived)
+        r = {k: value for k, (value, _) in blocks(joints, points, rotations, v).items()}
+        d_foot = d_points[:, [derived.index(i) for i in body.foot_index]]           # (T, 4, 3, n)
+        camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
+        J_X, J_camera = fit.reprojection_jacobian(points[:, body.keypoint_index],
+                                                  d_points[:, :len(body.keypoint_index)], camera, confidence)
+        out = {"reprojection": Linearized(r["reprojection"], 1, J_X[..., None, :], camera_columns, J_camera),
+               "camera": Linearized(r["camera"], 0, None, camera_columns,
+                                    torch.diag(torch.tensor([1.0] * 3 + [10.0] * 3, dtype=X.dtype))[None])}
+        # Differences of neighbouring frames: -/+ the frames' derivatives.
+        for name, scale, d_values in (
+                ("foot_velocity", fit.foot_velocity_scale(probability, obs.rate)[..., None, None], d_foot),
+                ("smoothness", fit.smoothness_scale(T, body.n_joints, obs.rate), d_joints)):
+            J = torch.stack([-scale * d_values[:-1], scale * d_values[1:]], -2)
+            out[name] = Linearized(r[name], 2, J, none, X.new_zeros(r[name].shape + (0,)))
+        scale = fit.foot_slide_scale(bout)                                                # (T, 4)
+        J_centres = X.new_zeros(T, 4, 3, len(columns["bout_centres"]))
+        t, k = torch.nonzero(bout >= 0, as_tuple=True)
+        for axis in range(3):
+            J_centres[t, k, axis, 3 * bout[t, k] + axis] = -scale[t, k]
+        out["foot_slide"] = Linearized(r["foot_slide"], 1, (scale[..., None, None] * d_foot)[..., None, :],
+                                       columns["bout_centres"], J_centres)
+        scale = fit.share(probability)
+        out["flat_floor"] = Linearized(r["flat_floor"], 1, (scale[..., None] * d_foot[..., 2, :])[..., None, :],
+                                       columns["floor_level"], -scale[..., None])
+        for name, rows in rotation_rows.items():
+            out[name] = Linearized(r[name], 1, rows[:, None].expand(T, -1, 1, n), none,
+                                   X.new_zeros(T, len(rows), 0))
+        parts = [lateral, medial, heel, toe]
+        roll = fit.foot_roll_jacobian(*(points[:, i] for i in parts),
+                                      torch.stack([d_points[:, [derived.index(j) for j in i]] for i in parts], 2),
+                                      rest_rise, flat)
+        out["foot_roll"] = Linearized(r["foot_roll"], 1, roll[..., None, :], none, X.new_zeros(T, 2, 0))
+        return out
+
+    return _Problem(terms, linearize, frames.pack(state), layout.pack(state), layout, frames)
+
+
+def _prior_mask(body) -> torch.Tensor:
+    """(J-1, 3) 1 on the rotations of the hips and ankles: what the 2D keypoints see least
+    of (a thigh's twist, a foot's roll) is in them."""
+    mask = torch.zeros(body.n_joints - 1, 3, dtype=torch.float64)
+    names = body.joint_names[1:]
+    for joint in ("hip_r", "hip_l", "ankle_r", "ankle_l"):
+        mask[names.index(joint)] = 1.0
+    return mask
+
+
+class _Layout:
+    """Named state tensors packed into one vector of unknowns, and back."""
+
+    def __init__(self, state: dict, names):
+        self.shapes = {n: state[n].shape for n in names}
+
+    def pack(self, state: dict) -> torch.Tensor:
+        return torch.cat([state[n].reshape(-1) for n in self.shapes])
+
+    def columns(self) -> dict:
+        """Each name's places in the vector."""
+        places, start = {}, 0
+        for name, shape in self.shapes.items():
+            places[name] = torch.arange(start, start + shape.numel())
+            start += shape.numel()
+        return places
+
+    def unpack(self, g: torch.Tensor) -> dict:
+        values, start = {}, 0
+        for name, shape in self.shapes.items():
+            size = shape.numel()
+            values[name] = g[start:start + size].reshape(shape)
+            start += size
+        return values
+
+
+class _FrameLayout:
+    """A frame's unknowns, one row of X (T, 6 + 3 (J-1)): the pelvis's axis-angle and
+    position in W, then each joint's axis-angle."""
+
+    def __init__(self, frames: int, joints: int):
+        self.frames, self.joints = frames, joints
+        self.width = 6 + 3 * joints
+
+    def pack(self, state: dict) -> torch.Tensor:
+        return torch.cat([state["root_rotation"], state["root_position"],
+                          state["rotations"].reshape(self.frames, -1)], 1)
+
+    def unpack(self, X: torch.Tensor):
+        return X[:, :3], X[:, 3:6], X[:, 6:].reshape(len(X), self.joints, 3)
 
 
 def _observed(obs: Observations):

@@ -113,3 +113,46 @@ def test_shipped_template_is_what_the_model_gives(generic):
         np.testing.assert_allclose(fresh["knee_coupling"][knee], shipped["knee_coupling"][knee], atol=1e-6)
     model_markers = {m.name for m in generic.markers}
     assert set(shipped["markers"]) <= model_markers          # what refine writes, ik can track
+
+
+def _jacobian_by_forward_mode(function, x):
+    from torch.func import jacfwd
+
+    return jacfwd(function)(x)
+
+
+def test_pose_derivatives_are_those_of_forward(body):
+    """posed_with_jacobian against Torch's forward mode through `forward`: bent knees and
+    elbows (the coupled and hinged joints), the rest pose (the small-angle series), a subset
+    of points."""
+    generator = torch.Generator().manual_seed(1)
+    T, n = 3, 6 + 3 * (body.n_joints - 1)
+    X = 0.6 * torch.randn(T, n, generator=generator, dtype=torch.float64)
+    X[0, 6:] = 0.0
+    log_scale = 0.1 * torch.randn(len(GROUPS), generator=generator, dtype=torch.float64)
+    unpack = lambda X: (X[:, :3], X[:, 3:6], X[:, 6:].reshape(len(X), -1, 3))  # noqa: E731
+    which = body.keypoint_index[::3] + [body.point_names.index("r_5meta")]
+
+    def posed(X):
+        joints, points = body(log_scale, *unpack(X))
+        return torch.cat([joints, points[:, which]], 1)
+
+    full = _jacobian_by_forward_mode(posed, X)                          # (T, Q, 3, T, n)
+    expected = torch.stack([full[t, :, :, t] for t in range(T)])
+    joints, points, d_joints, d_points = body.posed_with_jacobian(log_scale, *unpack(X), which=which)
+    torch.testing.assert_close(torch.cat([d_joints, d_points], 1), expected, atol=1e-10, rtol=0)
+    torch.testing.assert_close(points, body(log_scale, *unpack(X))[1])
+
+
+def test_shape_derivatives_are_those_of_forward(body):
+    generator = torch.Generator().manual_seed(2)
+    T = 3
+    X = 0.6 * torch.randn(T, 6 + 3 * (body.n_joints - 1), generator=generator, dtype=torch.float64)
+    pose = (X[:, :3], X[:, 3:6], X[:, 6:].reshape(T, -1, 3))
+    shape = torch.cat([0.1 * torch.randn(len(GROUPS), generator=generator, dtype=torch.float64),
+                       0.02 * torch.randn(33 * 3, generator=generator, dtype=torch.float64)])
+    which = body.keypoint_index + [body.point_names.index("head_top")]
+    expected = _jacobian_by_forward_mode(
+        lambda s: body(s[:len(GROUPS)], *pose, s[len(GROUPS):].reshape(33, 3))[1][:, which], shape)
+    _, derivatives = body.shape_jacobian(shape[:len(GROUPS)], *pose, shape[len(GROUPS):].reshape(33, 3), which=which)
+    torch.testing.assert_close(derivatives, expected, atol=1e-12, rtol=0)

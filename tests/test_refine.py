@@ -131,7 +131,7 @@ def test_no_refine_writes_the_initial_estimate(scene, tmp_path, capsys):
 def test_bad_input_is_refused_and_nothing_written(scene, tmp_path, capsys, args, message):
     folder, _, _ = scene
     shipped = Path(__file__).parents[1] / "configs" / "walking.yaml"
-    (tmp_path / "typo.yaml").write_text(shipped.read_text().replace("  iterations: 200", "  iteratons: 200"))
+    (tmp_path / "typo.yaml").write_text(shipped.read_text().replace("  iterations: 20 ", "  iteratons: 20 "))
     args = [a.replace("typo.yaml", str(tmp_path / "typo.yaml")) for a in args]
     out = tmp_path / "out"
     assert main(["refine", str(folder / "keypoints.npz"), "--camera", str(folder / "camera.yaml"),
@@ -255,8 +255,65 @@ def test_foot_roll_is_a_flat_foots_tilt_across_its_width():
     def roll(yaw, pitch, angle, down):
         R = torch.tensor(Rotation.from_euler("ZYX", [yaw, pitch, angle]).as_matrix())
         across = fit.foot_across(*(foot @ R.T)[:, None, None])
-        return float(fit.foot_roll(across, rest_rise, torch.full((1, 1), down, dtype=torch.float64)))
+        return float((fit.foot_roll(across, rest_rise, torch.full((1, 1), down, dtype=torch.float64)) ** 2).sum())
 
     assert roll(0.7, 0.3, 0.0, 1.0) < np.sin(np.radians(0.5)) ** 2
     assert roll(0.7, 0.3, 0.2, 1.0) ** 0.5 == pytest.approx(np.sin(0.2), rel=0.1)
     assert roll(0.7, 0.3, 0.2, 0.0) == 0.0
+
+
+def _stage_problems(scene):
+    from drakecap import refine
+    from drakecap.config import load_config
+
+    folder, body, _ = scene
+    settings = load_config("walking").refine
+    obs = fit.observations(Keypoints.load(folder / "keypoints.npz"), Camera.load(folder / "camera.yaml"),
+                           settings.filter_hz)
+    state = refine._initial_estimate(body, obs, 1.75, settings)
+    return body, state, obs, settings, refine
+
+
+def test_the_stages_derivatives_are_those_of_their_terms(scene):
+    """Each stage's hand-made derivatives (the skeleton's Jacobian through each term)
+    against Torch's forward mode through the terms themselves, away from the start."""
+    from drakecap.solvers.least_squares import LeastSquares, _ForwardMode
+
+    body, state, obs, _, refine = _stage_problems(scene)
+    generator = torch.Generator().manual_seed(3)
+    for problem in (refine._shape_problem(body, state, obs, 1.75), refine._pose_problem(body, state, obs)):
+        X = problem.X + 0.05 * torch.randn(problem.X.shape, generator=generator, dtype=torch.float64)
+        g = problem.g + 0.01 * torch.randn(problem.g.shape, generator=generator, dtype=torch.float64)
+        names = problem.terms(X, g)
+        given = problem.linearize(X, g)
+        expected = _ForwardMode(LeastSquares(problem.terms, dict.fromkeys(names, 1.0), X, g), X, g)(X, g)
+        assert set(given) == set(expected)
+        for name, block in expected.items():
+            mine = given[name]
+            torch.testing.assert_close(mine.r.reshape(block.r.shape), block.r)
+            if block.J_X is not None:
+                torch.testing.assert_close(mine.J_X.reshape(block.J_X.shape), block.J_X, atol=1e-9, rtol=1e-7)
+            J_g = torch.zeros_like(block.J_g)
+            J_g[..., mine.columns] = mine.J_g.reshape(block.J_g.shape[:-1] + (-1,))
+            torch.testing.assert_close(J_g, block.J_g, atol=1e-9, rtol=1e-7)
+
+
+def test_the_pose_prior_holds_the_hips_and_ankles_near_the_3d_fit(scene):
+    """Weighted, it keeps the hips' and ankles' rotations near the fit to the 3D landmarks;
+    the knees, which it leaves alone, move as freely as without it."""
+    from drakecap import refine
+
+    body, state, obs, settings, _ = _stage_problems(scene)
+    start = state["rotations"].clone()
+    held = [body.joint_names.index(n) - 1 for n in ("hip_r", "hip_l", "ankle_r", "ankle_l")]
+    knees = [body.joint_names.index(n) - 1 for n in ("knee_r", "knee_l")]
+    moved = {}
+    for weight in (0.0, 1000.0):
+        trial = {k: (v.clone() if isinstance(v, torch.Tensor) else v) for k, v in state.items()}
+        problem = refine._pose_problem(body, trial, obs)
+        X, _, _ = refine._minimise(problem, dict(settings.stage2.__dict__, pose_prior=weight), settings,
+                                   "test", False)
+        change = (problem.frames.unpack(X)[2] - start).abs()
+        moved[weight] = (float(change[:, held].mean()), float(change[:, knees, 1].mean()))
+    assert moved[1000.0][0] < 0.2 * moved[0.0][0]
+    assert moved[1000.0][1] > 0.5 * moved[0.0][1]

@@ -16,7 +16,7 @@ import torch
 from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 
-from drakecap.body.model import FOOT_POINTS, GROUPS, BodyModel, axis_angle_to_matrix
+from drakecap.body.model import FOOT_POINTS, GROUPS, BodyModel, axis_angle_to_matrix, left_jacobian, skew
 from drakecap.io.keypoints_file import LANDMARK_NAMES as N
 
 # Lumbopelvic rhythm: of the flexion between trunk and thighs, the lumbar spine takes
@@ -163,6 +163,10 @@ def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, obs: Observat
     root_rotation = torch.tensor(torso_frames(obs.world), requires_grad=True)
     rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64, requires_grad=True)
     centre = torch.zeros(T, 3, dtype=torch.float64, requires_grad=True)
+    # L-BFGS from the rest pose, stopped early: what it leaves near the rest pose is what the
+    # landmarks hardly fix (a thigh's twist). Run to convergence (Gauss-Newton), the fit
+    # follows the landmarks' noise there, and the refinement starts further off (walking1
+    # CV+IK 6.0 -> 8.2 deg, benchmarks/synthetic_monocular.py).
     optimizer = torch.optim.LBFGS([root_rotation, rotations, centre], max_iter=iterations,
                                   line_search_fn="strong_wolfe")
 
@@ -170,14 +174,15 @@ def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, obs: Observat
         optimizer.zero_grad()
         _, points = body(shape, root_rotation, centre, rotations)
         loss = (weight * (points[:, body.keypoint_index] - target) ** 2).sum() / T
-        loss = loss + 1e-4 * (rotations ** 2).sum() / T + 10.0 * lumbopelvic(body, rotations)
+        loss = loss + 1e-4 * (rotations ** 2).sum() / T + 10.0 * (lumbopelvic(body, rotations) ** 2).sum()
         loss.backward()
         return loss
 
     optimizer.step(closure)
+    root_rotation, rotations = root_rotation.detach(), rotations.detach()
     with torch.no_grad():
         _, points = body(shape, root_rotation, torch.zeros(T, 3, dtype=torch.float64), rotations)
-    return {"root_rotation": root_rotation.detach().numpy(), "rotations": rotations.detach().numpy(),
+    return {"root_rotation": root_rotation.numpy(), "rotations": rotations.numpy(),
             "points_C": points.numpy()}
 
 
@@ -319,36 +324,90 @@ def project(points_W: torch.Tensor, rotvec_CW: torch.Tensor, R_CW0: torch.Tensor
     return (p_C[..., :2] / z) * torch.stack([K[0, 0], K[1, 1]]) + torch.stack([K[0, 2], K[1, 2]])
 
 
+def share(weight: torch.Tensor) -> torch.Tensor:
+    """sqrt(weight / its sum): residuals so scaled sum to a weighted mean of their squares."""
+    return (weight / weight.sum().clamp(min=1e-9)).sqrt()
+
+
+# The loss terms. Each returns residuals r whose sum of squares is the term (a mean of
+# squares), so that a Gauss-Newton solve can use them as they are; the first dimension
+# of each frame-wise term is its frame (of its first frame, for differences).
+
 def reprojection(points_W, camera, obs_uv: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
-    """Confidence-weighted mean squared pixel error."""
-    residual = project(points_W, *camera) - obs_uv
-    return (confidence * (residual ** 2).sum(-1)).sum() / confidence.sum().clamp(min=1e-9)
+    """Confidence-weighted mean squared pixel error: (T, K, 2) px."""
+    return share(confidence)[..., None] * (project(points_W, *camera) - obs_uv)
+
+
+def reprojection_jacobian(points_W, dpoints_W, camera, confidence: torch.Tensor):
+    """`reprojection`'s residuals by the frame's unknowns, (T, K, 2, n), from the points'
+    derivatives dpoints_W (T, K, 3, n); and by the camera's rotation vector and p_CW,
+    (T, K, 2, 6)."""
+    rotvec_CW, R_CW0, p_CW, K = camera
+    R_CW = axis_angle_to_matrix(rotvec_CW) @ R_CW0
+    p_WC = points_W @ R_CW.T                                          # the points turned into C axes
+    p_C = p_WC + p_CW
+    z = p_C[..., 2].clamp(min=0.05)
+    f = torch.stack([K[0, 0], K[1, 1]])
+    # d pixel / d p_C (T, K, 2, 3): f / z on the image axes, - f p / z^2 along the optical axis.
+    d_pC = torch.zeros(p_C.shape[:-1] + (2, 3), dtype=p_C.dtype)
+    d_pC[..., 0, 0], d_pC[..., 1, 1] = f[0] / z, f[1] / z
+    d_pC[..., :, 2] = -f * p_C[..., :2] / z[..., None] ** 2
+    d_pC = share(confidence)[..., None, None] * d_pC
+    J_X = d_pC @ R_CW @ dpoints_W
+    # A change d of the rotation vector turns p_WC by J_l(rotvec) d (world-frame turn).
+    d_rotvec = -d_pC @ skew(p_WC) @ left_jacobian(rotvec_CW)
+    return J_X, torch.cat([d_rotvec, d_pC], -1)
 
 
 def foot_velocity(foot_W: torch.Tensor, probability: torch.Tensor, rate: float) -> torch.Tensor:
-    """Heel/toe squared speed (m^2/s^2), weighted by contact probability."""
-    speed2 = ((foot_W[1:] - foot_W[:-1]) * rate).pow(2).sum(-1)
-    weight = 0.5 * (probability[1:] + probability[:-1])
-    return (weight * speed2).sum() / weight.sum().clamp(min=1e-9)
+    """Heel/toe squared speed, weighted by contact probability: (T-1, 4, 3) m/s."""
+    return foot_velocity_scale(probability, rate)[..., None] * (foot_W[1:] - foot_W[:-1])
 
 
-def foot_slide(foot_W: torch.Tensor, bouts) -> torch.Tensor:
-    """Mean squared spread (m^2) of each heel/toe position within each contact bout."""
-    total, count = foot_W.new_zeros(()), 0
+def foot_velocity_scale(probability: torch.Tensor, rate: float) -> torch.Tensor:
+    """(T-1, 4) what `foot_velocity` multiplies each heel/toe step by (1/s)."""
+    return share(0.5 * (probability[1:] + probability[:-1])) * rate
+
+
+def bout_index(bouts, frames: int) -> torch.Tensor:
+    """(T, 4) the number of the contact bout each heel/toe frame belongs to (bouts counted
+    point by point, as `bouts` lists them), -1 outside every bout."""
+    index = torch.full((frames, len(bouts)), -1, dtype=torch.long)
+    count = 0
     for k, point_bouts in enumerate(bouts):
         for start, end in point_bouts:
-            segment = foot_W[start:end, k]
-            total = total + (segment - segment.mean(0)).pow(2).sum()
-            count += end - start
-    return total / max(count, 1)
+            index[start:end, k] = count
+            count += 1
+    return index
 
 
-def flat_floor(foot_W: torch.Tensor, probability: torch.Tensor, rest_height: torch.Tensor) -> torch.Tensor:
-    """Variance (m^2) of heel/toe heights (above their rest heights) over all contacts."""
-    height = foot_W[..., 2] - rest_height
-    weight = probability
-    mean = (weight * height).sum() / weight.sum().clamp(min=1e-9)
-    return (weight * (height - mean) ** 2).sum() / weight.sum().clamp(min=1e-9)
+def bout_centres(foot_W: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """(B, 3) the mean heel/toe position of each contact bout (`bout_index`)."""
+    inside = index >= 0
+    count = int(index.max()) + 1 if inside.any() else 0
+    total = foot_W.new_zeros(count, 3).index_add(0, index[inside], foot_W[inside])
+    frames = foot_W.new_zeros(count).index_add(0, index[inside], foot_W.new_ones(int(inside.sum())))
+    return total / frames[:, None]
+
+
+def foot_slide(foot_W: torch.Tensor, index: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+    """Mean squared distance (m^2) of each heel/toe from its bout's centre, over the frames
+    in contact: (T, 4, 3) m. `centres` (B, 3) are unknowns of their own: at their best,
+    the bouts' means, this is the spread within each bout."""
+    return foot_slide_scale(index)[..., None] * (foot_W - centres[index.clamp(min=0)])
+
+
+def foot_slide_scale(index: torch.Tensor) -> torch.Tensor:
+    """(T, 4) what `foot_slide` multiplies each heel/toe's distance by."""
+    return share((index >= 0).to(torch.float64))
+
+
+def flat_floor(foot_W: torch.Tensor, probability: torch.Tensor, rest_height: torch.Tensor,
+               level: torch.Tensor) -> torch.Tensor:
+    """Heights of the heels/toes above their rest heights, less a common level (1,),
+    weighted by contact probability: (T, 4) m. At the best level, their weighted mean,
+    this is the variance of the heights over all contacts."""
+    return share(probability) * (foot_W[..., 2] - rest_height - level)
 
 
 def foot_across(lateral_W: torch.Tensor, medial_W: torch.Tensor, heel_W: torch.Tensor,
@@ -363,24 +422,47 @@ def foot_across(lateral_W: torch.Tensor, medial_W: torch.Tensor, heel_W: torch.T
 
 
 def foot_roll(across_W: torch.Tensor, rest_rise: torch.Tensor, probability: torch.Tensor) -> torch.Tensor:
-    """Mean squared roll (sin^2) of each foot while flat on the floor: the vertical
-    component of its across-foot axis less the rest pose's, weighted by the probability
-    that heel and toe are both down. across_W (T, 2, 3); rest_rise (2,); probability (T, 2)."""
-    tilt = across_W[..., 2] - rest_rise
-    return (probability * tilt ** 2).sum() / probability.sum().clamp(min=1e-9)
+    """Roll (sin) of each foot while flat on the floor: the vertical component of its
+    across-foot axis less the rest pose's, weighted by the probability that heel and toe
+    are both down: (T, 2). across_W (T, 2, 3); rest_rise (2,); probability (T, 2)."""
+    return share(probability) * (across_W[..., 2] - rest_rise)
+
+
+def foot_roll_jacobian(lateral_W, medial_W, heel_W, toe_W, d_points, rest_rise, probability):
+    """`foot_roll`'s residuals (T, 2) by the frame's unknowns, (T, 2, n): the across-foot
+    axis's derivative by its four points times
+    their derivatives d_points (T, 2, 4, 3, n) (lateral, medial, heel, toe)."""
+    # Each foot's rise depends on its own four points only: one gradient of their sum gives all.
+    points = torch.stack([lateral_W, medial_W, heel_W, toe_W], -2).detach().requires_grad_(True)  # (T, 2, 4, 3)
+    with torch.enable_grad():
+        foot_across(*points.unbind(-2))[..., 2].sum().backward()
+    d_rise = points.grad
+    return share(probability)[..., None] * torch.einsum("tfpa,tfpan->tfn", d_rise, d_points)
 
 
 def lumbopelvic(body: BodyModel, rotations: torch.Tensor) -> torch.Tensor:
-    """Mean squared departure (rad^2) of the lumbar flexion from LUMBAR_SHARE of the hips'.
+    """Departure of the lumbar flexion from LUMBAR_SHARE of the hips', its mean square the
+    term: (T,) rad.
 
     Flexion is the rotation about the left-right axis (y at rest): + leans the trunk forward
     at the lumbar joint, - swings the thigh forward at a hip."""
     names = body.joint_names[1:]
     lumbar = rotations[:, names.index("lumbar"), 1]
     hips = -0.5 * (rotations[:, names.index("hip_r"), 1] + rotations[:, names.index("hip_l"), 1])
-    return ((lumbar - LUMBAR_SHARE * hips) ** 2).mean()
+    return (lumbar - LUMBAR_SHARE * hips) / len(rotations) ** 0.5
 
 
 def smoothness(joints_W: torch.Tensor, rate: float) -> torch.Tensor:
-    """Mean squared joint linear speed (m^2/s^2)."""
-    return ((joints_W[1:] - joints_W[:-1]) * rate).pow(2).sum(-1).mean()
+    """Joint linear velocities, their mean squared norm the term: (T-1, J, 3) m/s."""
+    return (joints_W[1:] - joints_W[:-1]) * smoothness_scale(*joints_W.shape[:2], rate)
+
+
+def pose_prior(rotations: torch.Tensor, reference: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Departure of the rotations that `mask` (J-1, 3) picks from a reference pose's (both
+    (T, J-1, 3) axis-angles), its mean square over those the term: (T, J-1, 3) rad."""
+    return mask * (rotations - reference) / (len(rotations) * mask.sum()) ** 0.5
+
+
+def smoothness_scale(frames: int, joints: int, rate: float) -> float:
+    """What `smoothness` multiplies each joint's step by (1/s)."""
+    return rate / ((frames - 1) * joints) ** 0.5

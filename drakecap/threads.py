@@ -1,0 +1,54 @@
+"""How many threads the Torch and OpenCV stages use.
+
+A laptop's two cores are rarely both free, and a batch of videos never leaves them
+free: Torch's default of one intra-op thread per core then spends its time waiting for
+the busiest core (measured by benchmarks/threads.py; figures in docs/validation.md).
+One thread per stage is the default; `--threads N` or DRAKECAP_THREADS=N choose
+another count.
+"""
+
+from __future__ import annotations
+
+import os
+
+from drakecap.errors import DrakecapError
+
+ENV = "DRAKECAP_THREADS"
+DEFAULT = 1
+MAX = 256
+
+
+def resolve(threads: int | None = None) -> int:
+    """The thread count: `threads` if given, else $DRAKECAP_THREADS, else DEFAULT."""
+    if threads is None:
+        text = os.environ.get(ENV, "").strip()
+        if not text:
+            return DEFAULT
+        try:
+            threads = int(text)
+        except ValueError:
+            raise DrakecapError(f"{ENV}={text!r}: give a whole number of threads") from None
+    if not 1 <= threads <= MAX:
+        raise DrakecapError(f"{threads} threads: give 1-{MAX}")
+    return threads
+
+
+def set_threads(threads: int | None = None) -> int:
+    """Sets Torch's intra-op threads, OpenCV's threads and its FFmpeg decoder's, and (for
+    libraries not loaded yet) the OpenMP/BLAS variables; -> the count used."""
+    threads = resolve(threads)
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = str(threads)
+    # OpenCV's FFmpeg backend reads its decoder options when a capture opens.
+    os.environ["OPENCV_FFMPEG_CAPTURE_OPTIONS"] = f"threads;{threads}"
+    import cv2
+    import torch
+
+    torch.set_num_threads(threads)
+    # The inter-op pool can be sized only before its first use; where it has run, it stays.
+    try:
+        torch.set_num_interop_threads(threads)
+    except RuntimeError:
+        pass
+    cv2.setNumThreads(threads)
+    return threads

@@ -1,0 +1,83 @@
+"""The sequence least-squares solver (solvers/least_squares.py) on small problems made here."""
+
+import pytest
+import torch
+
+from drakecap.solvers.least_squares import LeastSquares, Linearized, solve
+
+T = 12
+
+
+def _arm_problem() -> LeastSquares:
+    """A two-link planar arm per frame (two angles) reaching for noisy targets from a
+    common base (a global, with a pull of its own), its elbow's speed smoothed between
+    frames: per-frame, neighbouring-frame, mixed and global-only blocks, all nonlinear."""
+    generator = torch.Generator().manual_seed(0)
+    t = torch.linspace(0, 1, T, dtype=torch.float64)
+    true = torch.stack([0.5 + t, 1.0 - 0.5 * t], 1)
+    lengths = (0.4, 0.3)
+
+    def reach(angles, base):
+        a, b = angles[:, 0], angles[:, 0] + angles[:, 1]
+        elbow = torch.stack([lengths[0] * torch.cos(a), lengths[0] * torch.sin(a)], 1) + base
+        hand = elbow + torch.stack([lengths[1] * torch.cos(b), lengths[1] * torch.sin(b)], 1)
+        return elbow, hand
+
+    base = torch.tensor([0.1, -0.2], dtype=torch.float64)
+    target = reach(true, base)[1] + 0.01 * torch.randn(T, 2, generator=generator, dtype=torch.float64)
+
+    def residuals(X, g):
+        elbow, hand = reach(X, g)
+        return {"reach": (hand - target, 1), "smooth": (elbow[1:] - elbow[:-1], 2),
+                "base": (g - torch.tensor([0.0, 0.0], dtype=g.dtype), 0)}
+
+    start = torch.zeros(T, 2, dtype=torch.float64)
+    return LeastSquares(residuals, {"reach": 1.0, "smooth": 0.3, "base": 0.01}, start,
+                        torch.zeros(2, dtype=torch.float64))
+
+
+def test_gauss_newton_reaches_the_lbfgs_optimum():
+    problem = _arm_problem()
+    gauss_newton = solve(problem, "gauss-newton", max_iterations=100, tolerance=1e-14)
+    lbfgs = solve(problem, "lbfgs", max_iterations=5000, tolerance=1e-16)
+    assert gauss_newton.converged
+    assert gauss_newton.iterations < 40
+    assert gauss_newton.cost == pytest.approx(lbfgs.cost, rel=1e-6)
+    torch.testing.assert_close(gauss_newton.frames, lbfgs.frames, atol=1e-4, rtol=0)
+    torch.testing.assert_close(gauss_newton.globals, lbfgs.globals, atol=1e-4, rtol=0)
+
+
+def test_given_derivatives_are_used_as_given():
+    """With `linearize`, the solver takes the problem's own derivatives: the forward-mode
+    ones, given back, solve as the solver's own do; zero ones leave it where it started."""
+    from drakecap.solvers.least_squares import _ForwardMode
+
+    problem = _arm_problem()
+    plain = solve(problem, "gauss-newton", max_iterations=100, tolerance=1e-12)
+    forward = _ForwardMode(problem, problem.frames, problem.globals)
+
+    def zero(X, g):
+        blocks = forward(X, g)
+        return {k: Linearized(b.r, b.span, None if b.J_X is None else 0 * b.J_X, b.columns, 0 * b.J_g)
+                for k, b in blocks.items()}
+
+    given = solve(LeastSquares(problem.residuals, problem.weights, problem.frames, problem.globals, forward),
+                  "gauss-newton", max_iterations=100, tolerance=1e-12)
+    stuck = solve(LeastSquares(problem.residuals, problem.weights, problem.frames, problem.globals, zero),
+                  "gauss-newton", max_iterations=100, tolerance=1e-12)
+    assert given.iterations == plain.iterations
+    assert given.cost == pytest.approx(plain.cost, rel=1e-9)
+    assert stuck.cost == pytest.approx(stuck.history[0], rel=1e-12)
+    assert stuck.cost > 10 * plain.cost
+
+
+def test_a_residual_that_no_unknown_moves_is_held():
+    """An unknown that no residual moves (a hinge's unused axis) keeps its value."""
+    def residuals(X, g):
+        return {"fit": (X[:, :1] - 2.0, 1)}
+
+    start = torch.zeros(4, 2, dtype=torch.float64)
+    start[:, 1] = 0.7
+    solution = solve(LeastSquares(residuals, {"fit": 1.0}, start, torch.zeros(0, dtype=torch.float64)))
+    torch.testing.assert_close(solution.frames[:, 0], torch.full((4,), 2.0, dtype=torch.float64))
+    torch.testing.assert_close(solution.frames[:, 1], torch.full((4,), 0.7, dtype=torch.float64))
