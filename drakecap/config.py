@@ -101,7 +101,10 @@ def _load(path: Path) -> ActivityConfig:
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
-        raise DrakecapError(f"{path}: not valid YAML ({error})") from None
+        mark = getattr(error, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(error, "problem", None) or "unreadable"
+        raise DrakecapError(f"{path}: not valid YAML ({where}{problem})") from None
     return _build(ActivityConfig, data, f"{path}")
 
 

@@ -22,7 +22,7 @@ from tqdm import tqdm
 from drakecap.camera import camera_for_video
 from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import LANDMARK_NAMES, REASONS, Keypoints
-from drakecap.io.outputs import staged_output, write_json
+from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.io.video import frames, video_info
 from drakecap.pose.blazepose import MIN_PRESENCE, BlazePose, RoiSmoother, roi_from_points
 from drakecap.pose.tracking import (FOLLOW_GATE, choose_track, is_following, link_tracks,
@@ -55,6 +55,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     (and OUT/overlay.webm with `overlay`); returns the keypoints. `model`: a BlazePose to
     reuse across videos (building one takes about a second); `threads`: see drakecap.threads."""
     set_threads(threads)
+    check_output_folder(out_dir)
     info = video_info(video)
     camera = camera_for_video(info.width, info.height, calibration, device,
                               camera_name or Path(video).stem)

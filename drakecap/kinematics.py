@@ -9,6 +9,7 @@ and `ik_report.json`.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 import warnings
@@ -21,7 +22,7 @@ from tqdm import tqdm
 from drakecap.errors import DrakecapError
 from drakecap.io.c3d import read_c3d
 from drakecap.io.opensim_files import MarkerData, TimeSeries, read_storage, read_trc, write_storage
-from drakecap.io.outputs import staged_output, write_json
+from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.models.library import DEFAULT_MODEL, load_model
 from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
@@ -103,6 +104,7 @@ def run_ik(*, markers_path: str | Path, out_dir: str | Path, mass: float,
     `static_on_floor`: the static trial stands on z = 0 (the video's rest
     pose), so the model's feet are put there too."""
     check_subject(mass, height)
+    check_output_folder(out_dir)
     trial = read_markers(markers_path)
     static = read_markers(static_path) if static_path is not None else None
     generic = load_model(model)
@@ -119,10 +121,27 @@ def run_ik(*, markers_path: str | Path, out_dir: str | Path, mass: float,
     wall = time.perf_counter() - start
     report = ik_report(solution, targets.weights, scaling, wall, solver,
                        markers_path=str(markers_path), static_path=static_path)
+    report["gaps"] = _gaps(trial, {m.name for m in skeleton.markers})
     result = KinematicsResult(skeleton, solution, report)
     with staged_output(out_dir) as staging:
         result.save(staging)
     return result
+
+
+def _gaps(trial: MarkerData, used: set[str]) -> dict:
+    """What of the trial IK could not use, said as a warning too: markers of the model's that
+    the trial names but never places (rows cut short), frames with no marker at all."""
+    seen = np.isfinite(trial.p_GM).all(axis=-1)                                    # (T, M)
+    never = [name for name, column in zip(trial.names, seen.T) if name in used and not column.any()]
+    empty = int((~seen.any(axis=1)).sum())
+    log = logging.getLogger("drakecap")
+    if never:
+        log.warning(f"{len(never)} of the trial's {len(trial.names)} markers have no position in any "
+                    f"frame: {', '.join(never[:8])}{' ...' if len(never) > 8 else ''}")
+    if empty:
+        log.warning(f"{empty} of {len(trial.time)} frames have no marker at all: IK holds the pose "
+                    f"of the frame before there (ik_report.json: gaps)")
+    return {"markers_never_seen": never, "frames_without_markers": empty}
 
 
 def _finite(value: float) -> float | None:

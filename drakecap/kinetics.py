@@ -20,7 +20,7 @@ from tqdm import tqdm
 from drakecap.errors import DrakecapError
 from drakecap.io.external_loads import ExternalLoad, read_external_loads
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
-from drakecap.io.outputs import staged_output, write_json
+from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.kinematics import read_kinematics
 from drakecap.models.library import load_model
 from drakecap.models.plant import build_plant
@@ -103,6 +103,7 @@ def run_id(*, kinematics_path: str | Path, model: str, grf_path: str | Path,
            cutoff_hz: float | None = 6.0, start: float | None = None, end: float | None = None,
            bodies: dict[str, str] | None = None, quiet: bool = False) -> Kinetics:
     """Inverse dynamics with measured loads; writes joint_moments.sto."""
+    check_output_folder(out_dir)
     skeleton = load_model(model)
     sp = build_plant(skeleton)
     for name in (bodies or {}).values():

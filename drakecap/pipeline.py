@@ -23,7 +23,8 @@ from drakecap import __version__
 from drakecap.config import ACTIVITIES
 from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import read_storage
-from drakecap.io.outputs import write_json
+from drakecap.io.outputs import check_output_folder, write_json
+from drakecap.solvers.scaling import check_subject
 
 STAGES = ("keypoints", "refine", "ik", "dynamics")
 STAMP = "stage.json"
@@ -61,99 +62,119 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     video, out = Path(video), Path(out_dir)
     if not video.is_file():
         raise DrakecapError(f"{video}: no such file")
+    check_subject(mass, height)
+    check_output_folder(out)
     if window is not None and not 0 <= window[0] < window[1]:
         raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s: it must start at 0 s or later and end after it starts")
     stages = _selected(first, last, dynamics)
+    stopped_before_dynamics = dynamics and "dynamics" not in stages
+    dynamics = "dynamics" in stages
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"inputs": {"video": str(video.resolve()), "height_m": height, "mass_kg": mass,
-                          "calibration": str(calibration) if calibration else None, "device": device,
-                          "activity": activity},
-               "versions": _versions(), "stages": {}, "flags": []}
+    try:
+        summary = {"inputs": {"video": str(video.resolve()), "height_m": height, "mass_kg": mass,
+                              "calibration": str(calibration) if calibration else None, "device": device,
+                              "activity": activity},
+                   "versions": _versions(), "stages": {}, "flags": []}
 
-    def stage(name, inputs: dict, run):
-        folder = out / name
-        signature = _signature(inputs)
-        stamp = folder / STAMP
-        if name not in stages:
-            if not stamp.exists():
-                raise DrakecapError(f"stage {name} has not run in {out}: start from it (--from {name})")
-            summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "outside --from/--to"}
-            return
-        # --from asks for those stages again; otherwise an unchanged stage is skipped.
-        if not (force or first) and stamp.exists() and json.loads(stamp.read_text())["signature"] == signature:
-            summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "inputs unchanged"}
-            log(f"{name}: up to date, skipped")
-            return
-        stamp.unlink(missing_ok=True)
-        start = time.perf_counter()
-        run(folder)
-        record = {"signature": signature, "inputs": inputs, "wall_time_s": round(time.perf_counter() - start, 2)}
-        write_json(stamp, record)
-        summary["stages"][name] = record
-        log(f"{name}: done in {record['wall_time_s']:.1f} s")
+        def stage(name, inputs: dict, run):
+            folder = out / name
+            signature = _signature(inputs)
+            stamp = folder / STAMP
+            if name not in stages:
+                if STAGES.index(name) > STAGES.index(stages[-1]):
+                    summary["stages"][name] = {"skipped": "after --to"}
+                    return
+                if not stamp.exists():
+                    raise DrakecapError(f"stage {name} has not run in {out}: start from it (--from {name})")
+                summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "outside --from/--to"}
+                return
+            # --from asks for those stages again; otherwise an unchanged stage is skipped.
+            if not (force or first) and stamp.exists() and json.loads(stamp.read_text())["signature"] == signature:
+                summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "inputs unchanged"}
+                log(f"{name}: up to date, skipped")
+                return
+            stamp.unlink(missing_ok=True)
+            # What an earlier run left is out of date: gone before the stage runs, so that a
+            # failure leaves nothing stale to be taken for this run's results.
+            if folder.exists():
+                shutil.rmtree(folder)
+            start = time.perf_counter()
+            run(folder)
+            record = {"signature": signature, "inputs": inputs, "wall_time_s": round(time.perf_counter() - start, 2)}
+            write_json(stamp, record)
+            summary["stages"][name] = record
+            log(f"{name}: done in {record['wall_time_s']:.1f} s")
 
-    stage("keypoints", {"video": _file_hash(video), "calibration": _file_hash(calibration),
-                        "device": device, "person": person},
-          lambda folder: run_keypoints(video, folder, calibration=calibration, device=device,
-                                       person=person, overlay=True, progress=progress,
-                                       threads=threads))
-    keypoints = out / "keypoints"
-    chosen, evidence = _activity(keypoints, activity)
-    summary["activity"] = {"name": chosen, "evidence": evidence}
-    log(f"activity: {chosen} ({evidence})")
-    stage("refine", {"keypoints": _file_hash(keypoints / "keypoints.npz"),
-                     "camera": _file_hash(keypoints / "camera.yaml"), "height": height,
-                     "activity": chosen, "config": _config_hash(chosen)},
-          lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
-                                    folder, activity=chosen, progress=progress, threads=threads))
-    refine = out / "refine"
-    stage("ik", {"markers": _file_hash(refine / "markers.trc"), "static": _file_hash(refine / "static.trc"),
-                 "mass": mass},
-          lambda folder: run_ik(markers_path=refine / "markers.trc", static_path=refine / "static.trc",
-                                mass=mass, out_dir=folder, static_on_floor=True, quiet=not progress))
-    ik = out / "ik"
-    failure = None
-    if dynamics:
-        windows = [list(window)] if window is not None else _windows(refine, chosen)
-        summary["dynamics_window_s"] = windows[0]
+        stage("keypoints", {"video": _file_hash(video), "calibration": _file_hash(calibration),
+                            "device": device, "person": person},
+              lambda folder: run_keypoints(video, folder, calibration=calibration, device=device,
+                                           person=person, overlay=True, progress=progress,
+                                           threads=threads))
+        keypoints = out / "keypoints"
+        chosen, evidence = _activity(keypoints, activity)
+        summary["activity"] = {"name": chosen, "evidence": evidence}
+        log(f"activity: {chosen} ({evidence})")
+        stage("refine", {"keypoints": _file_hash(keypoints / "keypoints.npz"),
+                         "camera": _file_hash(keypoints / "camera.yaml"), "height": height,
+                         "activity": chosen, "config": _config_hash(chosen)},
+              lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
+                                        folder, activity=chosen, progress=progress, threads=threads))
+        refine = out / "refine"
+        stage("ik", {"markers": _file_hash(refine / "markers.trc"), "static": _file_hash(refine / "static.trc"),
+                     "mass": mass},
+              lambda folder: run_ik(markers_path=refine / "markers.trc", static_path=refine / "static.trc",
+                                    mass=mass, out_dir=folder, static_on_floor=True, quiet=not progress))
+        ik = out / "ik"
+        failure = None
+        if dynamics:
+            windows = [list(window)] if window is not None else _windows(refine, chosen)
+            summary["dynamics_window_s"] = windows[0]
 
-        def simulate(folder):
-            # The first window's results are OUT/dynamics/ itself; further repetitions go beside
-            # them, each on its own: one that fails leaves the others standing.
-            for k, (start, end) in enumerate(windows, 1):
-                try:
-                    run_dynamics(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"),
-                                 activity=chosen, out_dir=folder if k == 1 else folder / f"repetition_{k}",
-                                 start=start, end=end, quiet=not progress)
-                except DrakecapError:
-                    if k == 1:
-                        raise
-                    log(f"dynamics: repetition {k} ({start:g}-{end:g} s) failed; see "
-                        f"{folder / f'repetition_{k}'}")
-            for stale in folder.glob("repetition_*"):               # from a run with more of them
-                if int(stale.name.split("_")[1]) > len(windows):
-                    shutil.rmtree(stale)
+            def simulate(folder):
+                # The first window's results are OUT/dynamics/ itself; further repetitions go beside
+                # them, each on its own: one that fails leaves the others standing.
+                for k, (start, end) in enumerate(windows, 1):
+                    try:
+                        run_dynamics(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"),
+                                     activity=chosen, out_dir=folder if k == 1 else folder / f"repetition_{k}",
+                                     start=start, end=end, quiet=not progress)
+                    except DrakecapError:
+                        if k == 1:
+                            raise
+                        log(f"dynamics: repetition {k} ({start:g}-{end:g} s) failed; see "
+                            f"{folder / f'repetition_{k}'}")
+                for stale in folder.glob("repetition_*"):               # from a run with more of them
+                    if int(stale.name.split("_")[1]) > len(windows):
+                        shutil.rmtree(stale)
 
-        try:
-            stage("dynamics", {"kinematics": _file_hash(ik / "kinematics.mot"), "activity": chosen,
-                               "windows": windows, "config": _config_hash(chosen)}, simulate)
-        except DrakecapError as error:
-            # The kinematics stand; the summary says what happened before the run reports failure.
-            failure = error
-            summary["stages"]["dynamics"] = {"error": str(error)}
-        if len(windows) > 1:
-            summary["repetitions"] = _repetition_outcomes(out / "dynamics", windows)
-    summary["flags"] = _flags(out, dynamics, mass)
-    if failure is not None:
-        summary["flags"].append({"flag": "dynamics failed", "error": str(failure)})
-    summary["outcomes"] = _outcomes(out, dynamics and failure is None)
-    write_json(out / "summary.json", summary)
-    export_html(out, out / "viz.html")
-    write_report(out, summary)
-    log(f"report: {out / 'report.html'}")
-    if failure is not None:
-        raise DrakecapError(f"{failure} (kinematics are in {out / 'ik'}; see {out / 'summary.json'})")
-    return summary
+            try:
+                stage("dynamics", {"kinematics": _file_hash(ik / "kinematics.mot"), "activity": chosen,
+                                   "windows": windows, "config": _config_hash(chosen)}, simulate)
+            except DrakecapError as error:
+                # The kinematics stand; the summary says what happened before the run reports failure.
+                failure = error
+                summary["stages"]["dynamics"] = {"error": str(error)}
+            if len(windows) > 1:
+                summary["repetitions"] = _repetition_outcomes(out / "dynamics", windows)
+        if stopped_before_dynamics:
+            summary["stages"]["dynamics"] = {"skipped": "after --to"}
+        summary["flags"] = _flags(out, dynamics, mass)
+        if failure is not None:
+            summary["flags"].append({"flag": "dynamics failed", "error": str(failure)})
+        summary["outcomes"] = _outcomes(out, dynamics and failure is None)
+        write_json(out / "summary.json", summary)
+        export_html(out, out / "viz.html")
+        write_report(out, summary)
+        log(f"report: {out / 'report.html'}")
+        if failure is not None:
+            raise DrakecapError(f"{failure} (kinematics are in {out / 'ik'}; see {out / 'summary.json'})")
+        return summary
+    except BaseException:
+        # Nothing done (a video with nobody in it, say): no empty folder is left behind.
+        if created and not any(out.iterdir()):
+            out.rmdir()
+        raise
 
 
 def _selected(first, last, dynamics) -> list[str]:

@@ -39,7 +39,7 @@ from drakecap.config import RefineConfig, load_config
 from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import Keypoints
 from drakecap.io.opensim_files import R_GW, MarkerData, write_trc
-from drakecap.io.outputs import staged_output, write_json
+from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.solvers.least_squares import LeastSquares, Linearized, solve
 from drakecap.threads import set_threads
 
@@ -87,6 +87,7 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
     """Writes OUT/refined.npz, markers.trc, static.trc, contacts.csv, refine_report.json;
     returns the report. `threads`: see drakecap.threads."""
     set_threads(threads)
+    check_output_folder(out_dir)
     if not MIN_HEIGHT <= height <= MAX_HEIGHT:
         raise DrakecapError(f"height {height:g} m is outside {MIN_HEIGHT}-{MAX_HEIGHT} m (give it in metres)")
     settings = load_config(config_path or activity).refine

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from drakecap.config import ACTIVITIES, load_config
 from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import TimeSeries, write_storage
-from drakecap.io.outputs import staged_output, write_json
+from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.kinematics import read_kinematics, write_kinematics
 from drakecap.kinetics import GRAVITY, MOMENTS_FILE, Kinetics, smooth_derivatives
 from drakecap.models.library import load_model
@@ -47,6 +47,7 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     another settings file, the shipped settings."""
     if activity not in ACTIVITIES:
         raise DrakecapError(f"unknown activity {activity!r} (choose from {', '.join(ACTIVITIES)})")
+    check_output_folder(out_dir)
     config = load_config(str(config_path) if config_path else activity).dynamics
     skeleton = load_model(model)
     if not skeleton.contact.spheres:
@@ -55,9 +56,11 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     time_s, values = read_kinematics(kinematics_path, skeleton)
     start = time_s[0] if start is None else start
     end = time_s[-1] if end is None else end
+    if not start < end:
+        raise DrakecapError(f"the window {_seconds(start)}-{_seconds(end)} s ends before it starts")
     if not time_s[0] - 1e-9 <= start < end <= time_s[-1] + 1e-9:
-        raise DrakecapError(f"the window {start:g}-{end:g} s is not inside the kinematics "
-                            f"({time_s[0]:g}-{time_s[-1]:g} s)")
+        raise DrakecapError(f"the window {_seconds(start)}-{_seconds(end)} s is not inside the kinematics "
+                            f"({_seconds(time_s[0])}-{_seconds(time_s[-1])} s)")
     filtered, _, _ = smooth_derivatives(time_s, values, config.filter_hz)
     # Simulate a little past the window where the trial allows: the free
     # first and last states carry transients that would land in the results.
@@ -106,6 +109,11 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
         write_kinematics(staging / SIMULATED_KINEMATICS_FILE, skeleton, solution.time, solution.x)
         write_json(staging / REPORT_FILE, report)
     return report
+
+
+def _seconds(t: float) -> str:
+    """A time for a message, to the millisecond (a time a hair below zero reads 0.000)."""
+    return f"{round(float(t), 3) + 0.0:.3f}"
 
 
 def _crop(problem: TrackingProblem, solution: DynamicsSolution, start: float, end: float):

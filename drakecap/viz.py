@@ -11,6 +11,7 @@ self-contained HTML file (Meshcat's static export).
 from __future__ import annotations
 
 import logging
+import socket
 import time
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import R_GW, read_storage, read_trc
+from drakecap.io.outputs import check_output_file
 from drakecap.kinematics import read_kinematics
 from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
@@ -140,19 +142,38 @@ def _set_arrow(animation, frame, side, grf, t, weight):
 
 
 def export_html(folder, path) -> Path:
+    check_output_file(path)
     # The server Meshcat starts is not used here: its "listening" notice would only mislead.
     logging.getLogger("drake").setLevel(logging.WARNING)
     meshcat = Meshcat(MeshcatParams(host="127.0.0.1", port=None))
     build_scene(folder, meshcat)
     path = Path(path)
     partial = path.with_suffix(".part")
-    partial.write_text(meshcat.StaticHtml())
-    partial.replace(path)
+    try:
+        partial.write_text(meshcat.StaticHtml())
+        partial.replace(path)
+    finally:
+        partial.unlink(missing_ok=True)
     return path
+
+
+def _check_port(port: int) -> None:
+    if not 1 <= port <= 65535:
+        raise DrakecapError(f"port {port}: give 1-65535")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError:
+            raise DrakecapError(f"port {port} on 127.0.0.1 is in use (leave --port out for a free one)") from None
 
 
 def serve(folder, port: int | None = None, log=print):
     """Serves the replay on 127.0.0.1 until Ctrl-C."""
+    _paths(folder)                    # a folder without results: said before a server starts
+    if port is not None:
+        _check_port(port)
+    # Meshcat's own "listening" notice would repeat the URL printed below.
+    logging.getLogger("drake").setLevel(logging.WARNING)
     meshcat = Meshcat(MeshcatParams(host="127.0.0.1", port=port))
     duration = build_scene(folder, meshcat)
     log(f"drakecap view: {meshcat.web_url()} ({duration:.1f} s of motion; Ctrl-C to stop)")

@@ -129,3 +129,28 @@ def test_c3d_trials_are_read_and_their_marker_names_checked(tmp_path, capsys):
     assert main(["ik", str(c3d), "--mass", "70", "--height", "1.75", "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "weighted markers with the model" in err and not (tmp_path / "out").exists()
+
+
+def test_markers_never_placed_and_empty_frames_are_said(subject_trial, tmp_path, caplog):
+    """Rows cut to their first columns, and a third of the frames without any marker: IK
+    runs on what is there, warns with the counts and lists them in ik_report.json."""
+    from drakecap.io.opensim_files import MarkerData, read_trc
+
+    trc, _ = subject_trial
+    trial = read_trc(trc)
+    p_GM = trial.p_GM.copy()
+    half = len(trial.names) // 2
+    p_GM[:, half:] = np.nan
+    p_GM[::3] = np.nan
+    write_trc(tmp_path / "cut.trc", MarkerData(trial.time, trial.names, p_GM, trial.rate))
+    out = tmp_path / "out"
+    with caplog.at_level("WARNING", logger="drakecap"):
+        assert main(["ik", str(tmp_path / "cut.trc"), "--mass", "70", "--height", "1.87", "-o", str(out),
+                     "--quiet"]) == 0
+    gaps = json.loads((out / "ik_report.json").read_text())["gaps"]
+    assert gaps["frames_without_markers"] == len(range(0, len(trial.time), 3))
+    assert set(gaps["markers_never_seen"]) <= set(trial.names[half:])
+    assert len(gaps["markers_never_seen"]) > 0
+    said = caplog.text
+    assert f"{len(gaps['markers_never_seen'])} of the trial's {len(trial.names)} markers" in said
+    assert f"{gaps['frames_without_markers']} of {len(trial.time)} frames have no marker" in said

@@ -154,3 +154,14 @@ def test_truncated_files_are_refused(tmp_path, capsys, clip, cut, message):
     error = capsys.readouterr().err.strip()
     assert message in error and len(error.splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_an_output_that_cannot_be_a_folder_is_refused_before_the_video_is_read(tmp_path, capsys):
+    taken = tmp_path / "taken.txt"
+    taken.write_text("mine")
+    (tmp_path / "clip.mp4").write_bytes(b"not a video")
+    for out in (taken, taken / "sub"):
+        assert main(["keypoints", str(tmp_path / "clip.mp4"), "-o", str(out), "--quiet"]) == 2
+        error = capsys.readouterr().err.strip()
+        assert "is a file" in error and len(error.splitlines()) == 1
+    assert taken.read_text() == "mine"

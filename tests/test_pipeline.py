@@ -39,11 +39,21 @@ def test_process_runs_the_stages_then_skips_them(tmp_path, capsys):
     assert messages[0].startswith("activity") and messages[1].startswith("refine: done")
     assert messages[2].startswith("ik: done")
     # A window of the user's: passed to the dynamics (here past the clip's end: one line).
+    # Results of an earlier window (here a stand-in) go before the stage runs again: a failure
+    # leaves nothing of them to pass for this run's.
+    (out / "dynamics").mkdir()
+    (out / "dynamics" / "grf.mot").write_text("from an earlier window")
     simulate = [a for a in args if a != "--no-dynamics"] + ["--from", "dynamics", "--window", "50", "60"]
     assert main(simulate) == 2
     error = capsys.readouterr().err.strip()
     assert "window" in error and len(error.splitlines()) == 1
     assert json.loads((out / "summary.json").read_text())["dynamics_window_s"] == [50.0, 60.0]
+    assert not (out / "dynamics" / "grf.mot").exists()
+    # Stopping before the dynamics is a success: no failure, no flag, no kinetics.
+    assert main([a for a in args if a != "--no-dynamics"] + ["--to", "ik"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stages"]["dynamics"] == {"skipped": "after --to"}
+    assert not any(flag["flag"] == "dynamics failed" for flag in summary["flags"])
 
 
 def test_stage_selection():
@@ -60,13 +70,23 @@ def test_stage_selection():
     (["missing.mp4", "--height", "1.7", "--mass", "60"], "no such file"),
     (["VIDEO", "--height", "1.7", "--mass", "60", "--to", "ik", "--from", "dynamics"], "comes after"),
     (["VIDEO", "--height", "1.7", "--mass", "60", "--window", "2", "1"], "end after it starts"),
+    # Checked before the first stage reads the video (which is not one): the subject, the output.
+    (["VIDEO", "--height", "0", "--mass", "60"], "height 0 m"),
+    (["VIDEO", "--height", "7", "--mass", "60"], "height 7 m"),
+    (["VIDEO", "--height", "1.7", "--mass", "-3"], "mass -3 kg"),
+    (["VIDEO", "--height", "1.7", "--mass", "60", "-o", "VIDEO"], "is a file, not a folder"),
+    (["VIDEO", "--height", "1.7", "--mass", "60"], "not a video"),
 ])
 def test_process_bad_input_is_one_line(tmp_path, capsys, args, message):
+    """One line, exit 2, and no output folder left behind."""
     (tmp_path / "clip.mp4").write_bytes(b"not a video")
     args = [a.replace("VIDEO", str(tmp_path / "clip.mp4")) for a in args]
-    assert main(["process", *args, "-o", str(tmp_path / "out"), "--quiet"]) == 2
+    out = ["-o", str(tmp_path / "out")] if "-o" not in args else []
+    assert main(["process", *args, *out, "--quiet"]) == 2
     error = capsys.readouterr().err.strip()
     assert message in error and len(error.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+    assert (tmp_path / "clip.mp4").read_bytes() == b"not a video"
 
 
 def test_an_interrupted_run_keeps_finished_stages_and_no_partial_files(tmp_path):

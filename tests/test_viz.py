@@ -200,3 +200,27 @@ def test_view_serves_the_replay_on_localhost_only(processed):
     finally:
         server.send_signal(signal.SIGINT)
         server.wait(timeout=30)
+
+
+def test_export_to_a_folder_or_nowhere_is_one_line_and_writes_nothing(processed, tmp_path, capsys):
+    (tmp_path / "taken").mkdir()
+    for target, message in ((tmp_path / "taken", "is a folder"), (tmp_path / "missing" / "v.html", "no such folder")):
+        assert main(["export-html", str(processed), str(target)]) == 2
+        error = capsys.readouterr().err.strip()
+        assert message in error and len(error.splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
+    assert not list((tmp_path / "taken").iterdir())
+
+
+def test_view_refuses_a_port_it_cannot_have_in_one_line(processed, capsys):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        for bad, message in ((port, "in use"), (-1, "give 1-65535"), (70000, "give 1-65535")):
+            assert main(["view", str(processed), "--port", str(bad)]) == 2
+            error = capsys.readouterr()
+            assert message in error.err and len(error.err.strip().splitlines()) == 1
+            assert "Meshcat" not in error.out + error.err

@@ -77,6 +77,8 @@ class Keypoints:
     @classmethod
     def load(cls, path) -> "Keypoints":
         path = Path(path)
+        if not path.is_file():
+            raise DrakecapError(f"{path}: no such file")
         try:
             with np.load(path, allow_pickle=False) as data:
                 if str(data["format"]) != FORMAT:
@@ -84,5 +86,6 @@ class Keypoints:
                 return cls(data["times"], data["frame_index"], data["pixels"], data["world"],
                            data["box"], data["presence"], data["usable"], data["reason"],
                            json.loads(str(data["info"])))
-        except (OSError, KeyError, ValueError) as error:
-            raise DrakecapError(f"{path}: not a drakecap keypoints file ({error})") from None
+        except (OSError, KeyError, ValueError, EOFError):
+            raise DrakecapError(f"{path}: not a drakecap keypoints file (drakecap keypoints writes "
+                                f"OUT/keypoints.npz)") from None

@@ -14,6 +14,41 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from drakecap.errors import DrakecapError
+
+
+def check_output_folder(out_dir: str | Path) -> None:
+    """Refuses, before any work, an output folder that could not be written: a file of
+    that name, or a place where no folder can be made."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise DrakecapError(f"{out_dir}: is a file, not a folder; give a folder for the results")
+    _check_writable(out_dir)
+
+
+def check_output_file(path: str | Path) -> None:
+    """Refuses, before any work, an output file that could not be written: a folder of
+    that name, a missing or unwritable parent folder."""
+    path = Path(path)
+    if path.is_dir():
+        raise DrakecapError(f"{path}: is a folder; give a file name")
+    if not path.parent.is_dir():
+        raise DrakecapError(f"{path.parent}: no such folder")
+    _check_writable(path.parent)
+
+
+def _check_writable(path: Path) -> None:
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise DrakecapError(f"{path}: {existing} is a file, so no folder can be made there")
+    try:                        # a real write: permissions alone miss read-only mounts
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as error:
+        raise DrakecapError(f"{path}: cannot write in {existing} ({error.strerror})") from None
+
 
 @contextlib.contextmanager
 def staged_output(out_dir: str | Path):

@@ -41,7 +41,8 @@ def is_set_up() -> bool:
 def setup(wheel: Path | None = None, log=print) -> Path:
     """Caches the converted networks; `wheel` is a local mediapipe wheel for offline machines."""
     folder = cache_dir() / "blazepose"
-    if not all(tflite_path(name).exists() for name in MODELS):
+    # A wheel given is always read (and checked), cache or not.
+    if wheel is not None or not all(tflite_path(name).exists() for name in MODELS):
         fetch(WHEEL, {str(tflite_path(name)): MODELS[name] for name in MODELS},
               "the BlazePose weights (36 MB)", wheel, log)
     for name in MODELS:
