@@ -10,7 +10,9 @@ import signal
 import sys
 
 from drakecap import __version__
+from drakecap.config import ACTIVITIES
 from drakecap.errors import DrakecapError
+from drakecap.pipeline import STAGES
 
 
 def _ik(args) -> None:
@@ -161,7 +163,10 @@ def _outputs(command: argparse.ArgumentParser, run) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="drakecap", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="drakecap", description="3D biomechanics from one smartphone video: joint angles, ground "
+        "reaction forces and joint moments. Start with `drakecap setup`, then `drakecap process VIDEO "
+        "--height M --mass KG -o OUT/`.")
     parser.add_argument("--version", action="version", version=f"drakecap {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
@@ -198,12 +203,14 @@ def _parser() -> argparse.ArgumentParser:
                                    "simulation with compliant foot contact")
     dynamics.add_argument("kinematics", help="coordinates (.mot), e.g. drakecap ik's kinematics.mot")
     dynamics.add_argument("--model", required=True, help="scaled model (drakecap ik's OUT/model)")
-    dynamics.add_argument("--activity", default="other", choices=["walking", "squats", "sts", "other"],
+    dynamics.add_argument("--activity", default="other", choices=ACTIVITIES,
                           help="selects the settings in configs/ and the outcomes (default other)")
     dynamics.add_argument("--config", help="a settings .yaml to use instead of the activity's")
     dynamics.add_argument("--start", type=float, help="first time (s)")
     dynamics.add_argument("--end", type=float, help="last time (s)")
-    dynamics.add_argument("--solver", default="gauss-newton", choices=["gauss-newton", "ipopt"])
+    dynamics.add_argument("--solver", default="gauss-newton", choices=["gauss-newton", "ipopt"],
+                          help="gauss-newton (default: an SQP with the cost's exact Hessian) or ipopt "
+                               "(Drake's IPOPT on the same transcription; slower)")
     _outputs(dynamics, _dynamics)
 
     setup = commands.add_parser("setup", help="fetch and convert the BlazePose weights (once)")
@@ -229,7 +236,7 @@ def _parser() -> argparse.ArgumentParser:
     refine.add_argument("keypoints", help="drakecap keypoints' OUT/keypoints.npz")
     refine.add_argument("--camera", required=True, help="drakecap keypoints' OUT/camera.yaml")
     refine.add_argument("--height", type=float, required=True, help="subject height (m)")
-    refine.add_argument("--activity", default="other", choices=["walking", "squats", "sts", "other"],
+    refine.add_argument("--activity", default="other", choices=ACTIVITIES,
                         help="selects the weights in configs/ (default other)")
     refine.add_argument("--config", help="a settings .yaml to use instead of the activity's")
     refine.add_argument("--no-refine", action="store_true",
@@ -240,7 +247,7 @@ def _parser() -> argparse.ArgumentParser:
     process.add_argument("video", help="the video")
     process.add_argument("--height", type=float, required=True, help="subject height (m)")
     process.add_argument("--mass", type=float, required=True, help="subject mass (kg)")
-    process.add_argument("--activity", choices=["walking", "squats", "sts", "other"],
+    process.add_argument("--activity", choices=ACTIVITIES,
                          help="default: detected from the motion")
     process.add_argument("--intrinsics", help="camera calibration file (see drakecap keypoints)")
     process.add_argument("--device", help="phone model for intrinsics, e.g. iPhone13,3")
@@ -248,9 +255,9 @@ def _parser() -> argparse.ArgumentParser:
     process.add_argument("--no-dynamics", action="store_true", help="stop after kinematics")
     process.add_argument("--window", type=float, nargs=2, metavar=("START", "END"),
                          help="simulate these seconds of the video (default: a gait cycle, every squat or rise)")
-    process.add_argument("--from", dest="first", choices=["keypoints", "refine", "ik", "dynamics"],
+    process.add_argument("--from", dest="first", choices=STAGES,
                          help="rerun from this stage (earlier ones must have run)")
-    process.add_argument("--to", dest="last", choices=["keypoints", "refine", "ik", "dynamics"],
+    process.add_argument("--to", dest="last", choices=STAGES,
                          help="stop after this stage")
     process.add_argument("--force", action="store_true", help="rerun stages even if up to date")
     process.add_argument("--log-json", action="store_true", help="log lines as JSON, no progress bars")

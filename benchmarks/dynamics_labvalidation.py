@@ -32,7 +32,8 @@ from drakecap.config import load_config
 from drakecap.io.external_loads import read_external_loads
 from drakecap.io.opensim_files import read_storage
 from drakecap.kinematics import read_kinematics, run_ik
-from drakecap.kinetics import GRAVITY, run_id, smooth_derivatives
+from drakecap.constants import GRAVITY
+from drakecap.kinetics import run_id, smooth_derivatives
 from drakecap.models.library import load_model
 from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.pipeline import repetitions

@@ -31,7 +31,7 @@ import numpy as np
 
 from common import PreparedTrial
 from drakecap.io.opensim_files import MarkerData, read_storage, read_trc, write_storage, write_trc
-from drakecap.kinetics import GRAVITY
+from drakecap.constants import GRAVITY
 from drakecap.models.library import load_model
 from drakecap.models.skeleton import Marker
 

@@ -39,7 +39,7 @@ import numpy as np
 from common import PreparedTrial
 from drakecap.io.c3d import read_c3d
 from drakecap.io.opensim_files import R_GW, MarkerData, TimeSeries, write_storage, write_trc
-from drakecap.kinetics import GRAVITY
+from drakecap.constants import GRAVITY
 from drakecap.models.library import load_model
 from drakecap.models.skeleton import Marker
 from gait2354 import FOLDER as GAIT2354_FOLDER

@@ -65,7 +65,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     # First pass as MediaPipe runs (whoever the detector finds first), scanning for people on
     # the way; a second pass, guided by the chosen track, only where the first followed
     # someone else (several people in view, or a --person hint).
-    landmarks, scan = _landmark_pass(video, info, model, None, every, progress)
+    landmarks, scan = _landmark_pass(video, info, model, None, every, progress, "pose (and people scan)")
     tracks = link_tracks(scan, every)
     track, why = choose_track(tracks, len(scan), person)
     if track is None:
@@ -73,7 +73,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     follow = track if len(tracks) > 1 else None
     passes = 1
     if follow is not None and not _followed(landmarks, follow):
-        landmarks, _ = _landmark_pass(video, info, model, follow, None, progress)
+        landmarks, _ = _landmark_pass(video, info, model, follow, None, progress, "pose (the chosen person)")
         passes = 2
     keypoints = _keypoints(landmarks, info)
 
@@ -111,7 +111,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     return keypoints
 
 
-def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress):
+def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress, label: str):
     """One pass of the landmark tracker -> (per-frame arrays, scan).
 
     follow: the track to stay with (None: the detector's first person, as MediaPipe);
@@ -120,7 +120,7 @@ def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress):
     """
     times, indices, pixels, world, presence, scan = [], [], [], [], [], []
     roi, smoother, last_centre = None, RoiSmoother(), None
-    for index, time, rgb in tqdm(frames(video), total=info.frame_count, desc="pose", unit="frame",
+    for index, time, rgb in tqdm(frames(video), total=info.frame_count, desc=label, unit="frame",
                                  disable=not progress, leave=False):
         detections = None
         if scan_every and index % scan_every == 0:

@@ -17,6 +17,7 @@ from scipy.interpolate import make_interp_spline
 from scipy.signal import butter, filtfilt
 from tqdm import tqdm
 
+from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.io.external_loads import ExternalLoad, read_external_loads
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
@@ -29,7 +30,6 @@ from drakecap.solvers.inverse_dynamics import generalized_forces
 
 MOMENTS_FILE = "joint_moments.sto"
 ID_REPORT_FILE = "id_report.json"
-GRAVITY = 9.80665
 PELVIS_RESIDUALS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation",
                     "pelvis_tx", "pelvis_ty", "pelvis_tz")
 

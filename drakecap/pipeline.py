@@ -21,6 +21,7 @@ import numpy as np
 
 from drakecap import __version__
 from drakecap.config import ACTIVITIES
+from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import read_storage
 from drakecap.io.outputs import check_output_folder, write_json
@@ -338,9 +339,14 @@ def _flags(out: Path, dynamics: bool, mass: float) -> list[dict]:
     error = refine["final"]["reprojection_px"]["mean"]
     if error > MAX_REPROJECTION_PX:
         flags.append({"flag": "large reprojection error", "value_px": error, "limit_px": MAX_REPROJECTION_PX})
-    share = refine["usable_frames"] / refine["frames"]
+    # Over the frames the person is in view: someone who walks through part of the clip is
+    # not lost for the rest of it.
+    keypoints = out / "keypoints" / "keypoints_report.json"
+    in_view = json.loads(keypoints.read_text())["person"].get("frames_in_view") if keypoints.is_file() else None
+    share = refine["usable_frames"] / max(in_view or refine["frames"], 1)
     if share < MIN_USABLE_SHARE:
-        flags.append({"flag": "person unusable in many frames", "usable_share": round(share, 3),
+        flags.append({"flag": "person unusable in many of the frames they are in view",
+                      "usable_share": round(share, 3), "frames_in_view": in_view or refine["frames"],
                       "limit": MIN_USABLE_SHARE})
     contacts = np.loadtxt(out / "refine" / "contacts.csv", delimiter=",", skiprows=1)
     if contacts[:, 5:].sum() == 0:
@@ -361,7 +367,7 @@ def _flags(out: Path, dynamics: bool, mass: float) -> list[dict]:
         grf = out / "dynamics" / "grf.mot"
         if grf.exists():
             series = read_storage(grf)
-            weight = mass * 9.81
+            weight = mass * GRAVITY
             mean = float(np.mean(series.column("ground_force_r_vy") + series.column("ground_force_l_vy"))) / weight
             low, high = MEAN_GRF_BODY_WEIGHTS
             if not low <= mean <= high:

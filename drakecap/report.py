@@ -3,7 +3,7 @@
 Plots of the joint angles, the ground reaction forces and the joint moments over time,
 the clinical outcomes and quality flags in tables, the overlay video, and the Meshcat
 replay (viz.html) embedded. One HTML file beside its folder: the plots are inline
-PNGs, the video and the replay are the folder's own files.
+PNGs, the video and the replay are the folder's own files (the page says so).
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 from pathlib import Path
 
 import matplotlib
@@ -19,6 +18,7 @@ import matplotlib
 matplotlib.use("Agg")                      # files only: no display here
 import matplotlib.pyplot as plt  # noqa: E402
 
+from drakecap.constants import GRAVITY  # noqa: E402
 from drakecap.io.opensim_files import read_storage  # noqa: E402
 
 ANGLES = ("hip_flexion", "knee_angle", "ankle_angle")
@@ -32,38 +32,46 @@ def write_report(out_dir, summary: dict) -> Path:
                 _table("Activity", {summary["activity"]["name"]: summary["activity"]["evidence"]})]
     flags = summary.get("flags", [])
     sections.append("<h2>Quality flags</h2>" + (
-        "<ul>" + "".join(f"<li class='flag'>{html.escape(json.dumps(f))}</li>" for f in flags) + "</ul>"
-        if flags else "<p>none</p>"))
+        "<table>" + "".join(f"<tr><th class='flag'>{html.escape(f['flag'])}</th><td>"
+                            f"{html.escape(_plain({k: v for k, v in f.items() if k != 'flag'}))}</td></tr>"
+                            for f in flags) + "</table>" if flags else "<p>none</p>"))
     if summary.get("outcomes"):
-        sections.append(_table("Outcomes", {k: json.dumps(v) for k, v in summary["outcomes"].items()}))
+        sections.append(_table("Outcomes", _rows(summary["outcomes"])))
     if summary.get("repetitions"):
         sections.append(_table("Repetitions (the first is plotted and replayed)", {
-            "{:g}-{:g} s".format(*row["window_s"]): json.dumps(row.get("outcomes", row.get("error")))
+            f"{_plain(row['window_s'])} s": _plain(row.get("outcomes", row.get("error")))
             for row in summary["repetitions"]}))
     sections.append(_table("Stages (s)", {k: v.get("wall_time_s", v.get("skipped", v.get("error", "")))
                                           for k, v in summary["stages"].items()}))
-    kinematics = out / "dynamics" / "kinematics_sim.mot"
-    if not kinematics.is_file():
-        kinematics = out / "ik" / "kinematics.mot"
+    window = summary.get("dynamics_window_s") if (out / "dynamics" / "grf.mot").is_file() else None
+    kinematics = out / "ik" / "kinematics.mot"
     if kinematics.is_file():
-        # .mot kinematics are in degrees, as OpenSim writes them; read as they are.
-        sections.append(_figure("Joint angles (deg)", read_storage(kinematics), ANGLES))
+        # The whole clip's IK, the simulated window shaded; .mot angles are in degrees, as
+        # OpenSim writes them: read as they are.
+        title = "Joint angles (deg), the whole clip" + (", the simulated window shaded" if window else "")
+        sections.append(_figure(title, read_storage(kinematics), ANGLES, window=window))
     grf = out / "dynamics" / "grf.mot"
     if grf.is_file():
         series = read_storage(grf)
-        weight = summary["inputs"]["mass_kg"] * 9.81
+        weight = summary["inputs"]["mass_kg"] * GRAVITY
         sections.append(_figure("Vertical ground reaction force (% body weight)", series,
                                 ("ground_force_{s}_vy",), scale=100.0 / weight))
     moments = out / "dynamics" / "joint_moments.sto"
     if moments.is_file():
         sections.append(_figure("Joint moments (Nm)", read_storage(moments), MOMENTS))
+    linked = []
     if (out / "keypoints" / "overlay.webm").is_file():
         sections.append("<h2>Video</h2><video controls width='480' src='keypoints/overlay.webm'></video>")
+        linked.append("keypoints/overlay.webm")
     if (out / "viz.html").is_file():
         sections.append("<h2>3D replay</h2><iframe src='viz.html' width='100%' height='600'></iframe>")
+        linked.append("viz.html")
+    if linked:
+        sections.append(f"<p class='note'>The video and the replay are this folder's own files "
+                        f"({', '.join(linked)}): send the folder, not this page alone.</p>")
     page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>drakecap report</title><style>"
             "body{font-family:sans-serif;max-width:1100px;margin:auto}td,th{padding:2px 8px;text-align:left}"
-            ".flag{color:#b00}</style></head><body>" + "\n".join(sections) + "</body></html>\n")
+            ".flag{color:#b00}.note{color:#555}</style></head><body>" + "\n".join(sections) + "</body></html>\n")
     path = out / "report.html"
     partial = path.with_suffix(".part")
     partial.write_text(page)
@@ -71,14 +79,59 @@ def write_report(out_dir, summary: dict) -> Path:
     return path
 
 
+UNITS = {"knee_adduction_moment_pct_bw_ht": "knee adduction moment (%BW*ht)",
+         "knee_extension_moment_mean_Nm": "mean knee extension moment over the rise (Nm)",
+         "rising_phase_s": "rising phase (s)"}
+
+
+SUFFIXES = {"_s": " (s)", "_m": " (m)", "_kg": " (kg)", "_px": " (px)", "_N": " (N)", "_Nm": " (Nm)"}
+
+
+def _label(key: str) -> str:
+    """summary.json's key as a heading: 'stance_s' -> 'stance (s)'."""
+    for suffix, unit in SUFFIXES.items():
+        if key.endswith(suffix):
+            return key[:-len(suffix)].replace("_", " ") + unit
+    return key.replace("_", " ")
+
+
+def _plain(value) -> str:
+    """A value for a table: numbers to 3 significant digits, nested values as 'key: value'."""
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    if isinstance(value, (list, tuple)):
+        if len(value) == 2 and all(isinstance(v, (int, float)) for v in value):
+            return f"{_plain(value[0])}-{_plain(value[1])}"
+        return ", ".join(_plain(v) for v in value)
+    if isinstance(value, dict):
+        return "; ".join(f"{_label(k)}: {_plain(v)}" for k, v in value.items())
+    return str(value)
+
+
+def _rows(outcomes: dict) -> dict:
+    """Outcomes as table rows, one per quantity and leg, named with their units."""
+    rows = {}
+    for name, value in outcomes.items():
+        label = UNITS.get(name, _label(name))
+        if isinstance(value, dict) and all(side in ("r", "l") for side in value):
+            for side, per_leg in value.items():
+                rows[f"{label}, {'right' if side == 'r' else 'left'}"] = _plain(per_leg)
+        else:
+            rows[label] = _plain(value)
+    return rows
+
+
 def _table(title: str, rows: dict) -> str:
-    body = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
+    body = "".join(f"<tr><th>{html.escape(_label(str(k)))}</th><td>{html.escape(_plain(v))}</td></tr>"
                    for k, v in rows.items())
     return f"<h2>{html.escape(title)}</h2><table>{body}</table>"
 
 
-def _figure(title: str, series, names, scale: float = 1.0) -> str:
-    """One panel per quantity, right and left legs together; a quantity absent is left out."""
+def _figure(title: str, series, names, scale: float = 1.0, window=None) -> str:
+    """One panel per quantity, right and left legs together; a quantity absent is left out;
+    `window` (start, end) s shaded."""
     panels = []
     for name in names:
         columns = {side: (name.format(s=side) if "{s}" in name else f"{name}_{side}") for side in "rl"}
@@ -93,6 +146,8 @@ def _figure(title: str, series, names, scale: float = 1.0) -> str:
                 values = series.column(column) * scale
                 axis.plot(series.time, values, label={"r": "right", "l": "left"}[side],
                           color={"r": "tab:orange", "l": "tab:blue"}[side])
+        if window:
+            axis.axvspan(*window, color="0.9", zorder=0)
         axis.set_title(label)
         axis.set_xlabel("time (s)")
         axis.legend()

@@ -22,7 +22,8 @@ from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import TimeSeries, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.kinematics import read_kinematics, write_kinematics
-from drakecap.kinetics import GRAVITY, MOMENTS_FILE, Kinetics, smooth_derivatives
+from drakecap.constants import GRAVITY
+from drakecap.kinetics import MOMENTS_FILE, Kinetics, smooth_derivatives
 from drakecap.models.library import load_model
 from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.solvers.dynamics import (
@@ -91,6 +92,9 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
             bar.set_postfix(violation=f"{violation:.1e}")
         solution = solve(problem, SolverOptions(solver=solver, max_iterations=config.max_iterations,
                                                 progress=progress))
+        if solution.converged:          # done: the bar ends full, not at the iterations it took
+            bar.total = bar.n
+            bar.refresh()
     padded = (problem, solution)
     problem, solution = _crop(problem, solution, start, end)
     report = _report(problem, solution, activity, kinematics_path, model, padded)

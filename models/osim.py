@@ -41,6 +41,7 @@ import yaml
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
+from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.io.xml_files import parse_xml
 from drakecap.models.geometry import default_geometry
@@ -86,7 +87,7 @@ def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
     skeleton = Skeleton(name=model.get("name", Path(osim_path).stem), height=height,
                         bodies=bodies, joints=joints, coordinates=coordinates,
                         markers=list(markers.values()),
-                        gravity=_floats(model.findtext("gravity", "0 -9.80665 0"), 3).tolist(),
+                        gravity=_floats(model.findtext("gravity", f"0 {-GRAVITY} 0"), 3).tolist(),
                         source=f"converted by drakecap from {Path(osim_path).name}")
     if ik_setup is not None:
         weights = _marker_weights(_parse(ik_setup, "InverseKinematicsTool"))

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 
 SKELETON_FILE = "model.yaml"
@@ -176,7 +177,7 @@ class Skeleton:
     markers: list[Marker]
     measurements: list[Measurement] = field(default_factory=list)
     static_pose: StaticPoseTask = field(default_factory=StaticPoseTask)
-    gravity: list[float] = field(default_factory=lambda: [0.0, -9.80665, 0.0])
+    gravity: list[float] = field(default_factory=lambda: [0.0, -GRAVITY, 0.0])
     contact: ContactModel = field(default_factory=ContactModel)
     scale_factors: dict[str, list[float]] = field(default_factory=dict)
     source: str = ""
@@ -272,7 +273,7 @@ def _skeleton_from_dict(data: dict) -> Skeleton:
         markers=[Marker(**m) for m in data["markers"]],
         measurements=[Measurement(**m) for m in data.get("measurements", [])],
         static_pose=StaticPoseTask(**data.get("static_pose", {})),
-        gravity=data.get("gravity", [0.0, -9.80665, 0.0]),
+        gravity=data.get("gravity", [0.0, -GRAVITY, 0.0]),
         contact=contact_model_from_dict(data.get("contact", {})),
         scale_factors=data.get("scale_factors", {}),
         source=data.get("source", ""),

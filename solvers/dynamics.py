@@ -41,13 +41,13 @@ import numpy as np
 import scipy.sparse as sparse
 from scipy.sparse.linalg import splu
 
+from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.models.plant import SkeletonPlant
 from drakecap.models.skeleton import ContactModel
 from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.knot_dynamics import KnotDynamics
 
-GRAVITY = 9.80665
 TRANSLATION_SCALE = np.deg2rad(1.0) / 0.01     # 1 cm of pelvis translation counts as 1 deg
 
 

@@ -138,12 +138,17 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     values[3:6, [1, 4]] = 0.0                              # and 0.2 s off the floor
     write_storage(tmp_path / "dynamics" / "grf.mot", TimeSeries(t, labels, values, name="GRF"))
     flags = {f["flag"] for f in _flags(tmp_path, True, 60.0)}
-    assert flags == {"large reprojection error", "person unusable in many frames",
+    assert flags == {"large reprojection error", "person unusable in many of the frames they are in view",
                      "no foot contact found: feet unseen or always moving", "IK marker error large",
                      "pelvis residual force large", "implausible ground reaction force",
                      "simulated body in flight"}
     assert next(f for f in _flags(tmp_path, True, 60.0) if f["flag"] == "simulated body in flight")[
         "longest_s"] == pytest.approx(0.2)
+    # Out of view for 45 of the 100 frames (walking through the picture), usable in 50 of 55.
+    (tmp_path / "keypoints").mkdir()
+    write_json(tmp_path / "keypoints" / "keypoints_report.json", {"person": {"frames_in_view": 55}})
+    assert "person unusable in many of the frames they are in view" not in {
+        f["flag"] for f in _flags(tmp_path, True, 60.0)}
 
 
 def test_the_report_plots_the_dynamics_outputs(tmp_path):
