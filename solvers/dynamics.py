@@ -27,7 +27,7 @@ Solvers (`SolverOptions.solver`):
   the same Jacobians) solved by Drake's IpoptSolver, which only has a
   limited-memory Hessian. It solves a box resting on four spheres
   (tests/test_dynamics.py) to the Gauss-Newton answer; on the skeleton the
-  probes in the issue saw 0.25-0.4 s per iteration and no convergence after
+  measured probes took 0.25-0.4 s per iteration and did not converge after
   1000 iterations on a squat. Hence not the default.
 """
 

@@ -31,7 +31,7 @@ LUMBAR_SHARE = 0.18
 # at 1.0 the synthetic benchmark's squats and sit-to-stand gain (their ankles dorsiflex
 # 30 deg, which the heel alone cannot show: 5.3/5.4 -> 4.0/4.7 deg) but walking1 loses
 # (5.1 -> 5.7) and cam01's left foot heading against its triangulation goes 12.2 -> 24.0
-# deg: BlazePose's real toe point is not the generator's (session 5's triangulation).
+# deg: BlazePose's real toe point is not the generator's (the cam02-04 triangulation).
 KEYPOINT_WEIGHTS = np.array([0.3 if n in ("nose", "left_ear", "right_ear")
                              else 0.05 if i <= 10
                              else 0.2 if n.split("_", 1)[1] in ("pinky", "index", "thumb", "foot_index")
