@@ -21,6 +21,7 @@ near zero); each stage is solved over the whole sequence at once by Gauss-Newton
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,9 @@ FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "camera": 0.05 ** 
 TOLERANCE = 1e-6
 
 
+REFINED_FORMAT = "drakecap.refined/1"
+
+
 @dataclass
 class Refined:
     """The refined body. log_scale (G,); root_rotation, root_position (T, 3) in W;
@@ -76,9 +80,23 @@ class Refined:
 
     def save(self, path, body: BodyModel):
         partial = Path(path).with_suffix(".part.npz")
-        np.savez_compressed(partial, format="drakecap.refined/1", joint_names=np.array(body.joint_names),
+        np.savez_compressed(partial, format=REFINED_FORMAT, joint_names=np.array(body.joint_names),
                             point_names=np.array(body.point_names), **self.__dict__)
         partial.replace(path)
+
+    @classmethod
+    def load(cls, path) -> "Refined":
+        path = Path(path)
+        if not path.is_file():
+            raise DrakecapError(f"{path}: no such file")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if str(data["format"]) != REFINED_FORMAT:
+                    raise DrakecapError(f"{path}: format {data['format']}, expected {REFINED_FORMAT}")
+                return cls(**{f.name: (float(data[f.name]) if f.name == "height" else data[f.name])
+                              for f in dataclasses.fields(cls)})
+        except (OSError, KeyError, ValueError, EOFError):
+            raise DrakecapError(f"{path}: not a drakecap refined.npz (drakecap refine writes one)") from None
 
 
 def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: str = "other",

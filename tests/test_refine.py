@@ -14,7 +14,7 @@ from drakecap.body.model import GROUPS, BodyModel
 from drakecap.camera import Camera
 from drakecap.io.keypoints_file import Keypoints
 from drakecap.io.opensim_files import read_trc
-from drakecap.refine import run_refine
+from drakecap.refine import Refined, run_refine
 
 RATE = 30.0
 
@@ -99,6 +99,9 @@ def test_refinement_recovers_the_walk(scene, tmp_path):
     assert report["final"]["reprojection_px"]["mean"] < 3.0
     assert report["height_of_body_m"] == pytest.approx(1.75, abs=0.01)
     refined = np.load(out / "refined.npz")
+    loaded = Refined.load(out / "refined.npz")
+    np.testing.assert_array_equal(loaded.root_position, refined["root_position"])
+    assert loaded.height == pytest.approx(report["height_of_body_m"], abs=1e-4)
     pelvis_error = _aligned_error(refined["root_position"], joints[:, 0])
     assert pelvis_error.mean() < 0.05
     # The floor is found: the pelvis stands at its height above it.
