@@ -39,6 +39,7 @@ from drakecap.camera import Camera
 from drakecap.config import RefineConfig, load_config
 from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import Keypoints
+from drakecap.io.npz import read_npz
 from drakecap.io.opensim_files import R_GW, MarkerData, write_trc
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.solvers.least_squares import LeastSquares, Linearized, solve
@@ -86,17 +87,9 @@ class Refined:
 
     @classmethod
     def load(cls, path) -> "Refined":
-        path = Path(path)
-        if not path.is_file():
-            raise DrakecapError(f"{path}: no such file")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                if str(data["format"]) != REFINED_FORMAT:
-                    raise DrakecapError(f"{path}: format {data['format']}, expected {REFINED_FORMAT}")
-                return cls(**{f.name: (float(data[f.name]) if f.name == "height" else data[f.name])
-                              for f in dataclasses.fields(cls)})
-        except (OSError, KeyError, ValueError, EOFError):
-            raise DrakecapError(f"{path}: not a drakecap refined.npz (drakecap refine writes one)") from None
+        with read_npz(path, REFINED_FORMAT, "a drakecap refined.npz (drakecap refine writes one)") as data:
+            return cls(**{f.name: (float(data[f.name]) if f.name == "height" else data[f.name])
+                          for f in dataclasses.fields(cls)})
 
 
 def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: str = "other",

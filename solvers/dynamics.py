@@ -410,7 +410,7 @@ def _gauss_newton_sqp(t: Transcription, z: np.ndarray, options: SolverOptions):
     knots = t.evaluate_knots(z)
     merit_weight = 1.0
     history = []
-    n, m, K = t.n, t.m, t.K
+    m, K = t.m, t.K
     # A proximal term (Levenberg-Marquardt style) stands in for the dropped
     # constraint curvature: raised when the line search cuts the step,
     # lowered when full steps are taken.

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drakecap.errors import DrakecapError
+from drakecap.io.npz import read_npz
 
 FORMAT = "drakecap.keypoints/1"
 
@@ -76,16 +76,8 @@ class Keypoints:
 
     @classmethod
     def load(cls, path) -> "Keypoints":
-        path = Path(path)
-        if not path.is_file():
-            raise DrakecapError(f"{path}: no such file")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                if str(data["format"]) != FORMAT:
-                    raise DrakecapError(f"{path}: format {data['format']}, expected {FORMAT}")
-                return cls(data["times"], data["frame_index"], data["pixels"], data["world"],
-                           data["box"], data["presence"], data["usable"], data["reason"],
-                           json.loads(str(data["info"])))
-        except (OSError, KeyError, ValueError, EOFError):
-            raise DrakecapError(f"{path}: not a drakecap keypoints file (drakecap keypoints writes "
-                                f"OUT/keypoints.npz)") from None
+        what = "a drakecap keypoints file (drakecap keypoints writes OUT/keypoints.npz)"
+        with read_npz(path, FORMAT, what) as data:
+            return cls(data["times"], data["frame_index"], data["pixels"], data["world"],
+                       data["box"], data["presence"], data["usable"], data["reason"],
+                       json.loads(str(data["info"])))
