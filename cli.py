@@ -10,9 +10,8 @@ import signal
 import sys
 
 from drakecap import __version__
-from drakecap.config import ACTIVITIES
+from drakecap.config import ACTIVITIES, STAGES
 from drakecap.errors import DrakecapError
-from drakecap.pipeline import STAGES
 
 
 def _ik(args) -> None:

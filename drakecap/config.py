@@ -15,6 +15,7 @@ import yaml
 from drakecap.errors import DrakecapError
 
 ACTIVITIES = ("walking", "squats", "sts", "other")
+STAGES = ("keypoints", "refine", "ik", "dynamics")   # drakecap process's stages, in order: OUT/<stage>/
 
 
 @dataclass

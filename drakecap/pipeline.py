@@ -20,14 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from drakecap import __version__
-from drakecap.config import ACTIVITIES
+from drakecap.config import ACTIVITIES, STAGES
 from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import read_storage
 from drakecap.io.outputs import check_output_folder, write_json
 from drakecap.solvers.scaling import check_subject
 
-STAGES = ("keypoints", "refine", "ik", "dynamics")
 STAMP = "stage.json"
 # Quality flags: a result past one of these should not be trusted as it is.
 MAX_REPROJECTION_PX = 15.0
