@@ -31,12 +31,14 @@ from common import lab_validation_arguments
 from drakecap.config import load_config
 from drakecap.io.external_loads import read_external_loads
 from drakecap.io.opensim_files import read_storage
-from drakecap.kinematics import read_kinematics, run_ik
+from drakecap.io.kinematics_file import read_kinematics
+from drakecap.kinematics import run_ik
 from drakecap.constants import GRAVITY
-from drakecap.kinetics import run_id, smooth_derivatives
+from drakecap.filters import smooth_derivatives
+from drakecap.kinetics import run_id
 from drakecap.models.library import load_model
 from drakecap.models.plant import R_WG_matrix, build_plant
-from drakecap.pipeline import repetitions
+from drakecap.activity import repetitions
 from drakecap.simulation import knee_adduction_moment, rising_phase, run_dynamics, stance_peaks
 import gait2354
 import walking2

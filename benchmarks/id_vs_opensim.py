@@ -21,8 +21,9 @@ import numpy as np
 
 from common import lab_validation_arguments
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
-from drakecap.kinematics import read_kinematics, rotational_names
-from drakecap.kinetics import run_id, smooth_derivatives
+from drakecap.filters import smooth_derivatives
+from drakecap.io.kinematics_file import read_kinematics, rotational_names
+from drakecap.kinetics import run_id
 from drakecap.models.osim import convert_osim
 
 JOINTS = ["hip_flexion_r", "hip_adduction_r", "hip_rotation_r", "knee_angle_r", "ankle_angle_r",

@@ -21,7 +21,8 @@ from tqdm import tqdm
 
 from drakecap.errors import DrakecapError
 from drakecap.io.c3d import read_c3d
-from drakecap.io.opensim_files import MarkerData, TimeSeries, read_storage, read_trc, write_storage
+from drakecap.io.opensim_files import MarkerData, read_trc
+from drakecap.io.kinematics_file import read_kinematics, write_kinematics
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.models.library import DEFAULT_MODEL, load_model
 from drakecap.models.plant import build_plant
@@ -59,32 +60,6 @@ class KinematicsResult:
         solution = IKSolution(time_s, [c.name for c in skeleton.coordinates], coordinates,
                               list(report["markers"]), np.full((len(time_s), 0), np.nan))
         return cls(skeleton, solution, report)
-
-
-def rotational_names(skeleton: Skeleton) -> set[str]:
-    return {c.name for c in skeleton.coordinates if c.kind == "rotational"}
-
-
-def write_kinematics(path, skeleton: Skeleton, time_s: np.ndarray, coordinates: np.ndarray) -> None:
-    """(T, N) coordinates (rad, m) -> .mot in degrees, OpenSim's layout."""
-    series = TimeSeries(time=time_s, labels=[c.name for c in skeleton.coordinates],
-                        values=coordinates, name="Coordinates")
-    write_storage(path, series, rotational=rotational_names(skeleton), in_degrees=True)
-
-
-def read_kinematics(path, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
-    """.mot -> time (T,), coordinates (T, N) in skeleton order (rad, m);
-    coordinates the file lacks take their default value."""
-    series = read_storage(path, rotational=rotational_names(skeleton))
-    coordinates = np.tile([c.default for c in skeleton.coordinates], (len(series.time), 1))
-    found = 0
-    for i, c in enumerate(skeleton.coordinates):
-        if c.name in series.labels:
-            coordinates[:, i] = series.column(c.name)
-            found += 1
-    if found == 0:
-        raise DrakecapError(f"{path}: none of the model's coordinates are in the file")
-    return series.time, coordinates
 
 
 def read_markers(path: str | Path) -> MarkerData:

@@ -9,77 +9,25 @@ columns. Output: `joint_moments.sto` (every coordinate: Nm or N, and in
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
-from scipy.signal import butter, filtfilt
 from tqdm import tqdm
 
-from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
+from drakecap.filters import smooth_derivatives
 from drakecap.io.external_loads import ExternalLoad, read_external_loads
-from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
+from drakecap.io.kinematics_file import read_kinematics
+from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
+from drakecap.io.opensim_files import read_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
-from drakecap.kinematics import read_kinematics
 from drakecap.models.library import load_model
 from drakecap.models.plant import build_plant
-from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.inverse_dynamics import generalized_forces
 
-MOMENTS_FILE = "joint_moments.sto"
 ID_REPORT_FILE = "id_report.json"
 PELVIS_RESIDUALS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation",
                     "pelvis_tx", "pelvis_ty", "pelvis_tz")
-
-
-@dataclass
-class Kinetics:
-    """Generalized forces: time (T,), forces (T, N) in skeleton order (Nm, N)."""
-
-    skeleton: Skeleton
-    time: np.ndarray
-    forces: np.ndarray
-
-    def labels(self) -> list[str]:
-        return [f"{c.name}_{'moment' if c.kind == 'rotational' else 'force'}"
-                for c in self.skeleton.coordinates]
-
-    def normalised(self, height: float) -> np.ndarray:
-        """Forces in %BW*ht (moments) and %BW (forces)."""
-        weight = self.skeleton.mass * GRAVITY
-        scale = np.array([100.0 / (weight * height) if c.kind == "rotational" else 100.0 / weight
-                          for c in self.skeleton.coordinates])
-        return self.forces * scale
-
-    def save(self, path: str | Path, height: float) -> None:
-        labels = self.labels()
-        values = np.hstack([self.forces, self.normalised(height)])
-        series = TimeSeries(self.time, labels + [f"{label}_pct_bw_ht" if label.endswith("moment")
-                                                 else f"{label}_pct_bw" for label in labels],
-                            values, name="Inverse Dynamics Generalized Forces")
-        write_storage(path, series)
-
-    def column(self, coordinate: str) -> np.ndarray:
-        return self.forces[:, [c.name for c in self.skeleton.coordinates].index(coordinate)]
-
-
-def smooth_derivatives(time_s: np.ndarray, values: np.ndarray, cutoff_hz: float | None):
-    """Zero-phase 4th-order Butterworth low-pass (skipped when cutoff_hz is
-    None), then a quintic interpolating spline for the derivatives.
-    -> (values, speeds, accelerations), each (T, N)."""
-    if len(time_s) < 8:
-        raise DrakecapError(f"{len(time_s)} frames are too few for inverse dynamics (8 at least)")
-    rate = 1.0 / np.median(np.diff(time_s))
-    if cutoff_hz is not None:
-        if not 0 < cutoff_hz < rate / 2:
-            raise DrakecapError(f"filter cutoff {cutoff_hz:g} Hz must be between 0 and "
-                                f"{rate / 2:g} Hz (half the frame rate)")
-        b, a = butter(4, cutoff_hz / (rate / 2))
-        values = filtfilt(b, a, values, axis=0)
-    spline = make_interp_spline(time_s, values, k=5)
-    return spline(time_s), spline(time_s, 1), spline(time_s, 2)
 
 
 def resample_loads(loads: list[ExternalLoad], time_s: np.ndarray) -> list[ExternalLoad]:

@@ -19,11 +19,12 @@ from tqdm import tqdm
 
 from drakecap.config import ACTIVITIES, load_config
 from drakecap.errors import DrakecapError
+from drakecap.filters import smooth_derivatives
+from drakecap.io.kinematics_file import read_kinematics, write_kinematics
+from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
 from drakecap.io.opensim_files import TimeSeries, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
-from drakecap.kinematics import read_kinematics, write_kinematics
 from drakecap.constants import GRAVITY
-from drakecap.kinetics import MOMENTS_FILE, Kinetics, smooth_derivatives
 from drakecap.models.library import load_model
 from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.solvers.dynamics import (

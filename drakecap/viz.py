@@ -21,9 +21,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from drakecap.errors import DrakecapError
+from drakecap.io.kinematics_file import read_kinematics
 from drakecap.io.opensim_files import R_GW, read_storage, read_trc
 from drakecap.io.outputs import check_output_file
-from drakecap.kinematics import read_kinematics
 from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
 

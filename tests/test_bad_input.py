@@ -47,7 +47,7 @@ def test_a_wheel_that_is_not_mediapipes_is_refused_even_with_a_cache(tmp_path, c
 def test_a_reversed_window_says_so(tmp_path, capsys, generic):
     import numpy as np
 
-    from drakecap.kinematics import write_kinematics
+    from drakecap.io.kinematics_file import write_kinematics
     from helpers import synthetic_motion
 
     generic.save(tmp_path / "model")

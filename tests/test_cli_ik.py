@@ -9,7 +9,8 @@ import pytest
 
 from drakecap.app.cli import main
 from drakecap.io.opensim_files import write_trc
-from drakecap.kinematics import KinematicsResult, read_kinematics
+from drakecap.io.kinematics_file import read_kinematics
+from drakecap.kinematics import KinematicsResult
 from drakecap.models.plant import build_plant
 from drakecap.solvers.scaling import scale_skeleton
 from helpers import SUBJECT4, needs_shared, synthetic_markers, synthetic_motion

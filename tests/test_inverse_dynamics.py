@@ -6,7 +6,7 @@ import pytest
 from drakecap.app.cli import main
 from drakecap.io.external_loads import ExternalLoad
 from drakecap.io.opensim_files import read_storage
-from drakecap.kinetics import smooth_derivatives
+from drakecap.filters import smooth_derivatives
 from drakecap.models.osim import convert_osim
 from drakecap.models.plant import build_plant
 from drakecap.solvers.inverse_dynamics import generalized_forces

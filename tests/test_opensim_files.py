@@ -115,3 +115,17 @@ def test_reads_c3d_markers_and_force_plates():
     loaded = plates[0].force[:, 1] > 100
     cop_y = plates[0].p_GC[loaded, 1]
     assert np.all(np.abs(cop_y) < 0.05)                           # centre of pressure on the floor
+
+
+def test_joint_moments_load_as_they_were_saved(generic, tmp_path):
+    from drakecap.io.moments_file import Kinetics
+
+    rng = np.random.default_rng(4)
+    kinetics = Kinetics(generic, np.arange(5) / 100, rng.normal(0, 30, (5, len(generic.coordinates))))
+    kinetics.save(tmp_path / "m.sto", generic.height)
+    loaded = Kinetics.load(tmp_path / "m.sto", generic)
+    np.testing.assert_allclose(loaded.forces, kinetics.forces, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(loaded.time, kinetics.time, atol=1e-6)
+    (tmp_path / "other.sto").write_text((tmp_path / "m.sto").read_text().replace("knee_angle_r_moment", "x"))
+    with pytest.raises(DrakecapError, match="knee_angle_r_moment"):
+        Kinetics.load(tmp_path / "other.sto", generic)

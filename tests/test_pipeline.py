@@ -121,7 +121,7 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
 
     from drakecap.io.opensim_files import TimeSeries, write_storage
     from drakecap.io.outputs import write_json
-    from drakecap.pipeline import _flags
+    from drakecap.quality import quality_flags
 
     for stage in ("refine", "ik", "dynamics"):
         (tmp_path / stage).mkdir()
@@ -137,18 +137,18 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     values[:, [1, 4]] = 0.25 * 60 * 9.81                  # half the body weight in all
     values[3:6, [1, 4]] = 0.0                              # and 0.2 s off the floor
     write_storage(tmp_path / "dynamics" / "grf.mot", TimeSeries(t, labels, values, name="GRF"))
-    flags = {f["flag"] for f in _flags(tmp_path, True, 60.0)}
+    flags = {f["flag"] for f in quality_flags(tmp_path, True, 60.0)}
     assert flags == {"large reprojection error", "person unusable in many of the frames they are in view",
                      "no foot contact found: feet unseen or always moving", "IK marker error large",
                      "pelvis residual force large", "implausible ground reaction force",
                      "simulated body in flight"}
-    assert next(f for f in _flags(tmp_path, True, 60.0) if f["flag"] == "simulated body in flight")[
+    assert next(f for f in quality_flags(tmp_path, True, 60.0) if f["flag"] == "simulated body in flight")[
         "longest_s"] == pytest.approx(0.2)
     # Out of view for 45 of the 100 frames (walking through the picture), usable in 50 of 55.
     (tmp_path / "keypoints").mkdir()
     write_json(tmp_path / "keypoints" / "keypoints_report.json", {"person": {"frames_in_view": 55}})
     assert "person unusable in many of the frames they are in view" not in {
-        f["flag"] for f in _flags(tmp_path, True, 60.0)}
+        f["flag"] for f in quality_flags(tmp_path, True, 60.0)}
 
 
 def test_the_report_plots_the_dynamics_outputs(tmp_path):
@@ -173,7 +173,7 @@ def test_the_report_plots_the_dynamics_outputs(tmp_path):
 def test_every_squat_is_a_window():
     """Three squats (the pelvis dips 0.4 m), the first begun before the clip: a window per dip,
     from the highest point before it to the highest after."""
-    from drakecap.pipeline import repetitions
+    from drakecap.activity import repetitions
 
     times = np.arange(0, 9.0, 0.01)
     pelvis = 0.95 - 0.2 * (1 - np.cos(2 * np.pi * (times + 0.6) / 3.0))
@@ -198,7 +198,7 @@ def test_every_squat_is_a_window():
 
 
 def test_each_repetition_reports_its_outcome_or_what_became_of_it(tmp_path):
-    from drakecap.pipeline import _repetition_outcomes
+    from drakecap.quality import repetition_outcomes
     from drakecap.report import write_report
 
     dynamics = tmp_path / "dynamics"
@@ -209,7 +209,7 @@ def test_each_repetition_reports_its_outcome_or_what_became_of_it(tmp_path):
     (dynamics / "repetition_2" / "dynamics_report.json").write_text(json.dumps(
         {"solver": {"converged": False, "iterations": 80}, "outcomes": {}}))
     windows = [[0.5, 2.0], [3.0, 4.5], [6.0, 7.5]]
-    rows = _repetition_outcomes(dynamics, windows)
+    rows = repetition_outcomes(dynamics, windows)
     assert [row["window_s"] for row in rows] == windows
     assert rows[0]["outcomes"] == rise
     assert "did not converge in 80" in rows[1]["error"] and "no result" in rows[2]["error"]

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from drakecap.app.cli import main
+from drakecap.io.kinematics_file import write_kinematics
 from drakecap.io.opensim_files import R_GW, MarkerData, read_trc, write_trc
-from drakecap.kinematics import write_kinematics
 from drakecap.models.plant import build_plant
 from helpers import synthetic_motion
 

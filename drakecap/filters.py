@@ -1,0 +1,26 @@
+"""Filters and derivatives of sampled signals that several stages share."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+from scipy.signal import butter, filtfilt
+
+from drakecap.errors import DrakecapError
+
+
+def smooth_derivatives(time_s: np.ndarray, values: np.ndarray, cutoff_hz: float | None):
+    """Zero-phase 4th-order Butterworth low-pass (skipped when cutoff_hz is
+    None), then a quintic interpolating spline for the derivatives.
+    -> (values, speeds, accelerations), each (T, N)."""
+    if len(time_s) < 8:
+        raise DrakecapError(f"{len(time_s)} frames are too few for inverse dynamics (8 at least)")
+    rate = 1.0 / np.median(np.diff(time_s))
+    if cutoff_hz is not None:
+        if not 0 < cutoff_hz < rate / 2:
+            raise DrakecapError(f"filter cutoff {cutoff_hz:g} Hz must be between 0 and "
+                                f"{rate / 2:g} Hz (half the frame rate)")
+        b, a = butter(4, cutoff_hz / (rate / 2))
+        values = filtfilt(b, a, values, axis=0)
+    spline = make_interp_spline(time_s, values, k=5)
+    return spline(time_s), spline(time_s, 1), spline(time_s, 2)

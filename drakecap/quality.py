@@ -1,0 +1,106 @@
+"""What `drakecap process` says of its results: quality flags (what should not be trusted
+as it is) and the clinical outcomes, per window and per repetition."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from drakecap.constants import GRAVITY
+from drakecap.io.opensim_files import read_storage
+
+# Quality flags: a result past one of these should not be trusted as it is.
+MAX_REPROJECTION_PX = 15.0
+MIN_USABLE_SHARE = 0.8
+MAX_MARKER_RMS_M = 0.03
+MAX_RESIDUAL_N = 1.0
+# Averaged over a gait cycle or a repetition, the feet carry the body weight.
+MEAN_GRF_BODY_WEIGHTS = (0.8, 1.2)
+FOOT_LOADED_N = 20.0            # N of vertical force: a foot on the floor
+MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, in these activities: a fault
+
+
+def repetition_outcomes(dynamics: Path, windows: list[list[float]]) -> list[dict]:
+    """Each repetition's window and outcomes, or what became of it, from its report."""
+    rows = []
+    for k, window in enumerate(windows, 1):
+        report = (dynamics if k == 1 else dynamics / f"repetition_{k}") / "dynamics_report.json"
+        row = {"window_s": window}
+        if not report.exists():
+            row["error"] = "no result (see the log)"
+        else:
+            dyn = json.loads(report.read_text())
+            row.update({"outcomes": dyn.get("outcomes", {})} if dyn["solver"]["converged"]
+                       else {"error": f"did not converge in {dyn['solver']['iterations']} iterations"})
+        rows.append(row)
+    return rows
+
+
+def quality_flags(out: Path, dynamics: bool, mass: float) -> list[dict]:
+    flags = []
+    refine = json.loads((out / "refine" / "refine_report.json").read_text())
+    error = refine["final"]["reprojection_px"]["mean"]
+    if error > MAX_REPROJECTION_PX:
+        flags.append({"flag": "large reprojection error", "value_px": error, "limit_px": MAX_REPROJECTION_PX})
+    # Over the frames the person is in view: someone who walks through part of the clip is
+    # not lost for the rest of it.
+    keypoints = out / "keypoints" / "keypoints_report.json"
+    in_view = json.loads(keypoints.read_text())["person"].get("frames_in_view") if keypoints.is_file() else None
+    share = refine["usable_frames"] / max(in_view or refine["frames"], 1)
+    if share < MIN_USABLE_SHARE:
+        flags.append({"flag": "person unusable in many of the frames they are in view",
+                      "usable_share": round(share, 3), "frames_in_view": in_view or refine["frames"],
+                      "limit": MIN_USABLE_SHARE})
+    contacts = np.loadtxt(out / "refine" / "contacts.csv", delimiter=",", skiprows=1)
+    if contacts[:, 5:].sum() == 0:
+        flags.append({"flag": "no foot contact found: feet unseen or always moving"})
+    ik = json.loads((out / "ik" / "ik_report.json").read_text())
+    rms = ik["marker_rms_m"]["mean"]
+    if rms > MAX_MARKER_RMS_M:
+        flags.append({"flag": "IK marker error large", "value_m": rms, "limit_m": MAX_MARKER_RMS_M})
+    report = out / "dynamics" / "dynamics_report.json"
+    if dynamics and report.exists():
+        dyn = json.loads(report.read_text())
+        if not dyn["solver"]["converged"]:
+            flags.append({"flag": "dynamics solver did not converge",
+                          "iterations": dyn["solver"]["iterations"]})
+        residual = dyn["pelvis_residual_max"]["force_N"]
+        if residual > MAX_RESIDUAL_N:
+            flags.append({"flag": "pelvis residual force large", "value_N": residual, "limit_N": MAX_RESIDUAL_N})
+        grf = out / "dynamics" / "grf.mot"
+        if grf.exists():
+            series = read_storage(grf)
+            weight = mass * GRAVITY
+            mean = float(np.mean(series.column("ground_force_r_vy") + series.column("ground_force_l_vy"))) / weight
+            low, high = MEAN_GRF_BODY_WEIGHTS
+            if not low <= mean <= high:
+                flags.append({"flag": "implausible ground reaction force", "mean_vertical_body_weights":
+                              round(mean, 3), "expected": [low, high]})
+            airborne = _longest_run((series.column("ground_force_r_vy") < FOOT_LOADED_N)
+                                    & (series.column("ground_force_l_vy") < FOOT_LOADED_N), series.time)
+            if airborne > MAX_FLIGHT_S:
+                flags.append({"flag": "simulated body in flight", "longest_s": round(airborne, 3),
+                              "limit_s": MAX_FLIGHT_S})
+    return flags
+
+
+def _longest_run(mask: np.ndarray, time_s: np.ndarray) -> float:
+    """Duration (s) of the longest stretch of True in `mask`."""
+    longest, start = 0.0, None
+    for k, value in enumerate(mask):
+        if value and start is None:
+            start = k
+        if start is not None and (not value or k == len(mask) - 1):
+            end = k if value else k - 1
+            longest = max(longest, float(time_s[end] - time_s[start]))
+            start = None
+    return longest
+
+
+def outcomes(out: Path, dynamics: bool) -> dict:
+    report = out / "dynamics" / "dynamics_report.json"
+    if not (dynamics and report.exists()):
+        return {}
+    return json.loads(report.read_text()).get("outcomes", {})
