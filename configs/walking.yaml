@@ -1,37 +1,13 @@
-# Settings for the "walking" activity. Units in each key's comment; unknown keys are an error.
+# Walking: what differs from configs/base.yaml (its keys, units and meanings).
 dynamics:
-  knots_per_second: 100        # mesh density of the tracking problem (OpenCap: 100/s gait, 50/s others)
-  filter_hz: 6                # low-pass of the tracked kinematics (paper Table S1)
-  max_iterations: 120          # half for solving at once: the demo's cycle took 42 (80 left it 40, then failed)
-  padding_s: 0.3              # s simulated on each side of the window, where the trial allows: the free
-                              # first state's transient lasts up to 0.25 s (0.1 left walking2's right foot
-                              # 4.5-8 cm in the floor at the window's start; gait2354 vGRF 9.1/8.6 -> 6.3/6.2)
+  filter_hz: 6
+  max_iterations: 120
+  padding_s: 0.3
   weights:
-    coordinates: 10000.0      # per rad^2 per s (1 cm of pelvis translation counts as 1 deg)
-    speeds: 10.0              # per (rad/s)^2 per s
-    accelerations: 10.0       # per (rad/s^2)^2 per s: keeps the centre of mass on the measured path
-    effort: 0.03              # per (Nm)^2 per s: also settles how the feet share the load (walking1:
-                              # 0.01 -> 0.03: hip/knee moment MAE 15-22 -> 10-17 Nm, KAM error -1.13 -> -1.30)
-  coordinate_factors:         # multipliers of the tracking weights; mtp is locked in IK, free here
-    mtp_angle_r: 0.01
-    mtp_angle_l: 0.01
-    pelvis_ty: 3.0            # its height carries the centre of mass: walking1's vertical GRF MAE
-                              # 10.7/13.3 -> 8.8/9.3 %BW (10: 8.4/8.0, but KAM and moments worse)
-refine:                       # pose refinement (drakecap refine); each term is divided by its first value
-  filter_hz: 6                 # low-pass of the 2D keypoints (paper Table S1)
-  solver: gauss-newton        # or lbfgs (solvers/least_squares.py)
-  iterations: 20              # most iterations per stage
-  stage1:                     # body shape and camera extrinsics, pose held
-    reprojection: 1.0         # confidence-weighted pixel error
-    height: 1.0               # the body's standing height against the one given
-    shape: 0.01               # segment scales away from the template's proportions
-  stage2:                     # pose, root translation, camera; shape held
-    reprojection: 50.0        # paper Table S1
-    camera: 10.0              # deviation from the stage-1 camera (off in OpenCap Monocular's code)
-    foot_velocity: 1.0        # heel/toe speed weighted by contact probability (Table S1)
-    foot_slide: 100.0         # heel/toe spread within each contact bout (Table S1: contact position)
-    flat_floor: 100.0          # spread of heel/toe heights over all contacts (paper Table S1)
-    foot_roll: 10.0           # a flat foot tilted across its width (fifth metatarsal vs big toe): ours
-    smoothness: 10.0          # joint linear velocity (Table S1)
-    lumbopelvic: 1.0          # lumbar flexion ~ 0.18 x hip flexion: keypoints cannot split pelvis tilt from it
-    pose_prior: 10.0          # hips' and ankles' rotations near the fit to the 3D landmarks, per (7.5 deg)^2
+    effort: 0.03
+  coordinate_factors:
+    pelvis_ty: 3.0            # the pelvis's height carries the centre of mass
+refine:
+  filter_hz: 6
+  stage2:
+    flat_floor: 100.0

@@ -1,12 +1,14 @@
-"""Per-activity settings (`configs/<activity>.yaml`), loaded into typed
-dataclasses and validated: an unknown key, a missing key or a wrong type is
-a one-line error naming the file and the key."""
+"""Settings: `configs/base.yaml` (every setting, its unit and meaning) overridden by
+`configs/<activity>.yaml` or by a user's file of the same layout, loaded into typed
+dataclasses and validated: an unknown key or a wrong type is a one-line error naming
+the file and the key. base.yaml is the one source of every value: the dataclasses
+have no defaults."""
 
 from __future__ import annotations
 
 import dataclasses
 import typing
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -15,6 +17,9 @@ import yaml
 from drakecap.errors import DrakecapError
 
 ACTIVITIES = ("walking", "squats", "sts", "other")
+SETTINGS_FILE = "settings.yaml"          # the resolved settings, beside a stage's results
+# Mappings whose keys are the user's (coordinate names): an override adds to them.
+OPEN_MAPPINGS = ("coordinate_factors",)
 STAGES = ("keypoints", "refine", "ik", "dynamics")   # drakecap process's stages, in order: OUT/<stage>/
 
 
@@ -32,8 +37,8 @@ class DynamicsConfig:
     filter_hz: float
     max_iterations: int
     weights: DynamicsWeights
-    coordinate_factors: dict[str, float] = field(default_factory=dict)
-    padding_s: float = 0.1
+    coordinate_factors: dict[str, float]
+    padding_s: float
 
 
 @dataclass
@@ -71,8 +76,8 @@ class RefineConfig:
     filter_hz: float
     stage1: ShapeWeights
     stage2: PoseWeights
-    solver: str = "gauss-newton"
-    iterations: int = 50
+    solver: str
+    iterations: int
 
     def __post_init__(self):
         if self.solver not in REFINE_SOLVERS:
@@ -86,27 +91,63 @@ class ActivityConfig:
 
 
 def load_config(activity_or_path: str) -> ActivityConfig:
-    """The shipped settings of an activity, or a settings file."""
+    """configs/base.yaml overridden by an activity's shipped settings or by a settings file."""
     if activity_or_path in ACTIVITIES:
-        source = resources.files("drakecap.configs") / f"{activity_or_path}.yaml"
-        with resources.as_file(source) as path:
-            return _load(path)
-    path = Path(activity_or_path)
-    if not path.is_file():
-        raise DrakecapError(f"{activity_or_path!r} is neither an activity "
-                            f"({', '.join(ACTIVITIES)}) nor a settings file")
-    return _load(path)
+        overrides = _shipped(f"{activity_or_path}.yaml")
+        where = f"configs/{activity_or_path}.yaml"
+    else:
+        path = Path(activity_or_path)
+        if not path.is_file():
+            raise DrakecapError(f"{activity_or_path!r} is neither an activity "
+                                f"({', '.join(ACTIVITIES)}) nor a settings file")
+        overrides, where = _read(path), str(path)
+    return _build(ActivityConfig, _merged(_shipped("base.yaml"), overrides, where), where)
 
 
-def _load(path: Path) -> ActivityConfig:
+def settings_dict(config) -> dict:
+    """A loaded config as plain data: what a stage writes beside its results and hashes."""
+    return dataclasses.asdict(config)
+
+
+def write_settings(path, section: str, config) -> None:
+    """The resolved settings a stage ran with, as `section:` of a settings file (which
+    `--config` reads back)."""
+    Path(path).write_text(yaml.safe_dump({section: settings_dict(config)}, sort_keys=False))
+
+
+def _shipped(name: str) -> dict:
+    source = resources.files("drakecap.configs") / name
+    with resources.as_file(source) as path:
+        return _read(path)
+
+
+def _merged(base: dict, overrides, where: str) -> dict:
+    """base with `overrides` laid over it, mapping by mapping."""
+    if overrides is None:
+        return base
+    if not isinstance(overrides, dict):
+        raise DrakecapError(f"{where}: expected a mapping, found {type(overrides).__name__}")
+    merged = dict(base)
+    for key, value in overrides.items():
+        if key not in base:
+            raise DrakecapError(f"{where}: unknown key {key!r} (known: {', '.join(base)})")
+        if key in OPEN_MAPPINGS and isinstance(value, dict):
+            merged[key] = {**base[key], **value}
+        elif isinstance(base[key], dict) and isinstance(value, dict):
+            merged[key] = _merged(base[key], value, f"{where}: {key}")
+        else:
+            merged[key] = value
+    return merged
+
+
+def _read(path: Path):
     try:
-        data = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"line {mark.line + 1}: " if mark is not None else ""
         problem = getattr(error, "problem", None) or "unreadable"
         raise DrakecapError(f"{path}: not valid YAML ({where}{problem})") from None
-    return _build(ActivityConfig, data, f"{path}")
 
 
 def _build(cls, data, where: str):

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from drakecap import __version__
 from drakecap.activity import detect_activity, dynamics_windows
-from drakecap.config import ACTIVITIES, STAGES
+from drakecap.config import ACTIVITIES, STAGES, load_config, settings_dict
 from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, write_json
 from drakecap.quality import outcomes, quality_flags, repetition_outcomes
@@ -189,9 +189,8 @@ def _file_hash(path) -> str | None:
 
 
 def _config_hash(activity: str) -> str:
-    from importlib import resources
-
-    return hashlib.sha256((resources.files("drakecap.configs") / f"{activity}.yaml").read_bytes()).hexdigest()
+    """Of the settings the activity resolves to (configs/base.yaml and the activity's own)."""
+    return hashlib.sha256(json.dumps(settings_dict(load_config(activity)), sort_keys=True).encode()).hexdigest()
 
 
 def _signature(inputs: dict) -> str:

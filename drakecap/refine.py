@@ -36,7 +36,7 @@ from drakecap.body import fit
 from drakecap.body.fit import Observations
 from drakecap.body.model import FOOT_POINTS, BodyModel
 from drakecap.camera import Camera
-from drakecap.config import RefineConfig, load_config
+from drakecap.config import SETTINGS_FILE, RefineConfig, load_config, write_settings
 from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import Keypoints
 from drakecap.io.npz import read_npz
@@ -135,6 +135,7 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
         _write_static(staging / "static.trc", body, result, obs.rate)
         _write_contacts(staging / "contacts.csv", result, state["bouts"])
         write_json(staging / "refine_report.json", report)
+        write_settings(staging / SETTINGS_FILE, "refine", settings)
     return report
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 from tqdm import tqdm
 
-from drakecap.config import ACTIVITIES, load_config
+from drakecap.config import ACTIVITIES, SETTINGS_FILE, load_config, write_settings
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.kinematics_file import read_kinematics, write_kinematics
@@ -113,6 +113,7 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
         _kinetics(problem, solution).save(staging / MOMENTS_FILE, skeleton.height)
         write_kinematics(staging / SIMULATED_KINEMATICS_FILE, skeleton, solution.time, solution.x)
         write_json(staging / REPORT_FILE, report)
+        write_settings(staging / SETTINGS_FILE, "dynamics", config)
     return report
 
 

@@ -29,7 +29,7 @@ def test_squat_simulation_finds_the_force_plates_weight(squat_kinematics, tmp_pa
                  str(squat_kinematics / "model"), "--activity", "squats", "--start", "1.0",
                  "--end", "1.5", "-o", str(out), "--quiet"]) == 0
     assert sorted(p.name for p in out.iterdir()) == [
-        "dynamics_report.json", "grf.mot", "joint_moments.sto", "kinematics_sim.mot"]
+        "dynamics_report.json", "grf.mot", "joint_moments.sto", "kinematics_sim.mot", "settings.yaml"]
     report = json.loads((out / "dynamics_report.json").read_text())
     assert report["solver"]["converged"]
     assert report["pelvis_residual_max"]["force_N"] < 0.1
@@ -88,11 +88,12 @@ def test_dynamics_rejects_kinematics_out_of_range_or_off_the_floor(squat_kinemat
 def test_a_run_that_does_not_converge_leaves_only_its_report(squat_kinematics, tmp_path, capsys):
     """Stopped after one iteration: a one-line error, the report saying so,
     and none of the result files."""
-    from importlib import resources
+    import dataclasses
 
-    settings = (resources.files("drakecap.configs") / "squats.yaml").read_text()
+    from drakecap.config import load_config, write_settings
+
     one = tmp_path / "one_iteration.yaml"
-    one.write_text(settings.replace("max_iterations: 80", "max_iterations: 1", 1))
+    write_settings(one, "dynamics", dataclasses.replace(load_config("squats").dynamics, max_iterations=1))
     out = tmp_path / "out"
     assert main(["dynamics", str(squat_kinematics / "kinematics.mot"), "--model", str(squat_kinematics / "model"),
                  "--activity", "squats", "--config", str(one), "--start", "1.0", "--end", "1.5",

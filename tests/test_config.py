@@ -20,7 +20,7 @@ def test_mesh_density_follows_opencap(tmp_path):
      "    coordinates: 1\n    speeds: 1\n    accelerations: 1\n    effort: 1\n  typo: 3\n",
      "unknown key 'typo'"),
     ("dynamics:\n  knots_per_second: fast\n", "knots_per_second must be float"),
-    ("dynamics:\n  filter_hz: 6\n", "knots_per_second is missing"),
+    ("refine:\n  solver: newton\n", "refine solver 'newton'"),
     ("dynamics: [1, 2]\n", "expected a mapping"),
 ])
 def test_bad_settings_are_named(tmp_path, text, message):
@@ -33,3 +33,17 @@ def test_bad_settings_are_named(tmp_path, text, message):
 def test_unknown_activity_is_a_clear_error():
     with pytest.raises(DrakecapError, match="neither an activity"):
         load_config("juggling")
+
+
+def test_a_file_overrides_the_base_settings_and_an_activity_adds_to_them(tmp_path):
+    """One source of every value: configs/base.yaml; a file or an activity changes some."""
+    base = load_config("other")
+    path = tmp_path / "mine.yaml"
+    path.write_text("dynamics:\n  filter_hz: 5\n  coordinate_factors:\n    pelvis_tx: 2.0\n")
+    mine = load_config(str(path))
+    assert mine.dynamics.filter_hz == 5.0 and mine.dynamics.max_iterations == base.dynamics.max_iterations
+    assert mine.dynamics.coordinate_factors == {**base.dynamics.coordinate_factors, "pelvis_tx": 2.0}
+    assert mine.refine == base.refine
+    walking = load_config("walking")
+    assert walking.dynamics.coordinate_factors["mtp_angle_r"] == base.dynamics.coordinate_factors["mtp_angle_r"]
+    assert walking.refine.stage2.flat_floor != base.refine.stage2.flat_floor

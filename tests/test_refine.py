@@ -94,7 +94,11 @@ def test_refinement_recovers_the_walk(scene, tmp_path):
                         activity="walking", progress=False)
     out = tmp_path / "out"
     assert sorted(p.name for p in out.iterdir()) == ["contacts.csv", "markers.trc", "refine_report.json",
-                                                    "refined.npz", "static.trc"]
+                                                    "refined.npz", "settings.yaml", "static.trc"]
+    # The settings it ran with, resolved, read back as a settings file gives the same.
+    from drakecap.config import load_config
+
+    assert load_config(str(out / "settings.yaml")).refine == load_config("walking").refine
     assert report["final"]["reprojection_px"]["mean"] < report["initial"]["reprojection_px"]["mean"]
     assert report["final"]["reprojection_px"]["mean"] < 3.0
     assert report["height_of_body_m"] == pytest.approx(1.75, abs=0.01)
@@ -133,8 +137,7 @@ def test_no_refine_writes_the_initial_estimate(scene, tmp_path, capsys):
 ])
 def test_bad_input_is_refused_and_nothing_written(scene, tmp_path, capsys, args, message):
     folder, _, _ = scene
-    shipped = Path(__file__).parents[1] / "configs" / "walking.yaml"
-    (tmp_path / "typo.yaml").write_text(shipped.read_text().replace("  iterations: 20 ", "  iteratons: 20 "))
+    (tmp_path / "typo.yaml").write_text("refine:\n  iteratons: 20\n")
     args = [a.replace("typo.yaml", str(tmp_path / "typo.yaml")) for a in args]
     out = tmp_path / "out"
     assert main(["refine", str(folder / "keypoints.npz"), "--camera", str(folder / "camera.yaml"),
