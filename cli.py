@@ -49,7 +49,7 @@ def _dynamics(args) -> None:
     report = run_dynamics(kinematics_path=args.kinematics, model=args.model,
                           activity=args.activity, config_path=args.config, out_dir=args.out,
                           start=args.start,
-                          end=args.end, solver=args.solver, quiet=args.quiet)
+                          end=args.end, solver=args.solver, quiet=args.quiet).report
     solver = report["solver"]
     print(f"tracking simulation of {solver['knots']} knots converged in {solver['iterations']} "
           f"iterations ({solver['wall_time_s']:.0f} s); results in {args.out}")
@@ -82,7 +82,7 @@ def _refine(args) -> None:
 
     report = run_refine(args.keypoints, args.camera, args.height, args.out, activity=args.activity,
                         config_path=args.config, refine=not args.no_refine, progress=not args.quiet,
-                        threads=args.threads)
+                        threads=args.threads).report
     error = report["final"]["reprojection_px"]
     what = "refined" if report["refined"] else "initial estimate (--no-refine)"
     print(f"{what}: {report['frames']} frames, reprojection error {error['mean']:.1f} px mean "

@@ -134,7 +134,7 @@ def _window(plates: Plates, trial: str, activity: str, out: Path, start: float, 
     began = time.perf_counter()
     report = run_dynamics(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"),
                           activity=activity, out_dir=out / "dynamics", start=start, end=end,
-                          quiet=True)
+                          quiet=True).report
     wall = time.perf_counter() - began
     reference = run_id(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"),
                        grf_path=plates.grf, external_forces_path=plates.loads, out_dir=out / "id",

@@ -156,7 +156,7 @@ def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path,
     activity = next((v for k, v in ACTIVITY.items() if trial.lower().startswith(k)), "other")
     start = time.perf_counter()
     report = run_refine(out / "keypoints.npz", out / "camera.yaml", reference["height"], out / "refine",
-                        activity=activity, refine=refine, progress=False)
+                        activity=activity, refine=refine, progress=False).report
     refine_s = time.perf_counter() - start
     # The monocular world's heading and origin are its own: align the virtual markers with the
     # mocap markers of the same names before IK, so that the pelvis angles (whose Euler order

@@ -22,6 +22,7 @@ near zero); each stage is solved over the whole sequence at once by Gauss-Newton
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +59,8 @@ TOLERANCE = 1e-6
 
 
 REFINED_FORMAT = "drakecap.refined/1"
+REFINED_FILE, MARKERS_FILE, STATIC_FILE = "refined.npz", "markers.trc", "static.trc"
+CONTACTS_FILE, REPORT_FILE = "contacts.csv", "refine_report.json"
 
 
 @dataclass
@@ -92,11 +95,39 @@ class Refined:
                           for f in dataclasses.fields(cls)})
 
 
+@dataclass
+class RefineResult:
+    """The stage's output: the refined body and the stage's report (refine_report.json)."""
+
+    refined: Refined
+    report: dict
+
+    def save(self, out_dir, body: BodyModel, rate: float) -> None:
+        """refined.npz, markers.trc and static.trc (at `rate`, frames/s), contacts.csv and the
+        report into `out_dir`."""
+        out_dir = Path(out_dir)
+        self.refined.save(out_dir / REFINED_FILE, body)
+        _write_markers(out_dir / MARKERS_FILE, body, self.refined)
+        _write_static(out_dir / STATIC_FILE, body, self.refined, rate)
+        _write_contacts(out_dir / CONTACTS_FILE, self.refined, fit.contact_bouts(self.refined.contact))
+        write_json(out_dir / REPORT_FILE, self.report)
+
+    @classmethod
+    def load(cls, out_dir) -> "RefineResult":
+        out_dir = Path(out_dir)
+        refined = Refined.load(out_dir / REFINED_FILE)
+        try:
+            report = json.loads((out_dir / REPORT_FILE).read_text())
+        except (OSError, ValueError):
+            raise DrakecapError(f"{out_dir}: no readable {REPORT_FILE} (drakecap refine writes one)") from None
+        return cls(refined, report)
+
+
 def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: str = "other",
                config_path=None, refine: bool = True, progress: bool = True,
-               threads: int | None = None) -> dict:
-    """Writes OUT/refined.npz, markers.trc, static.trc, contacts.csv, refine_report.json;
-    returns the report. `threads`: see drakecap.threads."""
+               threads: int | None = None) -> RefineResult:
+    """Writes OUT/refined.npz, markers.trc, static.trc, contacts.csv, refine_report.json and
+    the settings it ran with; returns the result. `threads`: see drakecap.threads."""
     set_threads(threads)
     check_output_folder(out_dir)
     if not MIN_HEIGHT <= height <= MAX_HEIGHT:
@@ -127,16 +158,13 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
     report["final"] = _figures(body, state, obs)
     report["refined"] = refine
     report["wall_time_s"] = round(time.perf_counter() - start, 2)
-    result = _result(body, state, obs)
-    report["height_of_body_m"] = round(result.height, 4)
+    refined = _result(body, state, obs)
+    report["height_of_body_m"] = round(refined.height, 4)
+    result = RefineResult(refined, report)
     with staged_output(out_dir) as staging:
-        result.save(staging / "refined.npz", body)
-        _write_markers(staging / "markers.trc", body, result)
-        _write_static(staging / "static.trc", body, result, obs.rate)
-        _write_contacts(staging / "contacts.csv", result, state["bouts"])
-        write_json(staging / "refine_report.json", report)
+        result.save(staging, body, obs.rate)
         write_settings(staging / SETTINGS_FILE, "refine", settings)
-    return report
+    return result
 
 
 def _initial_estimate(body: BodyModel, obs: Observations, height: float, settings: RefineConfig) -> dict:

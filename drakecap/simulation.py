@@ -11,6 +11,7 @@ for walking, mean knee extension moment while rising for sit-to-stand).
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -18,15 +19,16 @@ from scipy.interpolate import make_interp_spline
 from tqdm import tqdm
 
 from drakecap.config import ACTIVITIES, SETTINGS_FILE, load_config, write_settings
+from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.kinematics_file import read_kinematics, write_kinematics
 from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
-from drakecap.io.opensim_files import TimeSeries, write_storage
+from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
-from drakecap.constants import GRAVITY
 from drakecap.models.library import load_model
 from drakecap.models.plant import R_WG_matrix, build_plant
+from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.dynamics import (
     DynamicsSolution, SolverOptions, TrackingProblem, TrackingWeights, lift_toes, settle_on_floor,
     solve)
@@ -40,10 +42,41 @@ MIN_SWING_S = 0.1            # unloaded before and after a stance that a simulat
 FLOOR_REACH = 0.1            # m: how far the reference may be moved onto the floor
 
 
+@dataclasses.dataclass
+class DynamicsResult:
+    """The stage's output: the ground reactions (grf.mot's columns), the joint moments, the
+    simulated motion (time (T,), coordinates (T, N) in the model's order, rad and m) and
+    the report (dynamics_report.json)."""
+
+    skeleton: Skeleton
+    grf: TimeSeries
+    kinetics: Kinetics
+    time: np.ndarray
+    coordinates: np.ndarray
+    report: dict
+
+    def save(self, out_dir) -> None:
+        out_dir = Path(out_dir)
+        write_storage(out_dir / GRF_FILE, self.grf)
+        self.kinetics.save(out_dir / MOMENTS_FILE, self.skeleton.height)
+        write_kinematics(out_dir / SIMULATED_KINEMATICS_FILE, self.skeleton, self.time, self.coordinates)
+        write_json(out_dir / REPORT_FILE, self.report)
+
+    @classmethod
+    def load(cls, out_dir, skeleton: Skeleton) -> "DynamicsResult":
+        """A dynamics folder of `skeleton` (the model it was simulated with)."""
+        out_dir = Path(out_dir)
+        if not (out_dir / GRF_FILE).is_file():
+            raise DrakecapError(f"{out_dir}: no {GRF_FILE} (a converged drakecap dynamics writes one)")
+        time_s, coordinates = read_kinematics(out_dir / SIMULATED_KINEMATICS_FILE, skeleton)
+        return cls(skeleton, read_storage(out_dir / GRF_FILE), Kinetics.load(out_dir / MOMENTS_FILE, skeleton),
+                   time_s, coordinates, json.loads((out_dir / REPORT_FILE).read_text()))
+
+
 def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_dir: str | Path,
                  config_path: str | Path | None = None, start: float | None = None,
-                 end: float | None = None, solver: str = "gauss-newton", quiet: bool = False) -> dict:
-    """Solves the tracking problem on [start, end] and writes its results.
+                 end: float | None = None, solver: str = "gauss-newton", quiet: bool = False) -> DynamicsResult:
+    """Solves the tracking problem on [start, end] and writes its results; returns them.
 
     `activity` picks the outcomes reported and, unless `config_path` gives
     another settings file, the shipped settings."""
@@ -108,13 +141,12 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
                             f"iterations (constraint violation "
                             f"{solution.history[-1]['violation']:.1e}); no results written, "
                             f"see {out / REPORT_FILE}")
+    result = DynamicsResult(skeleton, ground_reactions(solution, [s.body for s in skeleton.contact.spheres]),
+                            _kinetics(problem, solution), solution.time, solution.x, report)
     with staged_output(out_dir) as staging:
-        write_storage(staging / GRF_FILE, ground_reactions(solution, [s.body for s in skeleton.contact.spheres]))
-        _kinetics(problem, solution).save(staging / MOMENTS_FILE, skeleton.height)
-        write_kinematics(staging / SIMULATED_KINEMATICS_FILE, skeleton, solution.time, solution.x)
-        write_json(staging / REPORT_FILE, report)
+        result.save(staging)
         write_settings(staging / SETTINGS_FILE, "dynamics", config)
-    return report
+    return result
 
 
 def _seconds(t: float) -> str:

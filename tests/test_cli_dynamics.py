@@ -102,3 +102,16 @@ def test_a_run_that_does_not_converge_leaves_only_its_report(squat_kinematics, t
     assert [p.name for p in out.iterdir()] == ["dynamics_report.json"]
     report = json.loads((out / "dynamics_report.json").read_text())
     assert report["solver"]["converged"] is False and report["solver"]["iterations"] == 1
+
+
+def test_the_result_loads_as_it_was_written(squat_kinematics, tmp_path):
+    from drakecap.models.skeleton import Skeleton
+    from drakecap.simulation import DynamicsResult, run_dynamics
+
+    out = tmp_path / "out"
+    result = run_dynamics(kinematics_path=squat_kinematics / "kinematics.mot", model=str(squat_kinematics / "model"),
+                          activity="squats", start=1.0, end=1.5, out_dir=out, quiet=True)
+    loaded = DynamicsResult.load(out, Skeleton.load(squat_kinematics / "model"))
+    np.testing.assert_allclose(loaded.kinetics.forces, result.kinetics.forces, rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose(loaded.coordinates, result.coordinates, atol=1e-5)
+    assert loaded.grf.labels == result.grf.labels and loaded.report["solver"] == result.report["solver"]

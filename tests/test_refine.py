@@ -14,7 +14,7 @@ from drakecap.body.model import GROUPS, BodyModel
 from drakecap.camera import Camera
 from drakecap.io.keypoints_file import Keypoints
 from drakecap.io.opensim_files import read_trc
-from drakecap.refine import Refined, run_refine
+from drakecap.refine import RefineResult, run_refine
 
 RATE = 30.0
 
@@ -91,7 +91,7 @@ def _aligned_error(ours: np.ndarray, truth: np.ndarray) -> np.ndarray:
 def test_refinement_recovers_the_walk(scene, tmp_path):
     folder, body, joints = scene
     report = run_refine(folder / "keypoints.npz", folder / "camera.yaml", 1.75, tmp_path / "out",
-                        activity="walking", progress=False)
+                        activity="walking", progress=False).report
     out = tmp_path / "out"
     assert sorted(p.name for p in out.iterdir()) == ["contacts.csv", "markers.trc", "refine_report.json",
                                                     "refined.npz", "settings.yaml", "static.trc"]
@@ -103,9 +103,10 @@ def test_refinement_recovers_the_walk(scene, tmp_path):
     assert report["final"]["reprojection_px"]["mean"] < 3.0
     assert report["height_of_body_m"] == pytest.approx(1.75, abs=0.01)
     refined = np.load(out / "refined.npz")
-    loaded = Refined.load(out / "refined.npz")
-    np.testing.assert_array_equal(loaded.root_position, refined["root_position"])
-    assert loaded.height == pytest.approx(report["height_of_body_m"], abs=1e-4)
+    loaded = RefineResult.load(out)
+    np.testing.assert_array_equal(loaded.refined.root_position, refined["root_position"])
+    assert loaded.refined.height == pytest.approx(report["height_of_body_m"], abs=1e-4)
+    assert loaded.report == json.loads((out / "refine_report.json").read_text())
     pelvis_error = _aligned_error(refined["root_position"], joints[:, 0])
     assert pelvis_error.mean() < 0.05
     # The floor is found: the pelvis stands at its height above it.
