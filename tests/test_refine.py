@@ -1,7 +1,6 @@
 """The refinement stage on synthetic keypoints of a known body, and its bad input."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
