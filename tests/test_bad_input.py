@@ -60,3 +60,19 @@ def test_a_reversed_window_says_so(tmp_path, capsys, generic):
                  "--end", "5", "-o", str(tmp_path / "out")]) == 2
     _one_line(capsys, "0.000-5.000 s is not inside the kinematics (0.000-0.367 s)")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_video_with_nobody_in_it_is_one_line_and_leaves_no_folder(tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    needs_blazepose()
+    video = tmp_path / "empty_room.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30, (320, 240))
+    for k in range(30):
+        writer.write(np.full((240, 320, 3), 90 + k, np.uint8))
+    writer.release()
+    assert main(["process", str(video), "--height", "1.7", "--mass", "60", "-o", str(tmp_path / "out"),
+                 "--quiet"]) == 2
+    _one_line(capsys, "no person")
+    assert not (tmp_path / "out").exists()
