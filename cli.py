@@ -82,7 +82,7 @@ def _refine(args) -> None:
 
     report = run_refine(args.keypoints, args.camera, args.height, args.out, activity=args.activity,
                         config_path=args.config, refine=not args.no_refine, progress=not args.quiet,
-                        threads=args.threads).report
+                        threads=args.threads, extrinsics=not args.ignore_extrinsics).report
     error = report["final"]["reprojection_px"]
     what = "refined" if report["refined"] else "initial estimate (--no-refine)"
     print(f"{what}: {report['frames']} frames, reprojection error {error['mean']:.1f} px mean "
@@ -107,7 +107,7 @@ def _process(args) -> None:
                           person=_point(args.person), dynamics=not args.no_dynamics,
                           first=args.first, last=args.last, force=args.force, window=args.window,
                           progress=not (args.quiet or args.log_json), log=log,
-                          threads=args.threads)
+                          threads=args.threads, extrinsics=not args.ignore_extrinsics)
     flags = "; ".join(f["flag"] for f in summary["flags"]) or "none"
     log(f"activity {summary['activity']['name']}; quality flags: {flags}; summary in "
         f"{args.out}/summary.json")
@@ -240,6 +240,9 @@ def _parser() -> argparse.ArgumentParser:
     refine.add_argument("--config", help="a settings .yaml to use instead of the activity's")
     refine.add_argument("--no-refine", action="store_true",
                         help="write the initial estimate only (the CV+IK baseline)")
+    refine.add_argument("--ignore-extrinsics", action="store_true",
+                        help="estimate the floor and the vertical from the body even where the camera file "
+                             "has a calibration's extrinsics")
     _outputs(refine, _refine)
 
     process = commands.add_parser("process", help="video -> kinematics and kinetics, every stage")
@@ -251,6 +254,9 @@ def _parser() -> argparse.ArgumentParser:
     process.add_argument("--intrinsics", help="camera calibration file (see drakecap keypoints)")
     process.add_argument("--device", help="phone model for intrinsics, e.g. iPhone13,3")
     process.add_argument("--person", metavar="X,Y", help="follow the person nearest this pixel")
+    process.add_argument("--ignore-extrinsics", action="store_true",
+                         help="estimate the floor and the vertical from the body even where --intrinsics "
+                              "has the camera's extrinsics")
     process.add_argument("--no-dynamics", action="store_true", help="stop after kinematics")
     process.add_argument("--window", type=float, nargs=2, metavar=("START", "END"),
                          help="simulate these seconds of the video (default: a gait cycle, every squat or rise)")

@@ -33,7 +33,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 calibration=None, device: str | None = None, person=None, dynamics: bool = True,
                 first: str | None = None, last: str | None = None, force: bool = False,
                 window: tuple[float, float] | None = None, progress: bool = True, log=print,
-                threads: int | None = None) -> dict:
+                threads: int | None = None, extrinsics: bool = True) -> dict:
     """Runs the stages from `first` to `last` (default: all); returns the summary. `window`
     (s from the video's first frame) is what the dynamics simulates, else it is chosen."""
     from drakecap.keypoints import run_keypoints
@@ -103,9 +103,10 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
         log(f"activity: {chosen} ({evidence})")
         stage("refine", {"keypoints": _file_hash(keypoints / "keypoints.npz"),
                          "camera": _file_hash(keypoints / "camera.yaml"), "height": height,
-                         "activity": chosen, "config": _config_hash(chosen)},
+                         "activity": chosen, "config": _config_hash(chosen), "extrinsics": extrinsics},
               lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
-                                        folder, activity=chosen, progress=progress, threads=threads))
+                                        folder, activity=chosen, progress=progress, threads=threads,
+                                        extrinsics=extrinsics))
         refine = out / "refine"
         stage("ik", {"markers": _file_hash(refine / "markers.trc"), "static": _file_hash(refine / "static.trc"),
                      "mass": mass},

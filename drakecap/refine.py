@@ -48,6 +48,9 @@ from drakecap.threads import set_threads
 
 MIN_HEIGHT, MAX_HEIGHT = 0.5, 2.5
 MIN_USABLE_FRAMES = 10
+# A calibration whose world z axis is further than this from the body's vertical is not
+# taken for a floor's normal (a world set up on a wall, or z down).
+MAX_CALIBRATION_TILT_DEG = 30.0
 HEELS = [0, 2]                   # right_heel, left_heel in FOOT_POINTS
 STATIC_FRAMES = 10
 # Where a term starts near zero, it is divided by this instead (its units).
@@ -125,9 +128,11 @@ class RefineResult:
 
 def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: str = "other",
                config_path=None, refine: bool = True, progress: bool = True,
-               threads: int | None = None) -> RefineResult:
+               threads: int | None = None, extrinsics: bool = True) -> RefineResult:
     """Writes OUT/refined.npz, markers.trc, static.trc, contacts.csv, refine_report.json and
-    the settings it ran with; returns the result. `threads`: see drakecap.threads."""
+    the settings it ran with; returns the result. `threads`: see drakecap.threads;
+    `extrinsics`: take the floor, the vertical and the camera's pose from the camera file's
+    extrinsics where it has them (held through the refinement), else from the body."""
     set_threads(threads)
     check_output_folder(out_dir)
     if not MIN_HEIGHT <= height <= MAX_HEIGHT:
@@ -145,7 +150,7 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
     start = time.perf_counter()
     body = BodyModel()
     obs = fit.observations(keypoints, camera, settings.filter_hz)
-    state = _initial_estimate(body, obs, height, settings)
+    state = _initial_estimate(body, obs, height, settings, camera if extrinsics else None)
     report = {"activity": activity if config_path is None else str(config_path), "height_m": height,
               "frames": len(obs.times), "usable_frames": int(keypoints.usable.sum()),
               "floor_from": state.pop("floor_from"), "stages": {}}
@@ -154,7 +159,8 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
         report["stages"]["shape_and_camera"] = _stage1(body, state, obs, height, settings.stage1,
                                                        settings, progress)
         report["stages"]["pose"] = _stage2(body, state, obs, settings, progress)
-    report["floor_moved_m"] = _stand_on_floor(body, state, obs, settings.filter_hz)
+    # A calibrated floor stays where it is; an estimated one goes where the heels stand.
+    report["floor_moved_m"] = 0.0 if state["camera_known"] else _stand_on_floor(body, state, obs, settings.filter_hz)
     report["final"] = _figures(body, state, obs)
     report["refined"] = refine
     report["wall_time_s"] = round(time.perf_counter() - start, 2)
@@ -167,7 +173,10 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
     return result
 
 
-def _initial_estimate(body: BodyModel, obs: Observations, height: float, settings: RefineConfig) -> dict:
+def _initial_estimate(body: BodyModel, obs: Observations, height: float, settings: RefineConfig,
+                      camera: Camera | None = None) -> dict:
+    """The first body; the floor and the vertical from `camera`'s extrinsics where it has
+    them (a lab calibration: world z up, the floor at z = 0), else from the body."""
     log_scale = fit.initial_shape(body, obs.world, obs.confidence, height)
     posed = fit.fit_to_world_landmarks(body, log_scale, obs)
     t_C = fit.translations_from_pixels(posed["points_C"], body.keypoint_index, obs, settings.filter_hz)
@@ -175,6 +184,16 @@ def _initial_estimate(body: BodyModel, obs: Observations, height: float, setting
     up_C = fit.standing_up(posed["points_C"], body.keypoint_index)
     foot_C = posed["points_C"][:, body.foot_index] + t_C[:, None]
     R_CW, p_CW, how = fit.floor_frame(foot_C, up_C, t_C)
+    known = camera is not None and camera.R_CW is not None
+    if known:
+        tilt = float(np.degrees(np.arccos(np.clip(camera.R_CW[:, 2] @ up_C, -1.0, 1.0))))
+        if tilt <= MAX_CALIBRATION_TILT_DEG:
+            R_CW, p_CW = np.asarray(camera.R_CW, float), np.asarray(camera.p_CW, float)
+            how = f"the calibration's extrinsics (world z up, the floor z = 0; {tilt:.0f} deg from the body's vertical)"
+        else:
+            known = False
+            how += (f" (the calibration's world z axis is {tilt:.0f} deg from the body's vertical: "
+                    f"not a floor's normal, not used)")
     root_rotation = (Rotation.from_matrix(R_CW.T) * R_C).as_rotvec()
     root_position = (t_C - p_CW) @ R_CW                      # R_CW^T (p_C - p_CW), row-wise
     state = {
@@ -187,6 +206,7 @@ def _initial_estimate(body: BodyModel, obs: Observations, height: float, setting
         "R_CW0": torch.tensor(R_CW),
         "p_CW": torch.tensor(p_CW),
         "floor_from": how,
+        "camera_known": known,
     }
     _set_contacts(body, state, obs, settings.filter_hz)
     return state
@@ -276,7 +296,8 @@ def _stage1(body, state, obs, height, weights, settings, progress) -> dict:
 def _shape_problem(body, state, obs, height) -> _Problem:
     """Shape, keypoint shifts and camera, the pose held: every unknown is global."""
     uv, confidence, K = _observed(obs)
-    layout = _Layout(state, ("log_scale", "keypoint_shift", "camera_rotvec", "p_CW"))
+    camera_names = () if state["camera_known"] else ("camera_rotvec", "p_CW")
+    layout = _Layout(state, ("log_scale", "keypoint_shift") + camera_names)
     g0 = layout.pack(state)
 
     def shape(v):
@@ -291,7 +312,7 @@ def _shape_problem(body, state, obs, height) -> _Problem:
                     v["keypoint_shift"])[1][:, body.keypoint_index]
 
     def terms(_, g):
-        v = layout.unpack(g)
+        v = {**state, **layout.unpack(g)}
         camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
         return {"reprojection": (fit.reprojection(posed(v), camera, uv, confidence), 0),
                 "height": ((body.height(v["log_scale"]) - height)[None], 0),
@@ -299,11 +320,11 @@ def _shape_problem(body, state, obs, height) -> _Problem:
 
     columns = layout.columns()
     shape_columns = torch.cat([columns["log_scale"], columns["keypoint_shift"]])
-    camera_columns = torch.cat([columns["camera_rotvec"], columns["p_CW"]])
+    camera_columns = torch.cat([columns[n] for n in camera_names]) if camera_names else torch.zeros(0, dtype=torch.long)
     J_shape = jacobian(lambda x: shape(layout.unpack(torch.cat([x, g0[len(x):]]))), g0[:len(shape_columns)])
 
     def linearize(_, g):
-        v = layout.unpack(g)
+        v = {**state, **layout.unpack(g)}
         points, d_points = body.shape_jacobian(v["log_scale"], state["root_rotation"], state["root_position"],
                                                state["rotations"], v["keypoint_shift"], which=body.keypoint_index)
         points = points[:, body.keypoint_index]
@@ -311,7 +332,8 @@ def _shape_problem(body, state, obs, height) -> _Problem:
         J_points, J_camera = fit.reprojection_jacobian(points, d_points, camera, confidence)
         return {"reprojection": Linearized(fit.reprojection(points, camera, uv, confidence).reshape(1, -1), 0, None,
                                            torch.cat([shape_columns, camera_columns]),
-                                           torch.cat([J_points, J_camera], -1).reshape(1, -1, len(g))),
+                                           torch.cat([J_points, J_camera[..., :len(camera_columns)]], -1)
+                                           .reshape(1, -1, len(g))),
                 "height": Linearized((body.height(v["log_scale"]) - height).reshape(1, 1), 0, None,
                                      columns["log_scale"], jacobian(body.height, v["log_scale"]).reshape(1, 1, -1)),
                 "shape": Linearized(shape(v)[None], 0, None, shape_columns, J_shape[None])}
@@ -355,7 +377,8 @@ def _pose_problem(body, state, obs) -> _Problem:
     weight = probability / probability.sum().clamp(min=1e-9)
     state["floor_level"] = ((weight * (foot[..., 2] - state["rest_height"])).sum())[None]
     frames = _FrameLayout(len(obs.times), body.n_joints - 1)
-    layout = _Layout(state, ("camera_rotvec", "p_CW", "bout_centres", "floor_level"))
+    camera_names = () if state["camera_known"] else ("camera_rotvec", "p_CW")
+    layout = _Layout(state, camera_names + ("bout_centres", "floor_level"))
 
     def blocks(joints, points, rotations, v):
         foot = points[:, body.foot_index]
@@ -375,10 +398,10 @@ def _pose_problem(body, state, obs) -> _Problem:
     def terms(X, g):
         root_rotation, root_position, rotations = frames.unpack(X)
         joints, points = body(state["log_scale"], root_rotation, root_position, rotations, state["keypoint_shift"])
-        return blocks(joints, points, rotations, layout.unpack(g))
+        return blocks(joints, points, rotations, {**state, **layout.unpack(g)})
 
     columns = layout.columns()
-    camera_columns = torch.cat([columns["camera_rotvec"], columns["p_CW"]])
+    camera_columns = torch.cat([columns[n] for n in camera_names]) if camera_names else torch.zeros(0, dtype=torch.long)
     n = frames.width
     derived = body.keypoint_index + lateral + medial       # the points whose derivatives the terms need
     # lumbopelvic and pose_prior are linear in the rotations: rows of derivatives (of one
@@ -393,7 +416,7 @@ def _pose_problem(body, state, obs) -> _Problem:
     def linearize(X, g):
         """The blocks and their derivatives, from the skeleton's own Jacobian."""
         root_rotation, root_position, rotations = frames.unpack(X)
-        v = layout.unpack(g)
+        v = {**state, **layout.unpack(g)}
         joints, points, d_joints, d_points = body.posed_with_jacobian(
             state["log_scale"], root_rotation, root_position, rotations, state["keypoint_shift"], which=derived)
         r = {k: value for k, (value, _) in blocks(joints, points, rotations, v).items()}
@@ -401,9 +424,11 @@ def _pose_problem(body, state, obs) -> _Problem:
         camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
         J_X, J_camera = fit.reprojection_jacobian(points[:, body.keypoint_index],
                                                   d_points[:, :len(body.keypoint_index)], camera, confidence)
-        out = {"reprojection": Linearized(r["reprojection"], 1, J_X[..., None, :], camera_columns, J_camera),
+        held = len(camera_columns)              # 0 where the calibration holds the camera
+        out = {"reprojection": Linearized(r["reprojection"], 1, J_X[..., None, :], camera_columns,
+                                          J_camera[..., :held]),
                "camera": Linearized(r["camera"], 0, None, camera_columns,
-                                    torch.diag(torch.tensor([1.0] * 3 + [10.0] * 3, dtype=X.dtype))[None])}
+                                    torch.diag(torch.tensor([1.0] * 3 + [10.0] * 3, dtype=X.dtype))[None, :, :held])}
         # Differences of neighbouring frames: -/+ the frames' derivatives.
         for name, scale, d_values in (
                 ("foot_velocity", fit.foot_velocity_scale(probability, obs.rate)[..., None, None], d_foot),

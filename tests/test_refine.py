@@ -1,5 +1,6 @@
 """The refinement stage on synthetic keypoints of a known body, and its bad input."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -63,7 +64,7 @@ def _phone(body, points, rng, width=1080, height=1920):
     box = np.column_stack([uv[..., 0].min(1), uv[..., 1].min(1), uv[..., 0].max(1), uv[..., 1].max(1)])
     keypoints = Keypoints(np.arange(T) / RATE, np.arange(T), pixels, world, box, np.ones(T),
                           np.ones(T, bool), np.zeros(T, np.int8), {"width": width, "height": height})
-    return keypoints, Camera(width, height, K, np.zeros(5), "test camera")
+    return keypoints, Camera(width, height, K, np.zeros(5), "test camera", R_CW, -R_CW @ eye)
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +74,10 @@ def scene(tmp_path_factory):
     shape, joints, points = _walk(body, 75, 1.75)
     keypoints, camera = _phone(body, points, np.random.default_rng(0))
     keypoints.save(folder / "keypoints.npz")
-    camera.save(folder / "camera.yaml")
+    # The phone's intrinsics only, as a phone gives them; camera_calibrated.yaml has the
+    # extrinsics too, as a lab's calibration would.
+    dataclasses.replace(camera, R_CW=None, p_CW=None).save(folder / "camera.yaml")
+    camera.save(folder / "camera_calibrated.yaml")
     return folder, body, joints
 
 
@@ -268,24 +272,27 @@ def test_foot_roll_is_a_flat_foots_tilt_across_its_width():
     assert roll(0.7, 0.3, 0.2, 0.0) == 0.0
 
 
-def _stage_problems(scene):
+def _stage_problems(scene, calibrated: bool = False):
     from drakecap import refine
     from drakecap.config import load_config
 
     folder, body, _ = scene
     settings = load_config("walking").refine
-    obs = fit.observations(Keypoints.load(folder / "keypoints.npz"), Camera.load(folder / "camera.yaml"),
-                           settings.filter_hz)
-    state = refine._initial_estimate(body, obs, 1.75, settings)
+    camera = Camera.load(folder / ("camera_calibrated.yaml" if calibrated else "camera.yaml"))
+    obs = fit.observations(Keypoints.load(folder / "keypoints.npz"), camera, settings.filter_hz)
+    state = refine._initial_estimate(body, obs, 1.75, settings, camera)
     return body, state, obs, settings, refine
 
 
-def test_the_stages_derivatives_are_those_of_their_terms(scene):
+@pytest.mark.parametrize("calibrated", [False, True])
+def test_the_stages_derivatives_are_those_of_their_terms(scene, calibrated):
     """Each stage's hand-made derivatives (the skeleton's Jacobian through each term)
-    against Torch's forward mode through the terms themselves, away from the start."""
+    against Torch's forward mode through the terms themselves, away from the start; with
+    the camera free, and held by a calibration."""
     from drakecap.solvers.least_squares import LeastSquares, _ForwardMode
 
-    body, state, obs, _, refine = _stage_problems(scene)
+    body, state, obs, _, refine = _stage_problems(scene, calibrated)
+    assert state["camera_known"] == calibrated
     generator = torch.Generator().manual_seed(3)
     for problem in (refine._shape_problem(body, state, obs, 1.75), refine._pose_problem(body, state, obs)):
         X = problem.X + 0.05 * torch.randn(problem.X.shape, generator=generator, dtype=torch.float64)
@@ -323,3 +330,25 @@ def test_the_pose_prior_holds_the_hips_and_ankles_near_the_3d_fit(scene):
         moved[weight] = (float(change[:, held].mean()), float(change[:, knees, 1].mean()))
     assert moved[1000.0][0] < 0.2 * moved[0.0][0]
     assert moved[1000.0][1] > 0.5 * moved[0.0][1]
+
+
+def test_a_calibrations_floor_and_camera_are_used_and_ignored_on_request(scene, tmp_path):
+    """With extrinsics, the world is the calibration's (its floor, its vertical, the camera
+    held where it is); --ignore-extrinsics estimates them from the body as without."""
+    folder, body, joints = scene
+    calibrated = Camera.load(folder / "camera_calibrated.yaml")
+    out = {}
+    for name, args in (("used", []), ("ignored", ["--ignore-extrinsics"])):
+        assert main(["refine", str(folder / "keypoints.npz"), "--camera", str(folder / "camera_calibrated.yaml"),
+                     "--height", "1.75", "--activity", "walking", "-o", str(tmp_path / name), "--quiet", *args]) == 0
+        out[name] = (np.load(tmp_path / name / "refined.npz"),
+                     json.loads((tmp_path / name / "refine_report.json").read_text()))
+    refined, report = out["used"]
+    assert "calibration's extrinsics" in report["floor_from"] and report["floor_moved_m"] == 0.0
+    np.testing.assert_allclose(refined["R_CW"], calibrated.R_CW, atol=1e-9)
+    np.testing.assert_allclose(refined["p_CW"], calibrated.p_CW, atol=1e-9)
+    # The calibration's world is the truth's: the pelvis is where it was, not only up to a turn.
+    assert np.linalg.norm(refined["root_position"] - joints[:, 0], axis=1).mean() < 0.05
+    refined, report = out["ignored"]
+    assert "calibration" not in report["floor_from"]
+    assert np.abs(refined["R_CW"] - calibrated.R_CW).max() > 1e-3
