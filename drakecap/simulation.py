@@ -93,9 +93,13 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     end = time_s[-1] if end is None else end
     if not start < end:
         raise DrakecapError(f"the window {_seconds(start)}-{_seconds(end)} s ends before it starts")
-    if not time_s[0] - 1e-9 <= start < end <= time_s[-1] + 1e-9:
+    # Within a quarter frame of the kinematics' ends is at them: a window from 0 s starts at
+    # the first frame even where its time, read back from a file, is 6e-9 s.
+    slack = 0.25 * float(np.median(np.diff(time_s)))
+    if not time_s[0] - slack <= start < end <= time_s[-1] + slack:
         raise DrakecapError(f"the window {_seconds(start)}-{_seconds(end)} s is not inside the kinematics "
                             f"({_seconds(time_s[0])}-{_seconds(time_s[-1])} s)")
+    start, end = max(start, float(time_s[0])), min(end, float(time_s[-1]))
     filtered, _, _ = smooth_derivatives(time_s, values, config.filter_hz)
     # Simulate a little past the window where the trial allows: the free
     # first and last states carry transients that would land in the results.

@@ -326,7 +326,7 @@ def _lbfgs(problem, max_iterations, tolerance, progress) -> Solution:
         loss.backward()
         evaluations += 1
         if progress:
-            progress(float(loss))
+            progress(float(loss.detach()))
         return loss
 
     optimizer.step(closure)

@@ -115,3 +115,23 @@ def test_the_result_loads_as_it_was_written(squat_kinematics, tmp_path):
     np.testing.assert_allclose(loaded.kinetics.forces, result.kinetics.forces, rtol=1e-5, atol=1e-3)
     np.testing.assert_allclose(loaded.coordinates, result.coordinates, atol=1e-5)
     assert loaded.grf.labels == result.grf.labels and loaded.report["solver"] == result.report["solver"]
+
+
+def test_a_window_from_the_clips_start_is_inside_whatever_the_first_times_rounding(squat_kinematics,
+                                                                                    tmp_path):
+    """A window from 0 s of kinematics whose first time reads back a hair later (the grid of a
+    .mot's six-decimal times: 6.5e-9 s seen) starts at the first frame, as does one a tenth of
+    a frame before it; half a frame before is outside."""
+    from drakecap.io.kinematics_file import read_kinematics
+    from drakecap.models.skeleton import Skeleton
+
+    time_s, _ = read_kinematics(squat_kinematics / "kinematics.mot", Skeleton.load(squat_kinematics / "model"))
+    step = float(np.median(np.diff(time_s)))
+    args = ["dynamics", str(squat_kinematics / "kinematics.mot"), "--model", str(squat_kinematics / "model"),
+            "--activity", "squats", "--quiet"]
+    out = tmp_path / "dyn"
+    assert main(args + ["--start", f"{time_s[0] - 0.1 * step:.9f}", "--end", f"{time_s[0] + 0.4:.9f}",
+                        "-o", str(out)]) == 0
+    assert read_storage(out / "grf.mot").time[0] == pytest.approx(time_s[0], abs=1e-6)
+    assert main(args + ["--start", f"{time_s[0] - 0.5 * step:.9f}", "--end", f"{time_s[0] + 0.4:.9f}",
+                        "-o", str(tmp_path / "outside")]) == 2
