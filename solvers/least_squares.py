@@ -84,7 +84,7 @@ def solve(problem: LeastSquares, solver: str = "gauss-newton", max_iterations: i
           tolerance: float = 1e-10, progress: Callable[[float], None] | None = None) -> Solution:
     """Minimises the problem from its starting point. `tolerance`: stop when an
     iteration lowers the cost by less than this fraction of it. `progress` is called
-    with the cost after each iteration."""
+    with the cost after each iteration (each evaluation, for L-BFGS)."""
     if solver == "gauss-newton":
         return _levenberg_marquardt(problem, max_iterations, tolerance, progress)
     if solver == "lbfgs":
