@@ -296,7 +296,7 @@ def _stage1(body, state, obs, height, weights, settings, progress) -> dict:
 def _shape_problem(body, state, obs, height) -> _Problem:
     """Shape, keypoint shifts and camera, the pose held: every unknown is global."""
     uv, confidence, K = _observed(obs)
-    camera_names = () if state["camera_known"] else ("camera_rotvec", "p_CW")
+    camera_names = _camera_unknowns(state)
     layout = _Layout(state, ("log_scale", "keypoint_shift") + camera_names)
     g0 = layout.pack(state)
 
@@ -319,8 +319,8 @@ def _shape_problem(body, state, obs, height) -> _Problem:
                 "shape": (shape(v), 0)}
 
     columns = layout.columns()
-    shape_columns = torch.cat([columns["log_scale"], columns["keypoint_shift"]])
-    camera_columns = torch.cat([columns[n] for n in camera_names]) if camera_names else torch.zeros(0, dtype=torch.long)
+    shape_columns = layout.columns_of(("log_scale", "keypoint_shift"))
+    camera_columns = layout.columns_of(camera_names)
     J_shape = jacobian(lambda x: shape(layout.unpack(torch.cat([x, g0[len(x):]]))), g0[:len(shape_columns)])
 
     def linearize(_, g):
@@ -377,7 +377,7 @@ def _pose_problem(body, state, obs) -> _Problem:
     weight = probability / probability.sum().clamp(min=1e-9)
     state["floor_level"] = ((weight * (foot[..., 2] - state["rest_height"])).sum())[None]
     frames = _FrameLayout(len(obs.times), body.n_joints - 1)
-    camera_names = () if state["camera_known"] else ("camera_rotvec", "p_CW")
+    camera_names = _camera_unknowns(state)
     layout = _Layout(state, camera_names + ("bout_centres", "floor_level"))
 
     def blocks(joints, points, rotations, v):
@@ -401,7 +401,7 @@ def _pose_problem(body, state, obs) -> _Problem:
         return blocks(joints, points, rotations, {**state, **layout.unpack(g)})
 
     columns = layout.columns()
-    camera_columns = torch.cat([columns[n] for n in camera_names]) if camera_names else torch.zeros(0, dtype=torch.long)
+    camera_columns = layout.columns_of(camera_names)
     n = frames.width
     derived = body.keypoint_index + lateral + medial       # the points whose derivatives the terms need
     # lumbopelvic and pose_prior are linear in the rotations: rows of derivatives (of one
@@ -424,11 +424,11 @@ def _pose_problem(body, state, obs) -> _Problem:
         camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
         J_X, J_camera = fit.reprojection_jacobian(points[:, body.keypoint_index],
                                                   d_points[:, :len(body.keypoint_index)], camera, confidence)
-        held = len(camera_columns)              # 0 where the calibration holds the camera
+        free = len(camera_columns)              # 0 where the calibration holds the camera
         out = {"reprojection": Linearized(r["reprojection"], 1, J_X[..., None, :], camera_columns,
-                                          J_camera[..., :held]),
+                                          J_camera[..., :free]),
                "camera": Linearized(r["camera"], 0, None, camera_columns,
-                                    torch.diag(torch.tensor([1.0] * 3 + [10.0] * 3, dtype=X.dtype))[None, :, :held])}
+                                    torch.diag(torch.tensor([1.0] * 3 + [10.0] * 3, dtype=X.dtype))[None, :, :free])}
         # Differences of neighbouring frames: -/+ the frames' derivatives.
         for name, scale, d_values in (
                 ("foot_velocity", fit.foot_velocity_scale(probability, obs.rate)[..., None, None], d_foot),
@@ -458,6 +458,11 @@ def _pose_problem(body, state, obs) -> _Problem:
     return _Problem(terms, linearize, frames.pack(state), layout.pack(state), layout, frames)
 
 
+def _camera_unknowns(state) -> tuple[str, ...]:
+    """The camera's pose is solved for, unless a calibration holds it."""
+    return () if state["camera_known"] else ("camera_rotvec", "p_CW")
+
+
 def _prior_mask(body) -> torch.Tensor:
     """(J-1, 3) 1 on the rotations of the hips and ankles: what the 2D keypoints see least
     of (a thigh's twist, a foot's roll) is in them."""
@@ -485,13 +490,13 @@ class _Layout:
             start += shape.numel()
         return places
 
+    def columns_of(self, names) -> torch.Tensor:
+        """The places of `names`, one after the other (empty for none)."""
+        columns = self.columns()
+        return torch.cat([columns[n] for n in names]) if names else torch.zeros(0, dtype=torch.long)
+
     def unpack(self, g: torch.Tensor) -> dict:
-        values, start = {}, 0
-        for name, shape in self.shapes.items():
-            size = shape.numel()
-            values[name] = g[start:start + size].reshape(shape)
-            start += size
-        return values
+        return {name: g[places].reshape(self.shapes[name]) for name, places in self.columns().items()}
 
 
 class _FrameLayout:

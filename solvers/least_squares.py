@@ -253,9 +253,8 @@ def _step(D, U, C, E, b_X, b_g, damping: float):
     largest = max(float(diag_X.max()) if diag_X.numel() else 0.0, float(diag_g.max()) if G else 0.0, 1e-300)
     held_X, held_g = diag_X <= 1e-14 * largest, diag_g <= 1e-14 * largest
     D = D + torch.diag_embed(damping * diag_X + held_X.to(D.dtype))
-    E = E + torch.diag(damping * diag_g + held_g.to(E.dtype))
     C = C * (~held_X)[..., None] * (~held_g)
-    E = E * (~held_g)[:, None] * (~held_g) + torch.diag(held_g.to(E.dtype))
+    E = (E + torch.diag(damping * diag_g)) * (~held_g)[:, None] * (~held_g) + torch.diag(held_g.to(E.dtype))
     b_X, b_g = b_X * ~held_X, b_g * ~held_g
     if T == 0:
         return b_X, -torch.linalg.solve(E, b_g)
