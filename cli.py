@@ -113,6 +113,38 @@ def _process(args) -> None:
         f"{args.out}/summary.json")
 
 
+def _batch(args) -> int:
+    """Exit status 1 where a video failed: the batch itself finished."""
+    import json
+    import time
+
+    from drakecap.batch import BatchOptions, run_batch
+    from drakecap.threads import resolve
+
+    def log(event: dict) -> None:
+        if args.log_json:
+            print(json.dumps({"time": round(time.time(), 3), **event}), flush=True)
+
+    options = BatchOptions(last=args.last, dynamics=not args.no_dynamics, threads=resolve(args.threads),
+                           retry=args.retry, rerun_failed=args.rerun_failed)
+    results = run_batch(args.manifest, args.out, workers=args.workers, options=options,
+                        use_ray=args.ray is not None, ray_address=args.ray or None,
+                        progress=not (args.quiet or args.log_json), log=log)
+    failed = [r for r in results if r.failed]
+    for result in failed:
+        print(f"drakecap: {result.id}: {result.status}: {result.error}", file=sys.stderr)
+    counts = {}
+    for result in results:
+        counts[result.status] = counts.get(result.status, 0) + 1
+    message = (f"{len(results)} videos: " + ", ".join(f"{n} {status}" for status, n in counts.items())
+               + f"; summary in {args.out}/batch_summary.csv, report in {args.out}/batch_report.html")
+    if args.log_json:
+        log({"event": "finished", "message": message})
+    else:
+        print(message)
+    return 1 if failed else 0
+
+
 def _point(text: str | None):
     if not text:
         return None
@@ -268,6 +300,23 @@ def _parser() -> argparse.ArgumentParser:
     process.add_argument("--log-json", action="store_true", help="log lines as JSON, no progress bars")
     _outputs(process, _process)
 
+    batch = commands.add_parser("batch", help="a study: every video of a manifest through process")
+    batch.add_argument("manifest", help="study .csv or .yaml: a row per video with id, video, height, mass "
+                       "and optionally activity, intrinsics, device, person, window (paths relative to it)")
+    batch.add_argument("--workers", type=int, metavar="N",
+                       help="videos at once on this machine (default: its cores / --threads)")
+    batch.add_argument("--ray", nargs="?", const="auto", metavar="ADDRESS",
+                       help="run the videos as Ray tasks on the cluster at ADDRESS (default: auto, the one "
+                            "this node is in); OUT must be on storage every node shares")
+    batch.add_argument("--retry", type=int, default=0, metavar="K",
+                       help="run a video whose process was lost (killed, crashed) again, K times (default 0)")
+    batch.add_argument("--rerun-failed", action="store_true",
+                       help="run again the videos that failed before with the same inputs")
+    batch.add_argument("--to", dest="last", choices=STAGES, help="stop each video after this stage")
+    batch.add_argument("--no-dynamics", action="store_true", help="stop each video after kinematics")
+    batch.add_argument("--log-json", action="store_true", help="a JSON line per event, no progress bar")
+    _outputs(batch, _batch)
+
     view = commands.add_parser("view", help="replay a processed folder in Meshcat (127.0.0.1)")
     view.add_argument("folder", help="drakecap process' OUT/")
     view.add_argument("--port", type=int, help="port (default: Meshcat's first free one from 7000)")
@@ -299,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="drakecap: %(message)s")
     try:
-        args.run(args)
+        status = args.run(args)
     except DrakecapError as error:
         print(f"drakecap: error: {error}", file=sys.stderr)
         return 2
@@ -310,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
         print("drakecap: interrupted; finished outputs are kept, nothing partial was written",
               file=sys.stderr)
         return 130
-    return 0
+    return status or 0
 
 
 def run() -> None:

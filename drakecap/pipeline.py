@@ -33,9 +33,11 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 calibration=None, device: str | None = None, person=None, dynamics: bool = True,
                 first: str | None = None, last: str | None = None, force: bool = False,
                 window: tuple[float, float] | None = None, progress: bool = True, log=print,
-                threads: int | None = None, extrinsics: bool = True) -> dict:
+                threads: int | None = None, extrinsics: bool = True, dry_run: bool = False) -> dict:
     """Runs the stages from `first` to `last` (default: all); returns the summary. `window`
-    (s from the video's first frame) is what the dynamics simulates, else it is chosen."""
+    (s from the video's first frame) is what the dynamics simulates, else it is chosen.
+    `dry_run` runs nothing and writes nothing: it raises WouldRun at the first stage that
+    would run (see pending_stage)."""
     from drakecap.keypoints import run_keypoints
     from drakecap.kinematics import run_ik
     from drakecap.refine import run_refine
@@ -56,7 +58,12 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     stopped_before_dynamics = dynamics and "dynamics" not in stages
     dynamics = "dynamics" in stages
     created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
+    if not dry_run:
+        out.mkdir(parents=True, exist_ok=True)
+        # The summary and reports of an earlier run go first: a run that fails must not leave
+        # them standing beside the stages it removed.
+        for name in ("summary.json", "report.html", "viz.html"):
+            (out / name).unlink(missing_ok=True)
     try:
         summary = {"inputs": {"video": str(video.resolve()), "height_m": height, "mass_kg": mass,
                               "calibration": str(calibration) if calibration else None, "device": device,
@@ -80,6 +87,8 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "inputs unchanged"}
                 log(f"{name}: up to date, skipped")
                 return
+            if dry_run:
+                raise WouldRun(name)
             stamp.unlink(missing_ok=True)
             # What an earlier run left is out of date: gone before the stage runs, so that a
             # failure leaves nothing stale to be taken for this run's results.
@@ -92,7 +101,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
             summary["stages"][name] = record
             log(f"{name}: done in {record['wall_time_s']:.1f} s")
 
-        stage("keypoints", {"video": _file_hash(video), "calibration": _file_hash(calibration),
+        stage("keypoints", {"video": file_hash(video), "calibration": file_hash(calibration),
                             "device": device, "person": person},
               lambda folder: run_keypoints(video, folder, calibration=calibration, device=device,
                                            person=person, overlay=True, progress=progress,
@@ -101,14 +110,14 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
         chosen, evidence = detect_activity(keypoints, activity)
         summary["activity"] = {"name": chosen, "evidence": evidence}
         log(f"activity: {chosen} ({evidence})")
-        stage("refine", {"keypoints": _file_hash(keypoints / "keypoints.npz"),
-                         "camera": _file_hash(keypoints / "camera.yaml"), "height": height,
+        stage("refine", {"keypoints": file_hash(keypoints / "keypoints.npz"),
+                         "camera": file_hash(keypoints / "camera.yaml"), "height": height,
                          "activity": chosen, "config": _config_hash(chosen), "extrinsics": extrinsics},
               lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
                                         folder, activity=chosen, progress=progress, threads=threads,
                                         extrinsics=extrinsics))
         refine = out / "refine"
-        stage("ik", {"markers": _file_hash(refine / "markers.trc"), "static": _file_hash(refine / "static.trc"),
+        stage("ik", {"markers": file_hash(refine / "markers.trc"), "static": file_hash(refine / "static.trc"),
                      "mass": mass},
               lambda folder: run_ik(markers_path=refine / "markers.trc", static_path=refine / "static.trc",
                                     mass=mass, out_dir=folder, static_on_floor=True, quiet=not progress))
@@ -136,7 +145,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                         shutil.rmtree(stale)
 
             try:
-                stage("dynamics", {"kinematics": _file_hash(ik / "kinematics.mot"), "activity": chosen,
+                stage("dynamics", {"kinematics": file_hash(ik / "kinematics.mot"), "activity": chosen,
                                    "windows": windows, "config": _config_hash(chosen)}, simulate)
             except DrakecapError as error:
                 # The kinematics stand; the summary says what happened before the run reports failure.
@@ -146,6 +155,10 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 summary["repetitions"] = repetition_outcomes(out / "dynamics", windows)
         if stopped_before_dynamics:
             summary["stages"]["dynamics"] = {"skipped": "after --to"}
+        if dry_run:
+            if not (out / "summary.json").is_file():
+                raise WouldRun("summary")
+            return json.loads((out / "summary.json").read_text())
         summary["flags"] = quality_flags(out, dynamics, mass)
         if failure is not None:
             summary["flags"].append({"flag": "dynamics failed", "error": str(failure)})
@@ -159,9 +172,27 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
         return summary
     except BaseException:
         # Nothing done (a video with nobody in it, say): no empty folder is left behind.
-        if created and not any(out.iterdir()):
+        if created and out.is_dir() and not any(out.iterdir()):
             out.rmdir()
         raise
+
+
+class WouldRun(Exception):
+    """Raised by a dry run: `stage` would run."""
+
+    def __init__(self, stage: str):
+        super().__init__(stage)
+        self.stage = stage
+
+
+def pending_stage(video, out_dir, **options) -> str | None:
+    """The first stage `run_process(video, out_dir, **options)` would run ("summary" where only
+    the summary is missing), or None where its results are all up to date. Runs no stage."""
+    try:
+        run_process(video, out_dir, **options, log=lambda message: None, progress=False, dry_run=True)
+    except WouldRun as would:
+        return would.stage
+    return None
 
 
 def _selected(first, last, dynamics) -> list[str]:
@@ -176,7 +207,7 @@ def _selected(first, last, dynamics) -> list[str]:
     return names[a:b + 1]
 
 
-def _file_hash(path) -> str | None:
+def file_hash(path) -> str | None:
     if path is None:
         return None
     path = Path(path)

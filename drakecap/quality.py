@@ -104,3 +104,46 @@ def outcomes(out: Path, dynamics: bool) -> dict:
     if not (dynamics and report.exists()):
         return {}
     return json.loads(report.read_text()).get("outcomes", {})
+
+
+# The joint ranges a cohort table shows: IK coordinates, per leg.
+COHORT_RANGES = ("hip_flexion", "knee_angle", "ankle_angle")
+
+
+def cohort_row(out: Path) -> dict:
+    """One processed folder's outcomes as flat, named columns (units in the names) for a
+    cohort table; what the folder lacks is None. From summary.json (activity, flags, the
+    activity's outcomes), dynamics/ (peaks of vertical GRF and knee extension moment) and
+    ik/ (joint ranges over the clip)."""
+    summary_path = out / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    row = {"activity": summary.get("activity", {}).get("name"),
+           "flags": "; ".join(f["flag"] for f in summary.get("flags", [])) or None}
+    found = summary.get("outcomes", {})
+    for side in ("r", "l"):
+        kam = found.get("knee_adduction_moment_pct_bw_ht", {}).get(side) or {}
+        row[f"kam_first_peak_{side}_pct_bw_ht"] = kam.get("first_peak")
+        row[f"kam_second_peak_{side}_pct_bw_ht"] = kam.get("second_peak")
+    for side in ("r", "l"):
+        row[f"knee_extension_moment_rise_mean_{side}_nm"] = (
+            found.get("knee_extension_moment_mean_Nm") or {}).get(side)
+    mass = summary.get("inputs", {}).get("mass_kg")
+    dynamics = out / "dynamics"
+    grf = read_storage(dynamics / "grf.mot") if (dynamics / "grf.mot").is_file() and mass else None
+    moments = read_storage(dynamics / "joint_moments.sto") if (dynamics / "joint_moments.sto").is_file() \
+        and mass else None
+    for side in ("r", "l"):
+        row[f"vertical_grf_peak_{side}_bw"] = (
+            float(grf.column(f"ground_force_{side}_vy").max()) / (mass * GRAVITY) if grf is not None else None)
+    for side in ("r", "l"):
+        # The knee's extension moment is the negative of the knee_angle (flexion) coordinate's.
+        row[f"knee_extension_moment_peak_{side}_nm_per_kg"] = (
+            float(-moments.column(f"knee_angle_{side}_moment").min()) / mass if moments is not None else None)
+    kinematics = out / "ik" / "kinematics.mot"
+    angles = read_storage(kinematics) if kinematics.is_file() else None
+    for name in COHORT_RANGES:
+        for side in ("r", "l"):
+            column = f"{name}_{side}"
+            row[f"{column}_range_deg"] = (float(np.ptp(angles.column(column)))
+                                          if angles is not None and column in angles.labels else None)
+    return row

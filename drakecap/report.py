@@ -69,14 +69,75 @@ def write_report(out_dir, summary: dict) -> Path:
     if linked:
         sections.append(f"<p class='note'>The video and the replay are this folder's own files "
                         f"({', '.join(linked)}): send the folder, not this page alone.</p>")
-    page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>drakecap report</title><style>"
+    return _write_page(out / "report.html", "drakecap report", sections)
+
+
+def write_batch_report(out_dir, rows: list[dict]) -> Path:
+    """OUT/batch_report.html: the cohort table (a row per video, linked to its report), and
+    each outcome's distribution over the videos that have it (a strip plot, one point per video)."""
+    out = Path(out_dir)
+    columns = list(dict.fromkeys(key for row in rows for key in row))
+    counts = {}
+    for row in rows:
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+    sections = [f"<h1>drakecap batch: {len(rows)} videos</h1>",
+                "<p>" + html.escape(", ".join(f"{n} {status}" for status, n in counts.items())) + "</p>"]
+    numeric = [c for c in columns if c not in ("wall_time_s", "attempts") and any(
+        isinstance(row.get(c), float) for row in rows)]
+    if numeric:
+        sections.append(_strips("Outcomes over the cohort (one point per video)", rows, numeric))
+    head = "".join(f"<th>{html.escape(_label(c))}</th>" for c in columns)
+    body = ""
+    for row in rows:
+        cells = []
+        for column in columns:
+            value = row.get(column)
+            text = html.escape(_plain(value) if value is not None else "")
+            if column == "id" and (out / str(value) / "report.html").is_file():
+                text = f"<a href='{html.escape(str(value))}/report.html'>{text}</a>"
+            cls = " class='flag'" if column == "status" and value not in ("done", "up to date") else ""
+            cells.append(f"<td{cls}>{text}</td>")
+        body += "<tr>" + "".join(cells) + "</tr>"
+    sections.append(f"<h2>Videos</h2><div style='overflow-x:auto'><table><tr>{head}</tr>{body}</table></div>")
+    return _write_page(out / "batch_report.html", "drakecap batch report", sections)
+
+
+def _strips(title: str, rows: list[dict], columns: list[str]) -> str:
+    """A strip plot per column: its values over the rows, jittered sideways, the median marked."""
+    import numpy as np
+
+    per_row = 4
+    lines = (len(columns) + per_row - 1) // per_row
+    figure, axes = plt.subplots(lines, per_row, figsize=(3.2 * per_row, 2.6 * lines), squeeze=False)
+    jitter = np.random.default_rng(0)
+    for axis, column in zip(axes.flat, columns):
+        values = np.array([row[column] for row in rows if isinstance(row.get(column), float)])
+        axis.scatter(jitter.uniform(-0.15, 0.15, len(values)), values, s=14, alpha=0.7)
+        axis.hlines(np.median(values), -0.3, 0.3, color="k")
+        axis.set_xlim(-0.5, 0.5)
+        axis.set_xticks([])
+        axis.set_title(_label(column), fontsize=8)
+    for axis in list(axes.flat)[len(columns):]:
+        axis.set_visible(False)
+    figure.tight_layout()
+    return f"<h2>{html.escape(title)}</h2>" + _png(figure)
+
+
+def _write_page(path: Path, title: str, sections: list[str]) -> Path:
+    page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>"
             "body{font-family:sans-serif;max-width:1100px;margin:auto}td,th{padding:2px 8px;text-align:left}"
             ".flag{color:#b00}.note{color:#555}</style></head><body>" + "\n".join(sections) + "</body></html>\n")
-    path = out / "report.html"
     partial = path.with_suffix(".part")
     partial.write_text(page)
     partial.replace(path)
     return path
+
+
+def _png(figure) -> str:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=90)
+    plt.close(figure)
+    return f"<img src='data:image/png;base64,{base64.b64encode(buffer.getvalue()).decode()}'>"
 
 
 UNITS = {"knee_adduction_moment_pct_bw_ht": "knee adduction moment (%BW*ht)",
@@ -84,7 +145,8 @@ UNITS = {"knee_adduction_moment_pct_bw_ht": "knee adduction moment (%BW*ht)",
          "rising_phase_s": "rising phase (s)"}
 
 
-SUFFIXES = {"_s": " (s)", "_m": " (m)", "_kg": " (kg)", "_px": " (px)", "_N": " (N)", "_Nm": " (Nm)"}
+SUFFIXES = {"_pct_bw_ht": " (%BW*ht)", "_nm_per_kg": " (Nm/kg)", "_bw": " (BW)", "_nm": " (Nm)", "_deg": " (deg)",
+            "_s": " (s)", "_m": " (m)", "_kg": " (kg)", "_px": " (px)", "_N": " (N)", "_Nm": " (Nm)"}
 
 
 def _label(key: str) -> str:
@@ -152,8 +214,4 @@ def _figure(title: str, series, names, scale: float = 1.0, window=None) -> str:
         axis.set_xlabel("time (s)")
         axis.legend()
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=90)
-    plt.close(figure)
-    data = base64.b64encode(buffer.getvalue()).decode()
-    return f"<h2>{html.escape(title)}</h2><img src='data:image/png;base64,{data}'>"
+    return f"<h2>{html.escape(title)}</h2>" + _png(figure)

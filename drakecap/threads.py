@@ -33,14 +33,19 @@ def resolve(threads: int | None = None) -> int:
     return threads
 
 
+def environment(threads: int) -> dict[str, str]:
+    """The variables that size the thread pools of a process not started yet (or of libraries
+    it has not loaded yet): OpenMP's, the BLAS libraries', OpenCV's FFmpeg decoder's (read when
+    a capture opens), and drakecap's own."""
+    return {ENV: str(threads), "OMP_NUM_THREADS": str(threads), "OPENBLAS_NUM_THREADS": str(threads),
+            "MKL_NUM_THREADS": str(threads), "OPENCV_FFMPEG_CAPTURE_OPTIONS": f"threads;{threads}"}
+
+
 def set_threads(threads: int | None = None) -> int:
     """Sets Torch's intra-op threads, OpenCV's threads and its FFmpeg decoder's, and (for
     libraries not loaded yet) the OpenMP/BLAS variables; -> the count used."""
     threads = resolve(threads)
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[name] = str(threads)
-    # OpenCV's FFmpeg backend reads its decoder options when a capture opens.
-    os.environ["OPENCV_FFMPEG_CAPTURE_OPTIONS"] = f"threads;{threads}"
+    os.environ.update(environment(threads))
     import cv2
     import torch
 

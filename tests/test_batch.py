@@ -1,0 +1,253 @@
+"""`drakecap batch`: a manifest checked whole, videos that fail or are killed recorded and
+resumed, a re-run that does nothing new; locally and on a local Ray."""
+
+import csv
+import json
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+from drakecap.app.cli import main
+from helpers import needs_blazepose
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory):
+    """Three 1.5 s clips cut from the example video (the walking woman), at half size."""
+    import cv2
+
+    from drakecap.examples import example_video
+
+    needs_blazepose()
+    if not example_video().is_file():
+        pytest.skip(f"the example video is not in {example_video().parent}: run `drakecap setup`")
+    folder = tmp_path_factory.mktemp("clips")
+    capture = cv2.VideoCapture(str(example_video()))
+    frames = []
+    while len(frames) < 165:
+        ok, frame = capture.read()
+        assert ok
+        frames.append(cv2.resize(frame, (frame.shape[1] // 2, frame.shape[0] // 2)))
+    for name, first in (("a", 0), ("b", 60), ("c", 120)):
+        height, width = frames[0].shape[:2]
+        writer = cv2.VideoWriter(str(folder / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 30.0,
+                                 (width, height))
+        for frame in frames[first:first + 45]:
+            writer.write(frame)
+        writer.release()
+    (folder / "broken.mp4").write_bytes(b"not a video")
+    return folder
+
+
+def _manifest(folder, rows, name="study.csv"):
+    path = folder / name
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["id", "video", "height", "mass", "activity"])
+        writer.writerows(rows)
+    return path
+
+
+def _summary(out):
+    with open(out / "batch_summary.csv", newline="") as f:
+        return {row["id"]: row for row in csv.DictReader(f)}
+
+
+def _stamps(out):
+    return {p.relative_to(out): p.stat().st_mtime_ns for p in out.rglob("stage.json")}
+
+
+def test_a_manifest_with_problems_lists_them_all_and_runs_nothing(tmp_path, capsys):
+    (tmp_path / "v.mp4").write_bytes(b"x")
+    manifest = _manifest(tmp_path, [["a", "v.mp4", "1.7", "60", "walking"],
+                                    ["a", "v.mp4", "1.7", "60", ""],
+                                    ["b", "missing.mp4", "1.7", "60", ""],
+                                    ["c", "v.mp4", "4.0", "60", ""],
+                                    ["d", "v.mp4", "1.7", "sixty", ""],
+                                    ["e/f", "v.mp4", "1.7", "60", "jumping"]])
+    assert main(["batch", str(manifest), "-o", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err
+    for expected in ("6 problems, nothing was run", "line 3: id 'a' is also line 2's",
+                     "line 4: video missing.mp4: no such file", "line 5: height 4 m is outside",
+                     "line 6: mass 'sixty' is not a number", "line 7: id 'e/f' cannot name a folder",
+                     "line 7: unknown activity 'jumping'"):
+        assert expected in error, error
+    assert not (tmp_path / "out").exists()
+    # The layout itself, and the options: one line each.
+    (tmp_path / "cols.csv").write_text("id,video,weight\na,v.mp4,60\n")
+    (tmp_path / "list.yaml").write_text("videos: {a: 1}\n")
+    for args, expected in (([str(tmp_path / "cols.csv")], "unknown column weight"),
+                           ([str(tmp_path / "list.yaml")], "a YAML manifest is a list"),
+                           ([str(tmp_path / "none.csv")], "no such manifest"),
+                           ([str(manifest), "--workers", "0"], None),
+                           ([str(manifest), "-o", str(tmp_path / "no" / "such" / "out")], "no such folder")):
+        out = [] if "-o" in args else ["-o", str(tmp_path / "out")]
+        assert main(["batch", *args, *out]) == 2
+        error = capsys.readouterr().err
+        assert expected is None or expected in error, error
+    assert not (tmp_path / "out").exists() and not (tmp_path / "no").exists()
+
+
+def test_a_yaml_manifest_reads_as_the_csv_does(tmp_path):
+    from drakecap.batch import read_manifest
+
+    (tmp_path / "v.mp4").write_bytes(b"x")
+    (tmp_path / "study.yaml").write_text("videos:\n  - {id: s1, video: v.mp4, height: 1.7, mass: 60,\n"
+                                         "     person: [400, 300], window: [1.5, 3]}\n")
+    (tmp_path / "study.csv").write_text('id,video,height,mass,person,window\ns1,v.mp4,1.7,60,"400,300",1.5-3\n')
+    tasks = read_manifest(tmp_path / "study.yaml")
+    assert tasks == read_manifest(tmp_path / "study.csv")
+    assert tasks[0].person == (400.0, 300.0) and tasks[0].window == (1.5, 3.0)
+    assert tasks[0].video == str((tmp_path / "v.mp4").resolve())
+
+
+def test_the_batch_runs_records_a_failure_and_a_rerun_does_nothing_new(clips, tmp_path, capsys):
+    manifest = _manifest(clips, [["a", "a.mp4", "1.65", "60", "walking"], ["b", "b.mp4", "1.65", "60", ""],
+                                 ["bad", "broken.mp4", "1.7", "70", ""], ["c", "c.mp4", "1.7", "65", "other"]])
+    out = tmp_path / "study"
+    args = ["batch", str(manifest), "-o", str(out), "--to", "ik", "--workers", "2", "--log-json"]
+    assert main(args) == 1                                     # one video failed, the batch finished
+    captured = capsys.readouterr()
+    assert "bad: failed: " in captured.err and "not a video" in captured.err
+    rows = _summary(out)
+    assert [rows[k]["status"] for k in ("a", "b", "c", "bad")] == ["done", "done", "done", "failed"]
+    assert all(rows[k]["stage"] == "ik" for k in "abc") and "not a video" in rows["bad"]["error"]
+    assert rows["a"]["activity"] == "walking" and float(rows["a"]["knee_angle_r_range_deg"]) > 5
+    report = (out / "batch_report.html").read_text()
+    assert "href='a/report.html'" in report and "<img" in report
+    # Again: nothing runs, nothing is rewritten; the failure is reported from its record.
+    stamps = _stamps(out)
+    assert main(args) == 1
+    events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert not any(e["event"] == "start" for e in events)
+    assert {e["id"]: e["event"] for e in events if "id" in e} == {
+        "a": "up to date", "b": "up to date", "c": "up to date", "bad": "failed before"}
+    assert _stamps(out) == stamps
+
+
+def _kill_after_keypoints(folder, killed):
+    """Waits for the video's keypoints stage to finish, then SIGKILLs its process."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        running = folder / "running.json"
+        if (folder / "keypoints" / "stage.json").is_file() and running.is_file():
+            try:
+                pid = json.loads(running.read_text())["pid"]
+            except (ValueError, KeyError):
+                continue
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+            return
+        time.sleep(0.02)
+
+
+def _no_partial_stage(folder):
+    for stage in ("keypoints", "refine", "ik", "dynamics"):
+        assert not (folder / stage).exists() or (folder / stage / "stage.json").is_file(), stage
+    assert not list(folder.rglob(".staging-*")) and not list(folder.rglob("*.part"))
+
+
+def test_a_killed_worker_leaves_no_partial_stage_and_the_rerun_completes_it(clips, tmp_path, capsys):
+    manifest = _manifest(clips, [["a", "a.mp4", "1.65", "60", "walking"], ["c", "c.mp4", "1.7", "65", "other"]])
+    out = tmp_path / "study"
+    killed = []
+    killer = threading.Thread(target=_kill_after_keypoints, args=(out / "a", killed))
+    killer.start()
+    assert main(["batch", str(manifest), "-o", str(out), "--to", "ik", "--quiet"]) == 1
+    killer.join()
+    assert killed and "a: lost: process killed by signal 9" in capsys.readouterr().err
+    rows = _summary(out)
+    assert rows["a"]["status"] == "lost" and rows["a"]["stage"] == "keypoints" and rows["c"]["status"] == "done"
+    _no_partial_stage(out / "a")
+    keypoints = (out / "a" / "keypoints" / "stage.json").stat().st_mtime_ns
+    assert main(["batch", str(manifest), "-o", str(out), "--to", "ik", "--quiet"]) == 0
+    rows = _summary(out)
+    assert rows["a"]["status"] == "done" and rows["c"]["status"] == "up to date"
+    # It resumed: the keypoints it had finished were not computed again.
+    assert (out / "a" / "keypoints" / "stage.json").stat().st_mtime_ns == keypoints
+    assert (out / "a" / "ik" / "stage.json").is_file()
+
+
+@pytest.fixture
+def local_ray(tmp_path, monkeypatch):
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install \"drakecap[cluster]\")")
+    # Ray's workers start where the driver stands; in the repository's root its drakecap/
+    # folder would hide the installed package.
+    monkeypatch.chdir(tmp_path)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_on_ray_a_killed_task_is_retried_and_a_rerun_does_nothing_new(clips, tmp_path, local_ray, capsys):
+    manifest = _manifest(clips, [["a", "a.mp4", "1.65", "60", "walking"], ["b", "b.mp4", "1.65", "60", ""],
+                                 ["bad", "broken.mp4", "1.7", "70", ""]])
+    out = tmp_path / "study"
+    killed = []
+    killer = threading.Thread(target=_kill_after_keypoints, args=(out / "a", killed))
+    killer.start()
+    args = ["batch", str(manifest), "-o", str(out), "--to", "ik", "--ray", "--retry", "1", "--quiet"]
+    assert main(args) == 1
+    killer.join()
+    assert killed
+    rows = _summary(out)
+    assert (rows["a"]["status"], rows["a"]["attempts"]) == ("done", "2")
+    assert rows["b"]["status"] == "done" and rows["bad"]["status"] == "failed"
+    _no_partial_stage(out / "a")
+    stamps = _stamps(out)
+    capsys.readouterr()
+    assert main(args) == 1
+    assert {k: r["status"] for k, r in _summary(out).items()} == {
+        "a": "up to date", "b": "up to date", "bad": "failed before"}
+    assert _stamps(out) == stamps
+
+
+def test_without_ray_or_a_cluster_ray_is_one_line(tmp_path, capsys):
+    from drakecap import cluster
+    from drakecap.errors import DrakecapError
+
+    try:
+        import ray
+    except ImportError:
+        with pytest.raises(DrakecapError, match=r"drakecap\[cluster\]"):
+            cluster.connect(None)
+        return
+    assert not ray.is_initialized()
+    with pytest.raises(DrakecapError, match="no Ray cluster answers at 127.0.0.1:9"):
+        cluster.connect("127.0.0.1:9")             # the discard port: nothing listens
+    try:
+        cluster.connect("auto")
+    except DrakecapError as error:
+        assert "no Ray cluster at auto" in str(error)
+    else:
+        ray.shutdown()
+        pytest.skip("a Ray cluster runs on this machine: `auto` found it")
+
+
+def test_ctrl_c_stops_the_running_videos_and_the_summary_says_so(clips, tmp_path):
+    import subprocess
+    import sys
+
+    manifest = _manifest(clips, [["a", "a.mp4", "1.65", "60", "walking"], ["b", "b.mp4", "1.65", "60", ""]])
+    out = tmp_path / "study"
+    batch = subprocess.Popen([sys.executable, "-m", "drakecap.app.cli", "batch", str(manifest), "-o", str(out),
+                              "--to", "ik", "--workers", "1", "--log-json"], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    pid = None
+    for line in batch.stdout:
+        event = json.loads(line)
+        pid = event.get("pid", pid)
+        if event.get("message", "").startswith("keypoints: done"):
+            break
+    batch.send_signal(signal.SIGINT)
+    _, error = batch.communicate(timeout=120)
+    assert batch.returncode == 130 and "interrupted" in error, error[-2000:]
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)                                    # the video's process is gone
+    rows = _summary(out)
+    assert (rows["a"]["status"], rows["a"]["stage"]) == ("interrupted", "keypoints")
+    assert rows["b"]["status"] == "not run"
+    _no_partial_stage(out / "a")
