@@ -1,21 +1,30 @@
-"""Monocular refinement on what a phone would see of a real mocap trial, against the mocap truth.
+"""Monocular refinement on what a phone would see of a real mocap trial, against the mocap truth,
+over a family of viewing and error conditions.
 
     python benchmarks/synthetic_monocular.py [--trial FOLDER] [--name walking1 squats1 STS1]
+                                             [--conditions default "left 45" ...] [--no-video]
 
 From the lab-validation markers (joint centres and feet from the mocap markers) it makes
-the keypoints a phone would give: projected into a virtual camera 45 deg anterolateral to
-the subject's mean heading, 3.5 m away, 1.2 m high, iPhone-like intrinsics (26 mm
-equivalent), 1080x1920 portrait at 60 fps, 2 px of pixel noise, a hidden limb in 10 % of
-the frames (low confidence, 15 px off), and an initial 3D estimate with the errors a
-monocular network makes (per-frame jitter of 2 cm, depth jitter of 3 cm, depth scaled by
-0.85, hip-centred: no global translation). It runs `refine` (and `--no-refine`: the CV+IK
-baseline) and `ik`, and prints against `ik` of the mocap markers themselves (same model,
-same scaling route): pelvis translation MAE and drift (the change of the pelvis error from the first frame to the last), 3D marker MAE, and the MAE of 18
-rotational degrees of freedom (pelvis 3, hips 6, knees 2, ankles 2, subtalar 2, lumbar 3).
-The monocular world's heading and origin are arbitrary: the virtual markers are first
-mapped onto the mocap markers of the same names by the best rotation about the vertical
-and translation (Procrustes, all frames), then tracked by IK. Paper's figures: 4.8 deg and 3.4 cm refined, 9.3 deg and
-11.0 cm for CV+IK.
+the keypoints a phone would give, under each condition of CONDITIONS: projected into a
+virtual camera at an azimuth from the subject's facing (0 frontal, +-30, +-45, +-60, +-90
+sagittal; positive: their right side towards the camera), 2.5-5 m away, 0.8-1.6 m high,
+iPhone-like intrinsics (26 mm equivalent), 1080x1920 portrait at 60 fps; 1-5 px of pixel
+noise, twice that and a lower confidence on the far side, whose limbs are also hidden in
+10 % of the frames (confidence 0.2, 15 px off); 0-5 % confident outliers of 30-60 px;
+constant per-landmark offsets of 1-3 cm at the hips, knees, heels and toes in 2D and 3D
+(a network's keypoint is not the model's joint); and an initial 3D estimate with the errors
+a monocular network makes (per-frame jitter of 2 cm, depth jitter of 3 cm, depth scaled by
+0.7-1.0, hip-centred: no global translation). Each condition and trial has its own fixed
+seed. It runs `refine` (and `--no-refine`: the CV+IK baseline) and `ik --static-on-floor`,
+as `process` does, and scores against `ik` of the mocap markers themselves (same model, same
+scaling route): pelvis translation MAE, its vertical part, drift (the change of the pelvis
+error from the first frame to the last), 3D marker MAE, and the MAE of 18 rotational
+degrees of freedom (pelvis 3, hips 6, knees 2, ankles 2, subtalar 2, lumbar 3). The
+monocular world's heading and origin on the floor are arbitrary: the virtual markers are
+first mapped onto the mocap markers of the same names by the best rotation about the
+vertical and horizontal shift (all frames), never a vertical one: the floor's height is
+the pipeline's to get right. Then it prints the table (condition x trial) and the means.
+Paper's figures: 4.8 deg and 3.4 cm refined, 9.3 deg and 11.0 cm for CV+IK.
 
 It also runs on the real 4-camera clip: the monocular result on cam01 against a
 triangulation of BlazePose's keypoints in cam02-04 (with the clip's Qualisys calibration):
@@ -28,6 +37,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -95,37 +105,103 @@ def resample(markers: MarkerData, rate: float) -> MarkerData:
     return MarkerData(grid - grid[0], markers.names, values, rate)
 
 
-def phone(points_W: np.ndarray, rng) -> tuple[Keypoints, Camera]:
+@dataclass(frozen=True)
+class Condition:
+    """How the virtual phone sees the trial, and how wrong its network is.
+
+    azimuth_deg: the camera's direction from the subject's facing, positive towards their right
+    (their right side faces the camera; 90 is sagittal, 0 frontal); distance_m, height_m: the
+    camera's; noise_px: pixel noise, doubled on the far side, whose confidence is also lower;
+    outliers: the share of keypoints thrown 30-60 px, confidently; offset_m: per-landmark
+    constant offsets (hips, knees, heels, toes) of up to this size in the body's heading frame, in
+    2D and 3D (the network's keypoint is not the model's); depth_scale: the 3D landmarks' depth."""
+
+    azimuth_deg: float = 45.0
+    distance_m: float = 3.5
+    height_m: float = 1.2
+    noise_px: float = 2.0
+    outliers: float = 0.0
+    offset_m: float = 0.0
+    depth_scale: float = 0.85
+
+
+CONDITIONS = {
+    "default": Condition(),
+    "left 45": Condition(azimuth_deg=-45),
+    "frontal": Condition(azimuth_deg=0),
+    "right 30": Condition(azimuth_deg=30),
+    "left 30": Condition(azimuth_deg=-30),
+    "right 60": Condition(azimuth_deg=60),
+    "left 60": Condition(azimuth_deg=-60),
+    "right 90": Condition(azimuth_deg=90),
+    "left 90": Condition(azimuth_deg=-90),
+    "far high": Condition(distance_m=5.0, height_m=1.6),
+    "near low": Condition(distance_m=2.5, height_m=0.8),
+    "noise 5 px": Condition(noise_px=5.0),
+    "noise 1 px": Condition(noise_px=1.0),
+    "outliers 5%": Condition(outliers=0.05),
+    "offsets 3 cm": Condition(offset_m=0.03),
+    "depth 0.7": Condition(depth_scale=0.7),
+    "depth 1.0": Condition(depth_scale=1.0),
+    "all at once": Condition(azimuth_deg=-60, distance_m=4.5, height_m=0.9, noise_px=3.0, outliers=0.03,
+                             offset_m=0.02, depth_scale=0.75),
+}
+OFFSET_LANDMARKS = [f"{side}_{part}" for side in ("left", "right") for part in ("hip", "knee", "heel", "foot_index")]
+
+
+def phone(points_W: np.ndarray, condition: Condition, rng) -> tuple[Keypoints, Camera]:
     """What the virtual phone sees: keypoints and the camera they were made with."""
-    pelvis = points_W[:, [23, 24]].mean(1)
+    T = len(points_W)
+    hips = points_W[:, [23, 24]]
+    pelvis = hips.mean(1)
     centre = pelvis.mean(0)
-    travel = pelvis[-1] - pelvis[0]
-    heading = np.arctan2(travel[1], travel[0]) if np.linalg.norm(travel[:2]) > 0.5 else 0.0
-    azimuth = heading + np.radians(45)
-    eye = centre + 3.5 * np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
-    eye[2] = 1.2
+    up = np.array([0.0, 0.0, 1.0])
+    across = hips[:, 0] - hips[:, 1]                             # right hip -> left hip, per frame
+    forward = np.cross(across, up)
+    forward /= np.linalg.norm(forward, axis=1, keepdims=True)
+    mean_forward = forward.mean(0)
+    facing = np.arctan2(mean_forward[1], mean_forward[0])
+    azimuth = facing - np.radians(condition.azimuth_deg)        # towards the subject's right
+    if condition.offset_m > 0:
+        # Constant in the body's heading frame (forward, left, up), per landmark, in 2D and 3D.
+        left = np.cross(up, forward)
+        points_W = points_W.copy()
+        for name in OFFSET_LANDMARKS:
+            direction = rng.normal(size=3)
+            size = rng.uniform(condition.offset_m / 3, condition.offset_m)
+            f, l, u = size * direction / np.linalg.norm(direction)
+            points_W[:, LANDMARK_NAMES.index(name)] += f * forward + l * left + u * up
+    eye = centre + condition.distance_m * np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+    eye[2] = condition.height_m
     z = centre - eye
     z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
+    x = np.cross(z, up)
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     R_CW = np.stack([x, y, z])                                 # rows: camera axes in W
     K = np.array([[FOCAL, 0, WIDTH / 2], [0, FOCAL, HEIGHT / 2], [0, 0, 1.0]])
     p_C = (points_W - eye) @ R_CW.T
     uv = p_C[..., :2] / p_C[..., 2:] * FOCAL + [WIDTH / 2, HEIGHT / 2]
-    T = len(uv)
-    uv += rng.normal(0, 2.0, uv.shape)
+    far = "left_" if condition.azimuth_deg > 0 else "right_" if condition.azimuth_deg < 0 else None
+    far_side = [i for i, n in enumerate(LANDMARK_NAMES) if far and n.startswith(far)]
+    noise = np.full(33, condition.noise_px)
+    noise[far_side] *= 2.0
+    uv += rng.normal(0, 1, uv.shape) * noise[:, None]
     visibility = np.full((T, 33), 0.95)
+    visibility[:, far_side] = 0.7
     hidden = rng.random(T) < 0.1
-    far_side = [i for i, n in enumerate(LANDMARK_NAMES) if n.startswith("left_") and
-                any(k in n for k in ("elbow", "wrist", "knee", "ankle", "heel", "foot"))]
+    limbs = [i for i in far_side if any(k in LANDMARK_NAMES[i] for k in
+                                        ("elbow", "wrist", "knee", "ankle", "heel", "foot"))]
     for k in np.nonzero(hidden)[0]:
-        visibility[k, far_side] = 0.2
-        uv[k, far_side] += rng.normal(0, 15.0, (len(far_side), 2))
+        visibility[k, limbs] = 0.2
+        uv[k, limbs] += rng.normal(0, 15.0, (len(limbs), 2))
+    thrown = rng.random((T, 33)) < condition.outliers
+    angle = rng.uniform(0, 2 * np.pi, thrown.sum())
+    uv[thrown] += rng.uniform(30, 60, thrown.sum())[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
     # The network's 3D: camera-aligned, hip-centred, jittered, depth squashed.
     world = p_C - p_C[:, [23, 24]].mean(1, keepdims=True)
     world += rng.normal(0, 0.02, world.shape)
-    world[..., 2] = 0.85 * world[..., 2] + rng.normal(0, 0.03, (T, 1))
+    world[..., 2] = condition.depth_scale * world[..., 2] + rng.normal(0, 0.03, (T, 1))
     pixels = np.concatenate([uv, np.zeros((T, 33, 1)), visibility[..., None], np.ones((T, 33, 1))], 2)
     box = np.column_stack([uv[..., 0].min(1), uv[..., 1].min(1), uv[..., 0].max(1), uv[..., 1].max(1)])
     keypoints = Keypoints(np.arange(T) / RATE, np.arange(T), pixels, world, box, np.ones(T),
@@ -135,7 +211,9 @@ def phone(points_W: np.ndarray, rng) -> tuple[Keypoints, Camera]:
 
 
 def align(ours: np.ndarray, truth: np.ndarray):
-    """(R, t) about the vertical minimising |R ours + t - truth| over the rows (W, z up)."""
+    """(R, t) minimising |R ours + t - truth| over the rows (W, z up), R about the vertical and t
+    horizontal: the heading and the origin on the floor are the monocular world's own, its
+    floor's height is not."""
     a, b = ours[:, :2] - ours[:, :2].mean(0), truth[:, :2] - truth[:, :2].mean(0)
     u, _, vt = np.linalg.svd(a.T @ b)
     R2 = (u @ vt).T
@@ -145,12 +223,14 @@ def align(ours: np.ndarray, truth: np.ndarray):
     R = np.eye(3)
     R[:2, :2] = R2
     t = truth.mean(0) - ours.mean(0) @ R.T
+    t[2] = 0.0
     return R, t
 
 
-def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path, rng) -> dict:
+def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path, condition: Condition,
+             rng) -> dict:
     markers = resample(read_trc(folder / "MarkerData" / f"{trial}.trc"), RATE)
-    keypoints, camera = phone(keypoints_from_markers(markers), rng)
+    keypoints, camera = phone(keypoints_from_markers(markers), condition, rng)
     keypoints.save(out / "keypoints.npz")
     camera.save(out / "camera.yaml")
     activity = next((v for k, v in ACTIVITY.items() if trial.lower().startswith(k)), "other")
@@ -171,7 +251,7 @@ def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path,
     aligned = (virtual.p_GM @ R_GW) @ R.T + t
     write_trc(out / "aligned.trc", MarkerData(virtual.time, virtual.names, aligned @ R_GW.T, virtual.rate))
     ours = run_ik(markers_path=out / "aligned.trc", static_path=out / "refine" / "static.trc",
-                  mass=60.0, height=None, out_dir=out / "ik", quiet=True).solution
+                  mass=60.0, height=None, out_dir=out / "ik", static_on_floor=True, quiet=True).solution
     truth = reference["ik"].solution
     n = min(n, len(ours.time), len(truth.time))
     col = lambda s, name: s.coordinates[:n, s.coordinate_names.index(name)]  # noqa: E731
@@ -184,7 +264,9 @@ def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path,
     for name in DOFS:
         difference = col(ours, name) - col(truth, name)
         dof[name] = np.degrees(np.abs(np.angle(np.exp(1j * difference))).mean())
-    return {"pelvis_cm": 100 * error.mean(), "drift_cm": 100 * drift, "marker_cm": 100 * marker_error,
+    # OpenSim's pelvis_ty is the vertical.
+    return {"pelvis_cm": 100 * error.mean(), "vertical_cm": 100 * np.abs(offset[:, 1]).mean(),
+            "drift_cm": 100 * drift, "marker_cm": 100 * marker_error,
             "dof_deg": float(np.mean(list(dof.values()))), "dofs": dof, "refine_s": refine_s,
             "frames": len(keypoints.times), "reprojection_px": report["final"]["reprojection_px"]["mean"]}
 
@@ -205,39 +287,68 @@ def main():
     parser.add_argument("--trial", type=Path, default=DEFAULT_DATA / "mocap" / "labvalidation_subject4",
                         help="a folder in the lab-validation layout (MarkerData/NAME.trc, static1.trc)")
     parser.add_argument("--name", nargs="+", default=["walking1", "squats1", "STS1"])
+    parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS), choices=list(CONDITIONS),
+                        metavar="CONDITION", help=f"default: all ({', '.join(CONDITIONS)})")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--video", type=Path, default=DEFAULT_DATA / "video" / "pose2sim_single_person",
                         help="the 4-camera clip (videos/cam01-04.mp4, calibration/Calib.qca.txt)")
+    parser.add_argument("--no-video", action="store_true", help="skip the 4-camera clip")
     args = parser.parse_args()
-    if (args.video / "videos").is_dir():
+    if (args.video / "videos").is_dir() and not args.no_video:
         multicamera(args.video)
     if not (args.trial / "MarkerData").is_dir():
         print(f"no lab-validation data at {args.trial}: nothing to benchmark")
         return
-    results = {"refined": [], "CV+IK  ": []}
+    labels = {True: "refined", False: "CV+IK"}
+    results = {}                                    # (condition, trial, refined) -> figures
     for trial in args.name:
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             reference = reference_ik(args.trial, trial, tmp)
-            for refine in (True, False):
-                out = tmp / ("refined" if refine else "cv_ik")
-                out.mkdir()
-                r = evaluate(args.trial, trial, refine, reference, out, np.random.default_rng(args.seed))
-                label = "refined" if refine else "CV+IK  "
-                results[label].append(r)
-                per_10s = r["refine_s"] * 10 * RATE / r["frames"]
-                print(f"{trial} {label}: rotational DOF MAE {r['dof_deg']:.1f} deg, pelvis translation "
-                      f"MAE {r['pelvis_cm']:.1f} cm, drift {r['drift_cm']:.1f} cm, marker MAE "
-                      f"{r['marker_cm']:.1f} cm, reprojection {r['reprojection_px']:.1f} px; "
-                      f"{r['frames']} frames refined in {r['refine_s']:.1f} s ({per_10s:.1f} s per 10 s of video)")
-                worst = sorted(r["dofs"].items(), key=lambda kv: -kv[1])[:4]
-                print("    largest: " + ", ".join(f"{k} {v:.1f}" for k, v in worst))
-    for label, rows in results.items():
-        if len(rows) > 1:
-            print(f"mean {label}: rotational DOF MAE {np.mean([r['dof_deg'] for r in rows]):.2f} deg, pelvis "
-                  f"translation MAE {np.mean([r['pelvis_cm'] for r in rows]):.2f} cm over {len(rows)} trials "
-                  f"(paper: 4.8 deg, 3.4 cm refined; 9.3 deg, 11.0 cm CV+IK)")
+            for condition in args.conditions:
+                for refine in (True, False):
+                    out = tmp / f"{condition}-{labels[refine]}".replace(" ", "_")
+                    out.mkdir()
+                    # Each condition and trial its own fixed seed: the same noise for both methods.
+                    seed = [args.seed, args.name.index(trial), list(CONDITIONS).index(condition)]
+                    r = evaluate(args.trial, trial, refine, reference, out, CONDITIONS[condition],
+                                 np.random.default_rng(seed))
+                    results[condition, trial, refine] = r
+                    per_10s = r["refine_s"] * 10 * RATE / r["frames"]
+                    worst = sorted(r["dofs"].items(), key=lambda kv: -kv[1])[:3]
+                    print(f"{trial:9s} {condition:12s} {labels[refine]:7s}: {r['dof_deg']:4.1f} deg, pelvis "
+                          f"{r['pelvis_cm']:4.1f} cm (vertical {r['vertical_cm']:.1f}), drift {r['drift_cm']:.1f} cm, "
+                          f"reprojection {r['reprojection_px']:.1f} px, {per_10s:.1f} s per 10 s; largest "
+                          + ", ".join(f"{k} {v:.0f}" for k, v in worst), flush=True)
+    table(results, args.conditions, args.name)
 
+
+def table(results: dict, conditions: list[str], trials: list[str]) -> None:
+    """Condition x trial: refined / CV+IK rotational MAE (deg) and pelvis MAE (cm, vertical); the
+    means over all, and the figures the refinement is held to."""
+    print()
+    print(f"{'condition':14s}" + "".join(f"{t:>30s}" for t in trials) + f"{'mean':>30s}")
+    print(f"{'':14s}" + f"{'deg: refined / CV+IK, pelvis cm (vertical)':>30s}".rjust(30 * (len(trials) + 1)))
+    for condition in conditions:
+        cells = []
+        for trial in [*trials, None]:
+            rows = [(results[condition, t, True], results[condition, t, False])
+                    for t in ([trial] if trial else trials)]
+            mean = lambda refine, key: np.mean([r[0 if refine else 1][key] for r in rows])  # noqa: E731
+            cells.append(f"{mean(True, 'dof_deg'):4.1f}/{mean(False, 'dof_deg'):4.1f} "
+                         f"{mean(True, 'pelvis_cm'):4.1f}({mean(True, 'vertical_cm'):3.1f})/"
+                         f"{mean(False, 'pelvis_cm'):4.1f}({mean(False, 'vertical_cm'):3.1f})")
+        print(f"{condition:14s}" + "".join(f"{c:>30s}" for c in cells))
+    every = lambda refine, key: [results[c, t, refine][key] for c in conditions for t in trials]  # noqa: E731
+    deg, deg0 = np.mean(every(True, "dof_deg")), np.mean(every(False, "dof_deg"))
+    cm, cm0 = np.mean(every(True, "pelvis_cm")), np.mean(every(False, "pelvis_cm"))
+    worst = max(((c, t) for c in conditions for t in trials), key=lambda ct: results[ct[0], ct[1], True]["dof_deg"])
+    print(f"\nover {len(conditions)} conditions x {len(trials)} trials: refined {deg:.2f} deg, pelvis {cm:.2f} cm "
+          f"(vertical {np.mean(every(True, 'vertical_cm')):.2f}); CV+IK {deg0:.2f} deg, {cm0:.2f} cm (vertical "
+          f"{np.mean(every(False, 'vertical_cm')):.2f}); refined better by {100 * (1 - deg / deg0):.0f}% in "
+          f"rotation, {100 * (1 - cm / cm0):.0f}% in pelvis translation; worst: {worst[1]} {worst[0]} "
+          f"{results[worst[0], worst[1], True]['dof_deg']:.1f} deg (paper: 4.8 deg, 3.4 cm refined; 9.3 deg, "
+          f"11.0 cm CV+IK)")
 
 
 def triangulate(views: list[tuple[np.ndarray, Camera]]) -> np.ndarray:
