@@ -348,6 +348,13 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="drakecap: %(message)s")
     try:
+        if hasattr(args, "threads"):
+            from drakecap.threads import environment, resolve
+
+            # Before any stage loads NumPy: its BLAS (in IK and the simulation) reads its thread
+            # count once, when loaded. One thread there costs nothing idle (the demo's gait cycle:
+            # 51.2 s with one, 50.9 s with two, using 130 % of a core) and spares a busy machine.
+            os.environ.update(environment(resolve(args.threads)))
         status = args.run(args)
     except DrakecapError as error:
         print(f"drakecap: error: {error}", file=sys.stderr)

@@ -397,6 +397,7 @@ def multicamera(folder: Path):
         # Stature from the nose's height above the floor (z = 0 in the lab) where the subject
         # stands tallest: the nose at 0.935 of stature (Drillis & Contini).
         height = float(np.nanpercentile(truth[:, 0, 2], 95) / 0.935)
+        camera_by_camera(tmp, views, height)
         for refine in (True, False):
             out = tmp / ("refined" if refine else "cv")
             run_refine(tmp / "cam01" / "keypoints.npz", tmp / "cam01" / "camera.yaml", height, out,
@@ -417,6 +418,68 @@ def multicamera(folder: Path):
                   f"median ({ok.sum()} points; height taken as {height:.2f} m from the triangulation); "
                   + "; ".join(_leg_orientation_errors(
                       refined["points"][:, BodyModel().keypoint_index] @ R.T, truth)))
+
+
+def camera_by_camera(tmp: Path, views: list[tuple[np.ndarray, Camera]], height: float) -> None:
+    """Each camera alone, as `process --to ik` runs it (its calibration's floor and vertical),
+    against IK of the markers that the same refinement makes from a triangulation of the
+    other three cameras (exact 3D, its projection into this camera as the 2D); and the
+    spread between the cameras' own results. Joint angles: DOFS less the pelvis's rotation."""
+    names = [d for d in DOFS if d != "pelvis_rotation"]
+    mine, errors = [], []
+    for c, (pixels, camera) in enumerate(views):
+        name = f"cam{c + 1:02d}"
+        ours = _refine_and_ik(tmp / name / "keypoints.npz", tmp / name / "camera.yaml", height, tmp / f"{name}_alone")
+        others = triangulate([v for k, v in enumerate(views) if k != c])
+        exact = _keypoints_from_points(others, camera, Keypoints.load(tmp / name / "keypoints.npz"))
+        exact.save(tmp / f"{name}_exact.npz")
+        truth = _refine_and_ik(tmp / f"{name}_exact.npz", tmp / name / "camera.yaml", height, tmp / f"{name}_truth")
+        n = min(len(ours.time), len(truth.time))
+        column = lambda s, d: np.degrees(s.coordinates[:n, s.coordinate_names.index(d)])  # noqa: E731
+        per_dof = {d: float(np.abs(np.angle(np.exp(1j * np.radians(column(ours, d) - column(truth, d))))).mean())
+                   * 180 / np.pi for d in names}
+        errors.append(np.mean(list(per_dof.values())))
+        mine.append(np.stack([column(ours, d) for d in names], 1))
+        worst = sorted(per_dof.items(), key=lambda kv: -kv[1])[:3]
+        print(f"pose2sim {name} alone against IK of the triangulation of the other three: {errors[-1]:.1f} deg "
+              f"over {len(names)} DOFs; largest " + ", ".join(f"{k} {v:.0f}" for k, v in worst))
+    n = min(len(m) for m in mine)
+    pairs = [np.abs(mine[a][:n] - mine[b][:n]).mean() for a in range(len(mine)) for b in range(a + 1, len(mine))]
+    spread = np.mean([np.abs(mine[a][:n] - mine[b][:n]).mean(0) for a in range(len(mine))
+                      for b in range(a + 1, len(mine))], axis=0)
+    print(f"pose2sim: each camera against the others' triangulation {np.mean(errors):.1f} deg mean "
+          f"({', '.join(f'{e:.1f}' for e in errors)}); between cameras {np.mean(pairs):.1f} deg pairwise MAE; "
+          "largest " + ", ".join(f"{names[i]} {spread[i]:.1f}" for i in np.argsort(-spread)[:4]))
+
+
+def _refine_and_ik(keypoints: Path, camera: Path, height: float, out: Path):
+    run_refine(keypoints, camera, height, out / "refine", activity="other", progress=False)
+    return run_ik(markers_path=out / "refine" / "markers.trc", static_path=out / "refine" / "static.trc",
+                  mass=70.0, out_dir=out / "ik", static_on_floor=True, quiet=True).solution
+
+
+def _keypoints_from_points(points_W: np.ndarray, camera: Camera, like: Keypoints) -> Keypoints:
+    """Keypoints as an exact network would give them of points (T, 33, 3) in the calibration's
+    world, seen by `camera` (with its extrinsics): their projection, and their camera-frame
+    positions about the hips.
+    Points no two other cameras saw are interpolated over time."""
+    points = points_W.copy()
+    T = len(points)
+    for j in range(33):
+        for axis in range(3):
+            seen = np.isfinite(points[:, j, axis])
+            points[:, j, axis] = np.interp(np.arange(T), np.flatnonzero(seen), points[seen, j, axis])
+    import cv2
+
+    p_C = points @ np.asarray(camera.R_CW).T + np.asarray(camera.p_CW)
+    # Through the lens's distortion too: the refinement undistorts what it is given.
+    uv = cv2.projectPoints(p_C.reshape(-1, 3), np.zeros(3), np.zeros(3), camera.K,
+                           camera.distortion)[0].reshape(T, 33, 2)
+    world = p_C - p_C[:, [23, 24]].mean(1, keepdims=True)
+    pixels = np.concatenate([uv, np.zeros((T, 33, 1)), np.full((T, 33, 1), 0.95), np.ones((T, 33, 1))], 2)
+    box = np.column_stack([uv[..., 0].min(1), uv[..., 1].min(1), uv[..., 0].max(1), uv[..., 1].max(1)])
+    return Keypoints(like.times[:T], like.frame_index[:T], pixels, world, box, np.ones(T), np.ones(T, bool),
+                     np.zeros(T, np.int8), dict(like.info))
 
 
 def _leg_orientation_errors(ours: np.ndarray, lab: np.ndarray) -> list[str]:

@@ -4,7 +4,8 @@ A laptop's two cores are rarely both free, and a batch of videos never leaves th
 free: Torch's default of one intra-op thread per core then spends its time waiting for
 the busiest core (measured by benchmarks/threads.py; figures in docs/validation.md).
 One thread per stage is the default; `--threads N` or DRAKECAP_THREADS=N choose
-another count.
+another count. The command line sets NumPy's BLAS (IK, the simulation) to the same count
+before it loads (`environment`), as `batch` does for each video's process.
 """
 
 from __future__ import annotations

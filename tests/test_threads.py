@@ -52,3 +52,13 @@ def test_the_command_line_option_is_honoured(tmp_path, capsys):
     assert main(["refine", str(tmp_path / "none.npz"), "--camera", str(tmp_path / "none.yaml"),
                  "--height", "1.7", "-o", str(tmp_path / "out"), "--threads", "0"]) == 2
     assert "threads" in capsys.readouterr().err
+
+
+def test_every_stage_command_sets_the_blas_threads_before_numpy_loads(tmp_path):
+    """NumPy's BLAS reads its thread count when it loads, which is after the options are read."""
+    code = ("import os, sys; from drakecap.app.cli import main; assert 'numpy' not in sys.modules; "
+            f"status = main(['ik', {str(tmp_path / 'none.trc')!r}, '--mass', '60', '-o', {str(tmp_path / 'o')!r}, "
+            "'--threads', '3']); print(status, os.environ['OPENBLAS_NUM_THREADS'], os.environ['OMP_NUM_THREADS'])")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=tmp_path)
+    assert out.stdout.split() == ["2", "3", "3"], out.stderr[-2000:]
