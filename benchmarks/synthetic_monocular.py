@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -309,8 +310,9 @@ def main():
                 for refine in (True, False):
                     out = tmp / f"{condition}-{labels[refine]}".replace(" ", "_")
                     out.mkdir()
-                    # Each condition and trial its own fixed seed: the same noise for both methods.
-                    seed = [args.seed, args.name.index(trial), list(CONDITIONS).index(condition)]
+                    # Each condition and trial its own fixed seed, whichever others run: the same
+                    # noise for both methods, and for a trial run alone.
+                    seed = [args.seed, zlib.crc32(trial.encode()), zlib.crc32(condition.encode())]
                     r = evaluate(args.trial, trial, refine, reference, out, CONDITIONS[condition],
                                  np.random.default_rng(seed))
                     results[condition, trial, refine] = r

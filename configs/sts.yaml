@@ -9,3 +9,4 @@ refine:
   stage2:
     reprojection: 250.0
     flat_floor: 50.0
+    pose_prior: 50.0          # as base.yaml's against the reprojection (5x here): else the 2D twists the hips

@@ -128,18 +128,21 @@ def test_the_batch_runs_records_a_failure_and_a_rerun_does_nothing_new(clips, tm
     assert _stamps(out) == stamps
 
 
-def _kill_after_keypoints(folder, killed):
-    """Waits for the video's keypoints stage to finish, then SIGKILLs its process."""
-    deadline = time.monotonic() + 120
+def _kill_after_keypoints(folder, killed, parent=False):
+    """Waits for the video's keypoints stage to finish, then SIGKILLs its process (`parent`: the
+    process that started it, a Ray worker); `killed` gets the keypoints stamp's time then."""
+    deadline = time.monotonic() + 600
     while time.monotonic() < deadline:
         running = folder / "running.json"
         if (folder / "keypoints" / "stage.json").is_file() and running.is_file():
             try:
                 pid = json.loads(running.read_text())["pid"]
-            except (ValueError, KeyError):
+                if parent:
+                    pid = int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])
+                os.kill(pid, signal.SIGKILL)
+            except (ValueError, KeyError, OSError):         # written, or gone, meanwhile
                 continue
-            os.kill(pid, signal.SIGKILL)
-            killed.append(pid)
+            killed.append((folder / "keypoints" / "stage.json").stat().st_mtime_ns)
             return
         time.sleep(0.02)
 
@@ -163,6 +166,7 @@ def test_a_killed_worker_leaves_no_partial_stage_and_the_rerun_completes_it(clip
     assert rows["a"]["status"] == "lost" and rows["a"]["stage"] == "keypoints" and rows["c"]["status"] == "done"
     _no_partial_stage(out / "a")
     keypoints = (out / "a" / "keypoints" / "stage.json").stat().st_mtime_ns
+    assert keypoints == killed[0]
     assert main(["batch", str(manifest), "-o", str(out), "--to", "ik", "--quiet"]) == 0
     rows = _summary(out)
     assert rows["a"]["status"] == "done" and rows["c"]["status"] == "up to date"
@@ -182,19 +186,26 @@ def local_ray(tmp_path, monkeypatch):
     ray.shutdown()
 
 
-def test_on_ray_a_killed_task_is_retried_and_a_rerun_does_nothing_new(clips, tmp_path, local_ray, capsys):
+def test_on_ray_a_lost_worker_is_retried_and_a_rerun_does_nothing_new(clips, tmp_path, local_ray, capsys):
+    """The Ray worker running a video is killed mid-task (as a lost node would take it): its
+    video's process dies with it, Ray runs the task again, and it resumes from the stamps."""
+    if not os.path.exists("/proc/self/stat"):
+        pytest.skip("needs /proc to find the Ray worker of a video's process")
     manifest = _manifest(clips, [["a", "a.mp4", "1.65", "60", "walking"], ["b", "b.mp4", "1.65", "60", ""],
                                  ["bad", "broken.mp4", "1.7", "70", ""]])
     out = tmp_path / "study"
     killed = []
-    killer = threading.Thread(target=_kill_after_keypoints, args=(out / "a", killed))
+    killer = threading.Thread(target=_kill_after_keypoints, args=(out / "a", killed, True))
     killer.start()
     args = ["batch", str(manifest), "-o", str(out), "--to", "ik", "--ray", "--retry", "1", "--quiet"]
     assert main(args) == 1
     killer.join()
     assert killed
     rows = _summary(out)
-    assert (rows["a"]["status"], rows["a"]["attempts"]) == ("done", "2")
+    # Ray ran the task again (the batch's own count starts again in the new task), and it
+    # resumed: the keypoints it had finished were not computed again.
+    assert rows["a"]["status"] == "done" and (out / "a" / "ik" / "stage.json").is_file()
+    assert (out / "a" / "keypoints" / "stage.json").stat().st_mtime_ns == killed[0]
     assert rows["b"]["status"] == "done" and rows["bad"]["status"] == "failed"
     _no_partial_stage(out / "a")
     stamps = _stamps(out)
@@ -218,6 +229,13 @@ def test_without_ray_or_a_cluster_ray_is_one_line(tmp_path, capsys):
     assert not ray.is_initialized()
     with pytest.raises(DrakecapError, match="no Ray cluster answers at 127.0.0.1:9"):
         cluster.connect("127.0.0.1:9")             # the discard port: nothing listens
+    # From the command line: one line, exit 2, checked after the manifest, before any output.
+    (tmp_path / "v.mp4").write_bytes(b"x")
+    manifest = _manifest(tmp_path, [["a", "v.mp4", "1.7", "60", ""]])
+    assert main(["batch", str(manifest), "-o", str(tmp_path / "out"), "--ray", "127.0.0.1:9"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "no Ray cluster answers at 127.0.0.1:9" in error and len(error.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
     try:
         cluster.connect("auto")
     except DrakecapError as error:
