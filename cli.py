@@ -117,6 +117,7 @@ def _batch(args) -> int:
     """Exit status 1 where a video failed: the batch itself finished."""
     import json
     import time
+    from collections import Counter
 
     from drakecap.batch import BatchOptions, run_batch
     from drakecap.threads import resolve
@@ -133,9 +134,7 @@ def _batch(args) -> int:
     failed = [r for r in results if r.failed]
     for result in failed:
         print(f"drakecap: {result.id}: {result.status}: {result.error}", file=sys.stderr)
-    counts = {}
-    for result in results:
-        counts[result.status] = counts.get(result.status, 0) + 1
+    counts = Counter(result.status for result in results)
     message = (f"{len(results)} videos: " + ", ".join(f"{n} {status}" for status, n in counts.items())
                + f"; summary in {args.out}/batch_summary.csv, report in {args.out}/batch_report.html")
     if args.log_json:

@@ -45,13 +45,14 @@ COLUMNS = ("id", "video", "height", "mass", "activity", "intrinsics", "device", 
 REQUIRED = COLUMNS[:4]
 ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 # Names the batch writes in OUT/ itself; no video's folder may take them.
-RESERVED = {"batch_summary.csv", "batch_report.html", "batch_report_files"}
+RESERVED = {"batch_summary.csv", "batch_report.html"}
 RUNNING = "running.json"            # OUT/<id>/running.json: the host and pid working on it now
 FAILED = "failed.json"              # OUT/<id>/failed.json: drakecap's error, and for which inputs
 LOG = "process.log"                 # OUT/<id>/process.log: the child's output
 
-# The children running now, so that an interrupted batch can stop them and not retry them.
+# What a video's run can end in (Result.status, less "not run": the batch stopped first).
 FINISHED = ("done", "up to date", "failed", "failed before", "lost", "interrupted")
+# The children running now, so that an interrupted batch can stop them and not retry them.
 _CHILDREN: set = set()
 _CHILDREN_LOCK = threading.Lock()
 _STOP = threading.Event()

@@ -129,9 +129,12 @@ def cohort_row(out: Path) -> dict:
             found.get("knee_extension_moment_mean_Nm") or {}).get(side)
     mass = summary.get("inputs", {}).get("mass_kg")
     dynamics = out / "dynamics"
-    grf = read_storage(dynamics / "grf.mot") if (dynamics / "grf.mot").is_file() and mass else None
-    moments = read_storage(dynamics / "joint_moments.sto") if (dynamics / "joint_moments.sto").is_file() \
-        and mass else None
+    # Only where this run's summary has the dynamics' stamp: a run stopped before them (--to)
+    # leaves an earlier run's files in place.
+    current = bool(mass) and "signature" in summary.get("stages", {}).get("dynamics", {})
+    grf = read_storage(dynamics / "grf.mot") if current and (dynamics / "grf.mot").is_file() else None
+    moments = (read_storage(dynamics / "joint_moments.sto")
+               if current and (dynamics / "joint_moments.sto").is_file() else None)
     for side in ("r", "l"):
         row[f"vertical_grf_peak_{side}_bw"] = (
             float(grf.column(f"ground_force_{side}_vy").max()) / (mass * GRAVITY) if grf is not None else None)

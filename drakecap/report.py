@@ -1,4 +1,5 @@
-"""OUT/report.html: what a processed folder holds, for people to look at.
+"""OUT/report.html: what a processed folder holds, for people to look at (and a batch's
+OUT/batch_report.html: the cohort's).
 
 Plots of the joint angles, the ground reaction forces and the joint moments over time,
 the clinical outcomes and quality flags in tables, the overlay video, and the Meshcat
@@ -11,9 +12,11 @@ from __future__ import annotations
 import base64
 import html
 import io
+from collections import Counter
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")                      # files only: no display here
 import matplotlib.pyplot as plt  # noqa: E402
@@ -77,9 +80,7 @@ def write_batch_report(out_dir, rows: list[dict]) -> Path:
     each outcome's distribution over the videos that have it (a strip plot, one point per video)."""
     out = Path(out_dir)
     columns = list(dict.fromkeys(key for row in rows for key in row))
-    counts = {}
-    for row in rows:
-        counts[row["status"]] = counts.get(row["status"], 0) + 1
+    counts = Counter(row["status"] for row in rows)
     sections = [f"<h1>drakecap batch: {len(rows)} videos</h1>",
                 "<p>" + html.escape(", ".join(f"{n} {status}" for status, n in counts.items())) + "</p>"]
     numeric = [c for c in columns if c not in ("wall_time_s", "attempts") and any(
@@ -104,8 +105,6 @@ def write_batch_report(out_dir, rows: list[dict]) -> Path:
 
 def _strips(title: str, rows: list[dict], columns: list[str]) -> str:
     """A strip plot per column: its values over the rows, jittered sideways, the median marked."""
-    import numpy as np
-
     per_row = 4
     lines = (len(columns) + per_row - 1) // per_row
     figure, axes = plt.subplots(lines, per_row, figsize=(3.2 * per_row, 2.6 * lines), squeeze=False)

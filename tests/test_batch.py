@@ -269,3 +269,43 @@ def test_ctrl_c_stops_the_running_videos_and_the_summary_says_so(clips, tmp_path
     assert (rows["a"]["status"], rows["a"]["stage"]) == ("interrupted", "keypoints")
     assert rows["b"]["status"] == "not run"
     _no_partial_stage(out / "a")
+
+
+def test_a_cohort_row_reads_the_outcomes_of_this_run_only(tmp_path):
+    import numpy as np
+
+    from drakecap.constants import GRAVITY
+    from drakecap.io.opensim_files import TimeSeries, write_storage
+    from drakecap.io.outputs import write_json
+    from drakecap.quality import cohort_row
+
+    for stage in ("ik", "dynamics"):
+        (tmp_path / stage).mkdir()
+    t = np.linspace(0, 1, 11)
+    weight = 60.0 * GRAVITY
+    grf = np.zeros((11, 6))
+    grf[:, 1], grf[5, 4] = 0.5 * weight, 1.2 * weight          # right 0.5 BW throughout, left peaks at 1.2
+    write_storage(tmp_path / "dynamics" / "grf.mot", TimeSeries(
+        t, [f"ground_force_{s}_v{a}" for s in "rl" for a in "xyz"], grf, name="GRF"))
+    moments = np.zeros((11, 2))
+    moments[3] = (-90.0, 30.0)                                    # extension is the negative flexion moment
+    write_storage(tmp_path / "dynamics" / "joint_moments.sto", TimeSeries(
+        t, ["knee_angle_r_moment", "knee_angle_l_moment"], moments, name="moments"))
+    write_storage(tmp_path / "ik" / "kinematics.mot", TimeSeries(
+        t, ["knee_angle_r", "knee_angle_l"], np.column_stack([60 * t, 10 + 0 * t]), name="IK"))
+    summary = {"inputs": {"mass_kg": 60.0}, "activity": {"name": "walking"}, "flags": [{"flag": "f1"}],
+               "stages": {"dynamics": {"signature": "s"}},
+               "outcomes": {"knee_adduction_moment_pct_bw_ht": {"r": {"first_peak": 2.5, "second_peak": 2.0}}}}
+    write_json(tmp_path / "summary.json", summary)
+    row = cohort_row(tmp_path)
+    assert row["activity"] == "walking" and row["flags"] == "f1"
+    assert row["kam_first_peak_r_pct_bw_ht"] == 2.5 and row["kam_first_peak_l_pct_bw_ht"] is None
+    assert row["vertical_grf_peak_r_bw"] == pytest.approx(0.5) and row["vertical_grf_peak_l_bw"] == pytest.approx(1.2)
+    assert row["knee_extension_moment_peak_r_nm_per_kg"] == pytest.approx(1.5)
+    assert row["knee_extension_moment_peak_l_nm_per_kg"] == pytest.approx(0.0)
+    assert row["knee_angle_r_range_deg"] == pytest.approx(60.0) and row["knee_angle_l_range_deg"] == pytest.approx(0.0)
+    assert row["hip_flexion_r_range_deg"] is None
+    # A run stopped before the dynamics: the files an earlier run left there are not its outcomes.
+    summary["stages"]["dynamics"] = {"skipped": "after --to"}
+    write_json(tmp_path / "summary.json", summary)
+    assert cohort_row(tmp_path)["vertical_grf_peak_r_bw"] is None
