@@ -1,11 +1,14 @@
 """The keypoint stage: video -> one person's BlazePose landmarks (keypoints.npz) and camera.yaml.
 
-Two passes over the video: a sparse scan with the detector (about five frames a
-second) to find the people in view and choose the subject, then the landmark
-pass, which follows the subject's region from frame to frame as MediaPipe does
-and re-detects, near the chosen track, whenever the person is lost.
-Frames are then filtered for quality (person size, image edges, confident
-landmarks); the reasons are kept per frame.
+The landmark pass follows the subject's region from frame to frame as MediaPipe does and
+re-detects whenever the person is lost; the detector also scans about five frames a
+second to find the people in view and choose the subject. The first landmark pass runs as
+MediaPipe's (whoever the detector finds first) and scans on the way: for one person in
+view it is the only pass. As soon as the scan sees two people (or from the start, with
+--person) it stops, the scan goes on alone (the detector only, the other frames decoded
+but not converted), and one landmark pass follows the chosen person.
+Frames are then filtered for quality (person size, image edges, confident landmarks);
+the reasons are kept per frame.
 """
 
 from __future__ import annotations
@@ -62,19 +65,22 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     model = model or BlazePose()
 
     every = max(1, round(info.fps / SCAN_RATE_HZ))
-    # First pass as MediaPipe runs (whoever the detector finds first), scanning for people on
-    # the way; a second pass, guided by the chosen track, only where the first followed
-    # someone else (several people in view, or a --person hint).
-    landmarks, scan = _landmark_pass(video, info, model, None, every, progress, "pose (and people scan)")
+    # Where someone is to be chosen, the pass as MediaPipe's would likely follow the wrong one
+    # and run again in full (the demo: 6 s for its 230 frames); the scan alone costs its
+    # decoding and a detection every `every` frames (1.7 s).
+    landmarks, scan = (None, []) if person is not None else _landmark_pass(
+        video, info, model, None, every, progress, "pose (and people scan)", stop_at_two=True)
+    if landmarks is None:
+        scan += _scan(video, info, model, every, progress, after=scan[-1][0] if scan else -1)
     tracks = link_tracks(scan, every)
     track, why = choose_track(tracks, len(scan), person)
     if track is None:
         raise DrakecapError(f"{video}: no person found in the video")
     follow = track if len(tracks) > 1 else None
-    passes = 1
-    if follow is not None and not _followed(landmarks, follow):
+    passes = 0 if landmarks is None else 1
+    if landmarks is None or (follow is not None and not _followed(landmarks, follow)):
         landmarks, _ = _landmark_pass(video, info, model, follow, None, progress, "pose (the chosen person)")
-        passes = 2
+        passes += 1
     keypoints = _keypoints(landmarks, info)
 
     decoded, expected = len(keypoints.times), info.frame_count
@@ -111,12 +117,25 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     return keypoints
 
 
-def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress, label: str):
+def _scan(video, info, model: BlazePose, every: int, progress, after: int = -1) -> list:
+    """The detector alone on every `every`-th frame past `after`: [(frame, time, detections)],
+    as _landmark_pass's scan."""
+    scan = []
+    for index, time, rgb in tqdm(frames(video, every), total=info.frame_count, desc="people scan",
+                                 unit="frame", disable=not progress, leave=False):
+        if rgb is not None and index > after:
+            scan.append((index, time, model.detect(rgb)))
+    return scan
+
+
+def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress, label: str,
+                   stop_at_two: bool = False):
     """One pass of the landmark tracker -> (per-frame arrays, scan).
 
     follow: the track to stay with (None: the detector's first person, as MediaPipe);
     scan_every: also run the detector every so many frames and return what it found,
-    [(frame, time, detections)], reusing those detections where the tracker needs one.
+    [(frame, time, detections)], reusing those detections where the tracker needs one;
+    stop_at_two: stop where the scan first sees two people -> (None, the scan so far).
     """
     times, indices, pixels, world, presence, scan = [], [], [], [], [], []
     roi, smoother, last_centre = None, RoiSmoother(), None
@@ -126,6 +145,8 @@ def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress, 
         if scan_every and index % scan_every == 0:
             detections = model.detect(rgb)
             scan.append((index, time, detections))
+            if stop_at_two and len(detections) > 1:
+                return None, scan
         pose = None
         # Guided by a track, nobody is looked for where the scan saw the person out of view.
         in_view = follow is None or follow.frames[0] - follow.every <= index <= follow.frames[-1] + follow.every
