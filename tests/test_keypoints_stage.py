@@ -165,3 +165,25 @@ def test_an_output_that_cannot_be_a_folder_is_refused_before_the_video_is_read(t
         error = capsys.readouterr().err.strip()
         assert "is a file" in error and len(error.splitlines()) == 1
     assert taken.read_text() == "mine"
+
+
+def test_a_second_person_stops_the_first_pass_and_one_pass_follows_the_chosen(tmp_path):
+    """The example video: the man on the box from the start, the walker from frame 60. The
+    pass as MediaPipe's stops where the scan sees both; the walker, who moves most, is then
+    followed in one pass, as a pass guided from the start (--person) follows her."""
+    import json
+
+    from drakecap.examples import example_video
+    from drakecap.keypoints import run_keypoints
+    from helpers import needs_blazepose
+
+    needs_blazepose()
+    if not example_video().is_file():
+        pytest.skip(f"the example video is not in {example_video().parent}: run `drakecap setup`")
+    chosen = run_keypoints(example_video(), tmp_path / "a", progress=False)
+    report = json.loads((tmp_path / "a" / "keypoints_report.json").read_text())
+    assert report["landmark_passes"] == 1 and "moved most" in report["person"]["why"]
+    start = report["person"]["chosen"]["start_xy_px"]
+    hinted = run_keypoints(example_video(), tmp_path / "b", person=tuple(start), progress=False)
+    assert json.loads((tmp_path / "b" / "keypoints_report.json").read_text())["landmark_passes"] == 1
+    assert np.array_equal(chosen.pixels, hinted.pixels, equal_nan=True)
