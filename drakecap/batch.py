@@ -120,6 +120,11 @@ class Result:
     attempts: int = 0
     host: str = field(default_factory=socket.gethostname)
 
+    def event(self) -> dict:
+        """The log event that says what became of the video."""
+        return {"event": self.status, "id": self.id, "stage": self.stage, "error": self.error,
+                "wall_time_s": round(self.wall_time_s, 2), "attempts": self.attempts, "host": self.host}
+
     @property
     def failed(self) -> bool:
         return self.status not in ("done", "up to date", "not run")
@@ -305,7 +310,7 @@ def run_with_retries(task: Task, out: Path, options: BatchOptions, event) -> Res
         return Result(id=task.id, status="not run")
     result = _skipped(task, out / task.id, options)
     if result is not None:
-        event({"event": result.status, "id": task.id, "stage": result.stage, "error": result.error})
+        event(result.event())
         return result
     for attempt in range(1, options.retry + 2):
         result = run_task(task, out, options, event)
@@ -313,8 +318,7 @@ def run_with_retries(task: Task, out: Path, options: BatchOptions, event) -> Res
         if result.status != "lost" or attempt > options.retry or _STOP.is_set():
             break
         event({"event": "retry", "id": task.id, "attempt": attempt + 1, "error": result.error})
-    event({"event": result.status, "id": task.id, "stage": result.stage, "error": result.error,
-           "wall_time_s": round(result.wall_time_s, 2), "attempts": result.attempts})
+    event(result.event())
     return result
 
 

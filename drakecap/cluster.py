@@ -13,6 +13,7 @@ import re
 import socket
 from pathlib import Path
 
+from drakecap.batch import Result, run_with_retries
 from drakecap.errors import DrakecapError
 
 # What one `drakecap process` holds at its peak, with room to spare: 0.82-0.87 GB resident measured
@@ -70,18 +71,12 @@ def _results(ray, pending: dict, event):
         try:
             result = ray.get(done[0])
         except ray.exceptions.RayError as error:     # lost past its retries, or not placeable
-            from drakecap.batch import Result
-
             # Ray's message is a coloured traceback; its last line says what happened.
             lines = [re.sub(r"\x1b\[[0-9;]*m", "", line).strip() for line in str(error).splitlines()]
             result = Result(id=task.id, status="lost", error=f"Ray: {[line for line in lines if line][-1]}")
-        event({"event": result.status, "id": result.id, "stage": result.stage, "error": result.error,
-               "wall_time_s": round(result.wall_time_s, 2), "attempts": result.attempts,
-               "host": result.host})
+        event(result.event())
         yield result
 
 
 def _task(task, out: str, options):
-    from drakecap.batch import run_with_retries
-
     return run_with_retries(task, Path(out), options, lambda event: None)
