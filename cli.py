@@ -178,7 +178,7 @@ def _convert_osim(args) -> None:
     notes = [f"  {j.name}: {j.note}" for j in skeleton.joints if j.note]
     notes += [f"  {b.name}: {b.note}" for b in skeleton.bodies if b.note]
     print(f"{len(skeleton.bodies)} bodies, {len(skeleton.coordinates)} coordinates, "
-          f"{len(skeleton.markers)} markers -> {path}")
+          f"{len(skeleton.markers)} markers, {len(skeleton.muscles)} muscles -> {path}")
     if notes:
         print("\n".join(["notes:", *notes]))
 

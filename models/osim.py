@@ -25,7 +25,11 @@ whose other pairs stay on one side, is taken for a typo and dropped (warned).
 Rejected with a message: BallJoint, FreeJoint, EllipsoidJoint, PlanarJoint and
 other joint types; an axis driven by two coordinates; constant non-zero
 rotations inside a CustomJoint.
-Muscles, contact geometry and meshes are not read.
+- Muscles (any `*Muscle` with a GeometryPath of fixed PathPoints): the Hill parameters
+  and the path; WrapCylinders on bodies, with each path's PathWraps and their ranges.
+  Rejected with a message: ConditionalPathPoint, MovingPathPoint and wrap surfaces other
+  than cylinders (spheres, ellipsoids, tori), which the muscle geometry does not compute.
+Contact geometry and meshes are not read.
 """
 
 from __future__ import annotations
@@ -46,8 +50,8 @@ from drakecap.errors import DrakecapError
 from drakecap.io.xml_files import parse_xml
 from drakecap.models.geometry import default_geometry
 from drakecap.models.skeleton import (
-    Body, ContactModel, Coordinate, Joint, Marker, Measurement, Motion, Pose, Skeleton,
-    StaticPoseTask, contact_model_from_dict)
+    Body, ContactModel, Coordinate, Joint, Marker, Measurement, Motion, Muscle, PathPoint, PathWrap,
+    Pose, Skeleton, StaticPoseTask, WrapCylinder, contact_model_from_dict)
 
 log = logging.getLogger(__name__)
 GROUND = "ground"
@@ -88,7 +92,9 @@ def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
                         bodies=bodies, joints=joints, coordinates=coordinates,
                         markers=list(markers.values()),
                         gravity=_floats(model.findtext("gravity", f"0 {-GRAVITY} 0"), 3).tolist(),
-                        source=f"converted by drakecap from {Path(osim_path).name}")
+                        source=f"converted by drakecap from {Path(osim_path).name}",
+                        wrap_cylinders=_wrap_cylinders(model))
+    skeleton.muscles = _muscles(model, skeleton)
     if ik_setup is not None:
         weights = _marker_weights(_parse(ik_setup, "InverseKinematicsTool"))
         for marker in skeleton.markers:
@@ -120,6 +126,91 @@ def _contact(path, skeleton: Skeleton) -> ContactModel:
             raise DrakecapError(f"{path}: sphere {sphere.name} is on {sphere.body!r}, "
                                 "which the model lacks")
     return model
+
+
+# --- Muscles ---------------------------------------------------------------------
+
+_PATH_POINT_TYPES = {"PathPoint"}
+_UNSUPPORTED_PATH_POINTS = {"ConditionalPathPoint", "MovingPathPoint"}
+_QUADRANTS = {"all", "x", "-x", "y", "-y", "+x", "+y"}
+
+
+def _wrap_cylinders(model: ET.Element) -> list[WrapCylinder]:
+    cylinders = []
+    for body in [*_objects(model, "BodySet"), *model.iter("Ground")]:
+        for element in _objects(body, "WrapObjectSet"):
+            name = element.get("name")
+            if element.tag != "WrapCylinder":
+                raise DrakecapError(f"wrap object {name} is a {element.tag}: only WrapCylinder "
+                                    "is supported")
+            if (element.findtext("active") or "true").strip() == "false":
+                continue                    # and the paths' PathWraps over it are dropped
+            quadrant = (element.findtext("quadrant") or "all").strip().lower().replace("+", "")
+            if quadrant not in _QUADRANTS:
+                raise DrakecapError(f"wrap cylinder {name}: unknown quadrant {quadrant!r}")
+            X_BW = _transform(_rotation_XYZ(_floats(element.findtext("xyz_body_rotation") or "0 0 0", 3)),
+                              _floats(element.findtext("translation") or "0 0 0", 3))
+            cylinders.append(WrapCylinder(
+                name=name, body="ground" if body.tag == "Ground" else body.get("name"),
+                X_BW=_pose(X_BW), radius=float(element.findtext("radius")),
+                length=float(element.findtext("length") or 1.0), quadrant=quadrant))
+    return cylinders
+
+
+def _muscles(model: ET.Element, skeleton: Skeleton) -> list[Muscle]:
+    bodies = {b.name for b in skeleton.bodies} | {"ground"}
+    cylinders = {w.name for w in skeleton.wrap_cylinders}
+    inactive = {w.get("name") for w in model.iter() if w.tag.startswith("Wrap")
+                and (w.findtext("active") or "true").strip() == "false"}
+    muscles = []
+    for element in _objects(model, "ForceSet"):
+        if not element.tag.endswith("Muscle"):
+            continue
+        name = element.get("name")
+        path = element.find("GeometryPath")
+        if path is None:
+            raise DrakecapError(f"muscle {name}: no GeometryPath")
+        points = []
+        for point in _objects(path, "PathPointSet"):
+            if point.tag in _UNSUPPORTED_PATH_POINTS:
+                raise DrakecapError(f"muscle {name}: {point.tag} {point.get('name')} is not supported "
+                                    "(only fixed PathPoints)")
+            if point.tag not in _PATH_POINT_TYPES:
+                raise DrakecapError(f"muscle {name}: unknown path point type {point.tag}")
+            body = _body_name(point.findtext("socket_parent_frame") or point.findtext("body") or "")
+            if body not in bodies:
+                raise DrakecapError(f"muscle {name}: path point on {body!r}, which the model lacks")
+            points.append(PathPoint(body=body, p_BP=_floats(point.findtext("location"), 3).tolist()))
+        if len(points) < 2:
+            raise DrakecapError(f"muscle {name}: a path needs two points at least")
+        wraps = []
+        for wrap in _objects(path, "PathWrapSet"):
+            cylinder = (wrap.findtext("wrap_object") or "").strip()
+            if cylinder in inactive:
+                continue
+            if cylinder not in cylinders:
+                raise DrakecapError(f"muscle {name}: wraps over {cylinder!r}, which is not an active "
+                                    "wrap cylinder of the model")
+            start, end = (int(v) for v in _floats(wrap.findtext("range") or "-1 -1", 2))
+            wraps.append(PathWrap(cylinder=cylinder, first=start - 1 if start >= 1 else None,
+                                  last=end - 1 if end >= 1 else None))
+
+        def number(tag, default=None):
+            text = element.findtext(tag)
+            if text is None:
+                if default is None:
+                    raise DrakecapError(f"muscle {name}: no <{tag}>")
+                return default
+            return float(text)
+
+        muscles.append(Muscle(
+            name=name, max_isometric_force=number("max_isometric_force"),
+            optimal_fiber_length=number("optimal_fiber_length"),
+            tendon_slack_length=number("tendon_slack_length"),
+            pennation_at_optimal=number("pennation_angle_at_optimal", 0.0),
+            max_contraction_velocity=number("max_contraction_velocity", 10.0),
+            points=points, wraps=wraps))
+    return muscles
 
 
 # --- XML helpers -------------------------------------------------------------

@@ -164,6 +164,59 @@ class ContactModel:
 
 
 @dataclass
+class PathPoint:
+    """A fixed point of a muscle's path, at `p_BP` (m) on `body`."""
+
+    body: str
+    p_BP: list[float]
+
+
+@dataclass
+class WrapCylinder:
+    """A cylinder of `radius` (m) that muscle paths may wrap over, fixed on `body`.
+
+    X_BW places the cylinder frame W on the body: its axis is z_W, centred at W's origin,
+    `length` (m) long. `quadrant` ("all", "x", "-x", "y", "-y") is the side of the cylinder
+    a path may touch (OpenSim's WrapCylinder quadrant)."""
+
+    name: str
+    body: str
+    X_BW: Pose
+    radius: float
+    length: float
+    quadrant: str = "all"
+
+
+@dataclass
+class PathWrap:
+    """A wrap cylinder checked against a muscle's path, between its path points `first` and
+    `last` (0-based, inclusive; None: the path's ends), as OpenSim's PathWrap range."""
+
+    cylinder: str
+    first: int | None = None
+    last: int | None = None
+
+
+@dataclass
+class Muscle:
+    """A muscle-tendon unit (Hill type) along a path of fixed points.
+
+    `wraps` are the wrap cylinders its path is checked against, in order (OpenSim's
+    PathWrapSet). Forces in N, lengths in m, the pennation
+    angle at optimal fibre length in rad, the maximum contraction velocity in optimal
+    fibre lengths per second."""
+
+    name: str
+    max_isometric_force: float
+    optimal_fiber_length: float
+    tendon_slack_length: float
+    pennation_at_optimal: float
+    points: list[PathPoint]
+    wraps: list[PathWrap] = field(default_factory=list)
+    max_contraction_velocity: float = 10.0
+
+
+@dataclass
 class Skeleton:
     """A whole model. `height` is the standing height (m) the geometry
     represents; `gravity` (m/s^2) is expressed in ground G; `scale_factors`
@@ -181,6 +234,8 @@ class Skeleton:
     contact: ContactModel = field(default_factory=ContactModel)
     scale_factors: dict[str, list[float]] = field(default_factory=dict)
     source: str = ""
+    wrap_cylinders: list[WrapCylinder] = field(default_factory=list)
+    muscles: list[Muscle] = field(default_factory=list)
 
     @property
     def mass(self) -> float:
@@ -194,6 +249,12 @@ class Skeleton:
 
     def marker(self, name: str) -> Marker:
         return _by_name(self.markers, name, "marker")
+
+    def muscle(self, name: str) -> Muscle:
+        return _by_name(self.muscles, name, "muscle")
+
+    def wrap_cylinder(self, name: str) -> WrapCylinder:
+        return _by_name(self.wrap_cylinders, name, "wrap cylinder")
 
     def save(self, path: str | Path) -> Path:
         """Writes the skeleton as YAML; a folder gets `model.yaml` inside."""
@@ -277,6 +338,11 @@ def _skeleton_from_dict(data: dict) -> Skeleton:
         contact=contact_model_from_dict(data.get("contact", {})),
         scale_factors=data.get("scale_factors", {}),
         source=data.get("source", ""),
+        wrap_cylinders=[WrapCylinder(**{**w, "X_BW": pose(w["X_BW"])})
+                        for w in data.get("wrap_cylinders", [])],
+        muscles=[Muscle(**{**m, "points": [PathPoint(**p) for p in m["points"]],
+                          "wraps": [PathWrap(**w) for w in m.get("wraps", [])]})
+                 for m in data.get("muscles", [])],
     )
 
 

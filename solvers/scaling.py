@@ -9,7 +9,9 @@
    centre, markers, geometry) is multiplied per axis by that body's factors;
    masses are multiplied by one factor so they sum to the subject's mass
    (the mass distribution is kept); inertias follow the stretch of a body of
-   that mass (second moments S' = D S D, D = diag(factors)).
+   that mass (second moments S' = D S D, D = diag(factors)). Muscle paths move
+   with their bodies, and the muscles' optimal fibre and tendon slack lengths
+   follow their path's length in the default pose.
 3. Marker placement: IK of the static pose (the set-up's marker weights and
    coordinate targets) on the time-averaged markers, then every marker
    measured in the static trial is moved to where it was seen, in its body.
@@ -24,6 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from drakecap.errors import DrakecapError
+from drakecap.models.muscle_paths import MusclePaths
 from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.ik import MarkerIK, marker_targets
@@ -114,6 +117,7 @@ def scale_skeleton(skeleton: Skeleton, factors: dict[str, list[float]], mass: fl
         _stretch_coupled_translations(joint, f_parent)
     for marker in scaled.markers:
         marker.p_BM = (np.array(marker.p_BM) * s.get(marker.body, one)).tolist()
+    _scale_muscles(skeleton, scaled, s)
     for sphere in scaled.contact.spheres:
         # OpenCap moves the spheres with the foot's length and width, not its height.
         f = s.get(sphere.body, one) * np.array([1.0, 0.0, 1.0]) + np.array([0.0, 1.0, 0.0])
@@ -121,6 +125,36 @@ def scale_skeleton(skeleton: Skeleton, factors: dict[str, list[float]], mass: fl
     scaled.height = skeleton.height * _stature_factor(factors)
     scaled.scale_factors = {name: list(map(float, f)) for name, f in factors.items()}
     return scaled
+
+
+def _scale_muscles(skeleton: Skeleton, scaled: Skeleton, s: dict[str, np.ndarray]) -> None:
+    """As OpenSim's ScaleTool: path points and wrap cylinders move with their bodies, a
+    cylinder's radius by the mean stretch of its x and y axes and its length by that of z,
+    and each muscle's optimal fibre and tendon slack lengths by its path's length ratio in
+    the default pose."""
+    if not scaled.muscles:
+        return
+    one = np.ones(3)
+    for muscle in scaled.muscles:
+        for point in muscle.points:
+            point.p_BP = (np.array(point.p_BP) * s.get(point.body, one)).tolist()
+    for cylinder in scaled.wrap_cylinders:
+        f = s.get(cylinder.body, one)
+        R_BC = Rotation.from_euler("xyz", cylinder.X_BW.rpy).as_matrix()
+        cylinder.X_BW.translation = (np.array(cylinder.X_BW.translation) * f).tolist()
+        stretch = np.linalg.norm(R_BC * f[:, None], axis=0)
+        cylinder.radius = float(cylinder.radius * 0.5 * (stretch[0] + stretch[1]))
+        cylinder.length = float(cylinder.length * stretch[2])
+    before = _default_path_lengths(skeleton)
+    after = _default_path_lengths(scaled)
+    for muscle, ratio in zip(scaled.muscles, after / before):
+        muscle.optimal_fiber_length *= float(ratio)
+        muscle.tendon_slack_length *= float(ratio)
+
+
+def _default_path_lengths(skeleton: Skeleton) -> np.ndarray:
+    sp = build_plant(skeleton)
+    return MusclePaths(sp).evaluate(sp.default_coordinates()[None], moment_arms=False).lengths[0]
 
 
 def _stretch_coupled_translations(joint, f_parent: np.ndarray) -> None:

@@ -1657,3 +1657,1711 @@ contact:
   transition_velocity: 0.2
 scale_factors: {}
 source: converted by drakecap from LaiUhlrich2022.osim
+wrap_cylinders:
+- name: Gmax1_at_pelvis_r
+  body: pelvis
+  X_BW:
+    translation: [-0.077, -0.099, 0.061]
+    rpy: [-0.649727538457147, 0.3671882628663876, -0.2662763739997415]
+  radius: 0.04
+  length: 0.15
+  quadrant: -x
+- name: Gmax2_at_pelvis_r
+  body: pelvis
+  X_BW:
+    translation: [-0.08, -0.083, 0.068]
+    rpy: [-0.7890002917464726, 0.28189841487731715, -0.27318577392866017]
+  radius: 0.04
+  length: 0.1
+  quadrant: all
+- name: Gmax3_at_pelvis_r
+  body: pelvis
+  X_BW:
+    translation: [-0.083, -0.088, 0.068]
+    rpy: [-0.1, 0.0, 0.0]
+  radius: 0.04
+  length: 0.1
+  quadrant: all
+- name: Gmax1_at_pelvis_l
+  body: pelvis
+  X_BW:
+    translation: [-0.077, -0.099, -0.061]
+    rpy: [0.649727538457147, -0.3671882628663874, -0.2662763739997415]
+  radius: 0.04
+  length: 0.15
+  quadrant: -x
+- name: Gmax2_at_pelvis_l
+  body: pelvis
+  X_BW:
+    translation: [-0.08, -0.083, -0.068]
+    rpy: [0.7890002917464726, -0.28189841487731715, -0.27318577392866017]
+  radius: 0.04
+  length: 0.1
+  quadrant: all
+- name: Gmax3_at_pelvis_l
+  body: pelvis
+  X_BW:
+    translation: [-0.083, -0.088, -0.068]
+    rpy: [0.1, 0.0, 0.0]
+  radius: 0.04
+  length: 0.1
+  quadrant: all
+- name: PS_at_brim_r
+  body: pelvis
+  X_BW:
+    translation: [-0.074, -0.06, 0.0656]
+    rpy: [-0.28340692163622316, -0.23459500109593345, 0.16774959385767574]
+  radius: 0.05
+  length: 0.1
+  quadrant: -y
+- name: PS_at_brim_l
+  body: pelvis
+  X_BW:
+    translation: [-0.074, -0.06, -0.0656]
+    rpy: [0.28340692163622316, 0.23459500109593368, 0.16774959385767574]
+  radius: 0.05
+  length: 0.1
+  quadrant: -y
+- name: IL_at_brim_r
+  body: pelvis
+  X_BW:
+    translation: [-0.071, -0.065, 0.0756]
+    rpy: [-0.3837492138395071, 0.10635138914640829, 0.9182340895672738]
+  radius: 0.0549
+  length: 0.1
+  quadrant: -y
+- name: IL_at_brim_l
+  body: pelvis
+  X_BW:
+    translation: [-0.071, -0.065, -0.0756]
+    rpy: [0.3837492138395071, -0.10635138914640807, 0.9182340895672738]
+  radius: 0.0549
+  length: 0.1
+  quadrant: -y
+- name: GasLat_at_condyles_r
+  body: femur_r
+  X_BW:
+    translation: [0.005, -0.41, 0.0]
+    rpy: [0.0, 0.0, 0.0]
+  radius: 0.026
+  length: 0.1
+  quadrant: all
+- name: GasMed_at_condyles_r
+  body: femur_r
+  X_BW:
+    translation: [0.005, -0.41, 0.0]
+    rpy: [0.0, 0.0, 0.0]
+  radius: 0.025
+  length: 0.1
+  quadrant: all
+- name: KnExt_at_fem_r
+  body: femur_r
+  X_BW:
+    translation: [0.00358828, -0.402732, 0.00209111]
+    rpy: [-0.062416785660990445, 0.05066142430520748, -0.003164871270014271]
+  radius: 0.025
+  length: 0.1
+  quadrant: all
+- name: KnExtVL_at_fem_r
+  body: femur_r
+  X_BW:
+    translation: [0.00188828, -0.402732, 0.00209111]
+    rpy: [-0.062416785660990445, 0.05066142430520748, -0.003164871270014271]
+  radius: 0.025
+  length: 0.1
+  quadrant: all
+- name: AB_at_femshaft_r
+  body: femur_r
+  X_BW:
+    translation: [0.0146434, -0.112595, 0.023365]
+    rpy: [1.6600019129220782, -0.01682183596855591, 0.18589318351333572]
+  radius: 0.0165
+  length: 0.07
+  quadrant: all
+- name: AL_at_femshaft_r
+  body: femur_r
+  X_BW:
+    translation: [0.0307327, -0.231909, 0.0151137]
+    rpy: [1.775244508000318, -0.027877080061735837, 0.13362913965090029]
+  radius: 0.0201
+  length: 0.1
+  quadrant: all
+- name: AMprox_at_femshaft_r
+  body: femur_r
+  X_BW:
+    translation: [0.00518299, -0.0728948, 0.025403]
+    rpy: [1.6105586246546995, -0.007503212065540055, 0.18641080716672498]
+  radius: 0.0211
+  length: 0.07
+  quadrant: all
+- name: AMmid_at_femshaft_r
+  body: femur_r
+  X_BW:
+    translation: [0.0230125, -0.160711, 0.0205842]
+    rpy: [1.6110124888499455, -0.005524768867946506, 0.1364488922421654]
+  radius: 0.0214
+  length: 0.12
+  quadrant: all
+- name: AMdist_at_femshaft_r
+  body: femur_r
+  X_BW:
+    translation: [0.0316065, -0.260736, 0.0093646]
+    rpy: [1.7094614974793645, -0.026094893884695214, 0.1848237666284479]
+  radius: 0.0218
+  length: 0.2
+  quadrant: all
+- name: AMisch_at_condyles_r
+  body: femur_r
+  X_BW:
+    translation: [-0.0226511, -0.376831, -0.00315437]
+    rpy: [1.6965147659022015, 0.06256739390059307, -0.4594235940852578]
+  radius: 0.04
+  length: 0.24
+  quadrant: all
+- name: PECT_at_femshaft_r
+  body: femur_r
+  X_BW:
+    translation: [0.00608573, -0.0845029, 0.0304405]
+    rpy: [1.8040984268680378, -0.0654722112689079, 0.2686690621495418]
+  radius: 0.015
+  length: 0.05
+  quadrant: all
+- name: GasLat_at_shank_r
+  body: tibia_r
+  X_BW:
+    translation: [-0.0074, -0.074, -0.0033]
+    rpy: [-2.8787544265963567, 0.1992141920544861, 1.4799300153277364]
+  radius: 0.055
+  length: 0.1
+  quadrant: -y
+- name: GasMed_at_shank_r
+  body: tibia_r
+  X_BW:
+    translation: [-0.0074, -0.074, -0.0033]
+    rpy: [3.0974535272473744, 0.17101935791273348, 1.4767808766276573]
+  radius: 0.059
+  length: 0.1
+  quadrant: -y
+- name: GR_at_condyles_r
+  body: tibia_r
+  X_BW:
+    translation: [-0.003, -0.02, 0.0]
+    rpy: [0.0, -0.3999999999999999, 0.0]
+  radius: 0.036
+  length: 0.1
+  quadrant: all
+- name: SM_at_condyles_r
+  body: tibia_r
+  X_BW:
+    translation: [-0.001, -0.02, 0.0]
+    rpy: [0.0, -0.09999999999999987, 0.0]
+  radius: 0.0345
+  length: 0.1
+  quadrant: all
+- name: ST_at_condyles_r
+  body: tibia_r
+  X_BW:
+    translation: [-0.002, -0.0205, 0.0]
+    rpy: [0.0, -0.19999999999999996, 0.0]
+  radius: 0.0425
+  length: 0.1
+  quadrant: all
+- name: BF_at_gastroc_r
+  body: tibia_r
+  X_BW:
+    translation: [-0.039, -0.06, 0.0]
+    rpy: [0.0, 0.0, 0.0]
+  radius: 0.029
+  length: 0.15
+  quadrant: y
+- name: GasLat_at_condyles_l
+  body: femur_l
+  X_BW:
+    translation: [0.005, -0.41, 0.0]
+    rpy: [0.0, 0.0, 0.0]
+  radius: 0.026
+  length: 0.1
+  quadrant: all
+- name: GasMed_at_condyles_l
+  body: femur_l
+  X_BW:
+    translation: [0.005, -0.41, 0.0]
+    rpy: [0.0, 0.0, 0.0]
+  radius: 0.025
+  length: 0.1
+  quadrant: all
+- name: KnExt_at_fem_l
+  body: femur_l
+  X_BW:
+    translation: [0.00358828, -0.402732, -0.00209111]
+    rpy: [0.062416785660990445, -0.05066142430520726, -0.003164871270014271]
+  radius: 0.025
+  length: 0.1
+  quadrant: all
+- name: KnExtVL_at_fem_l
+  body: femur_l
+  X_BW:
+    translation: [0.00188828, -0.402732, -0.00209111]
+    rpy: [0.062416785660990445, -0.05066142430520726, -0.003164871270014271]
+  radius: 0.025
+  length: 0.1
+  quadrant: all
+- name: AB_at_femshaft_l
+  body: femur_l
+  X_BW:
+    translation: [0.0146434, -0.112595, -0.023365]
+    rpy: [-1.6600019129220787, 0.01682183596855591, 0.18589318351333572]
+  radius: 0.0165
+  length: 0.07
+  quadrant: all
+- name: AL_at_femshaft_l
+  body: femur_l
+  X_BW:
+    translation: [0.0307327, -0.231909, -0.0151137]
+    rpy: [-1.775244508000318, 0.02787708006173606, 0.13362913965090017]
+  radius: 0.0201
+  length: 0.1
+  quadrant: all
+- name: AMprox_at_femshaft_l
+  body: femur_l
+  X_BW:
+    translation: [0.00518299, -0.0728948, -0.025403]
+    rpy: [-1.6105586246546988, 0.007503212065540055, 0.18641080716672453]
+  radius: 0.0211
+  length: 0.07
+  quadrant: all
+- name: AMmid_at_femshaft_l
+  body: femur_l
+  X_BW:
+    translation: [0.0230125, -0.160711, -0.0205842]
+    rpy: [-1.611012488849945, 0.005524768867946728, 0.13644889224216517]
+  radius: 0.0214
+  length: 0.12
+  quadrant: all
+- name: AMdist_at_femshaft_l
+  body: femur_l
+  X_BW:
+    translation: [0.0316065, -0.260736, -0.0093646]
+    rpy: [-1.7094614974793636, 0.026094893884695436, 0.18482376662844802]
+  radius: 0.0218
+  length: 0.2
+  quadrant: all
+- name: AMisch_at_condyles_l
+  body: femur_l
+  X_BW:
+    translation: [-0.0226511, -0.376831, 0.00315437]
+    rpy: [-1.6965147659022008, -0.06256739390059285, -0.459423594085258]
+  radius: 0.04
+  length: 0.24
+  quadrant: all
+- name: PECT_at_femshaft_l
+  body: femur_l
+  X_BW:
+    translation: [0.00608573, -0.0845029, -0.0304405]
+    rpy: [-1.8040984268680376, 0.06547221126890812, 0.26866906214954156]
+  radius: 0.015
+  length: 0.05
+  quadrant: all
+- name: GasLat_at_shank_l
+  body: tibia_l
+  X_BW:
+    translation: [-0.0074, -0.074, 0.0033]
+    rpy: [2.878754426596357, -0.19921419205448587, 1.4799300153277368]
+  radius: 0.055
+  length: 0.1
+  quadrant: -y
+- name: GasMed_at_shank_l
+  body: tibia_l
+  X_BW:
+    translation: [-0.0074, -0.074, 0.0033]
+    rpy: [-3.0974535272473744, -0.17101935791273326, 1.4767808766276573]
+  radius: 0.059
+  length: 0.1
+  quadrant: -y
+- name: GR_at_condyles_l
+  body: tibia_l
+  X_BW:
+    translation: [-0.003, -0.02, 0.0]
+    rpy: [0.0, 0.3999999999999999, 0.0]
+  radius: 0.036
+  length: 0.1
+  quadrant: all
+- name: SM_at_condyles_l
+  body: tibia_l
+  X_BW:
+    translation: [-0.001, -0.02, 0.0]
+    rpy: [0.0, 0.10000000000000009, 0.0]
+  radius: 0.0345
+  length: 0.1
+  quadrant: all
+- name: ST_at_condyles_l
+  body: tibia_l
+  X_BW:
+    translation: [-0.002, -0.0205, 0.0]
+    rpy: [0.0, 0.20000000000000018, 0.0]
+  radius: 0.0425
+  length: 0.1
+  quadrant: all
+- name: BF_at_gastroc_l
+  body: tibia_l
+  X_BW:
+    translation: [-0.039, -0.06, 0.0]
+    rpy: [0.0, 0.0, 0.0]
+  radius: 0.029
+  length: 0.15
+  quadrant: all
+muscles:
+- name: addbrev_r
+  max_isometric_force: 625.819672131148
+  optimal_fiber_length: 0.10310000000836027
+  tendon_slack_length: 0.03545029132755063
+  pennation_at_optimal: 0.11478092
+  points:
+  - body: pelvis
+    p_BP: [-0.0191, -0.094, 0.0154]
+  - body: femur_r
+    p_BP: [-0.002, -0.118, 0.0249]
+  wraps:
+  - cylinder: AB_at_femshaft_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addlong_r
+  max_isometric_force: 916.8
+  optimal_fiber_length: 0.10820000003526961
+  tendon_slack_length: 0.1317993633849882
+  pennation_at_optimal: 0.13777039
+  points:
+  - body: pelvis
+    p_BP: [-0.00758, -0.0889, 0.01888]
+  - body: femur_r
+    p_BP: [0.01126, -0.23937, 0.01583]
+  wraps:
+  - cylinder: AL_at_femshaft_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addmagDist_r
+  max_isometric_force: 597.295081967214
+  optimal_fiber_length: 0.17719999980994516
+  tendon_slack_length: 0.08738069536805304
+  pennation_at_optimal: 0.19470502
+  points:
+  - body: pelvis
+    p_BP: [-0.07404, -0.12767, 0.03982]
+  - body: femur_r
+    p_BP: [0.01125, -0.2625, 0.0193]
+  wraps:
+  - cylinder: AMdist_at_femshaft_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addmagIsch_r
+  max_isometric_force: 597.295081967214
+  optimal_fiber_length: 0.15619999986938368
+  tendon_slack_length: 0.21634302327343438
+  pennation_at_optimal: 0.16804429
+  points:
+  - body: pelvis
+    p_BP: [-0.08962, -0.12976, 0.04171]
+  - body: femur_r
+    p_BP: [0.00481, -0.38797, -0.03273]
+  wraps:
+  - cylinder: AMisch_at_condyles_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addmagMid_r
+  max_isometric_force: 597.295081967214
+  optimal_fiber_length: 0.13769999985931536
+  tendon_slack_length: 0.046627699859408046
+  pennation_at_optimal: 0.20730759
+  points:
+  - body: pelvis
+    p_BP: [-0.05266, -0.12075, 0.02854]
+  - body: femur_r
+    p_BP: [0.00242, -0.1624, 0.02922]
+  wraps:
+  - cylinder: AMmid_at_femshaft_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addmagProx_r
+  max_isometric_force: 597.295081967214
+  optimal_fiber_length: 0.10559999997795093
+  tendon_slack_length: 0.04032409791484791
+  pennation_at_optimal: 0.31148326
+  points:
+  - body: pelvis
+    p_BP: [-0.03098, -0.10755, 0.01365]
+  - body: femur_r
+    p_BP: [-0.01527, -0.07886, 0.03202]
+  wraps:
+  - cylinder: AMprox_at_femshaft_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: bflh_r
+  max_isometric_force: 1313.18360655738
+  optimal_fiber_length: 0.09760050029329186
+  tendon_slack_length: 0.3325
+  pennation_at_optimal: 0.17591823
+  points:
+  - body: pelvis
+    p_BP: [-0.104, -0.1191, 0.0586]
+  - body: tibia_r
+    p_BP: [-0.03436, -0.03648, 0.03618]
+  - body: tibia_r
+    p_BP: [-0.02704, -0.05008, 0.03476]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: bfsh_r
+  max_isometric_force: 557.11475409836
+  optimal_fiber_length: 0.11030072513105804
+  tendon_slack_length: 0.10581791424960163
+  pennation_at_optimal: 0.26422317
+  points:
+  - body: femur_r
+    p_BP: [0.005, -0.2111, 0.0234]
+  - body: tibia_r
+    p_BP: [-0.02866, -0.03284, 0.03204]
+  wraps:
+  - cylinder: BF_at_gastroc_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: edl_r
+  max_isometric_force: 603.4981556
+  optimal_fiber_length: 0.06929999999341888
+  tendon_slack_length: 0.36887524543019445
+  pennation_at_optimal: 0.21825825
+  points:
+  - body: tibia_r
+    p_BP: [-0.016, -0.1157, 0.0205]
+  - body: tibia_r
+    p_BP: [0.0164, -0.376, 0.0112]
+  - body: calcn_r
+    p_BP: [0.0919, 0.036, 0.0008]
+  - body: calcn_r
+    p_BP: [0.1616, 0.0055, 0.013]
+  - body: toes_r
+    p_BP: [0.0003, 0.0047, 0.0153]
+  - body: toes_r
+    p_BP: [0.0443, -0.0004, 0.025]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: ehl_r
+  max_isometric_force: 285.8675474
+  optimal_fiber_length: 0.0747999999917401
+  tendon_slack_length: 0.32679527950110016
+  pennation_at_optimal: 0.19726811
+  points:
+  - body: tibia_r
+    p_BP: [-0.014, -0.155, 0.0189]
+  - body: tibia_r
+    p_BP: [0.0071, -0.2909, 0.0164]
+  - body: tibia_r
+    p_BP: [0.02, -0.3693, -0.0028]
+  - body: calcn_r
+    p_BP: [0.097, 0.0389, -0.0211]
+  - body: calcn_r
+    p_BP: [0.1293, 0.0309, -0.0257]
+  - body: calcn_r
+    p_BP: [0.1734, 0.0139, -0.028]
+  - body: toes_r
+    p_BP: [0.0298, 0.0041, -0.0245]
+  - body: toes_r
+    p_BP: [0.0563, 0.0034, -0.0186]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: fdl_r
+  max_isometric_force: 423.177049180328
+  optimal_fiber_length: 0.04460000000093839
+  tendon_slack_length: 0.3787728568018114
+  pennation_at_optimal: 0.22483915
+  points:
+  - body: tibia_r
+    p_BP: [-0.0023, -0.1832, -0.0018]
+  - body: tibia_r
+    p_BP: [-0.0176, -0.3645, -0.0124]
+  - body: calcn_r
+    p_BP: [0.0436, 0.0315, -0.028]
+  - body: calcn_r
+    p_BP: [0.0708, 0.0176, -0.0263]
+  - body: calcn_r
+    p_BP: [0.1658, -0.0081, 0.0116]
+  - body: toes_r
+    p_BP: [-0.0019, -0.0078, 0.0147]
+  - body: toes_r
+    p_BP: [0.0285, -0.0071, 0.0215]
+  - body: toes_r
+    p_BP: [0.0441, -0.006, 0.0242]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: fhl_r
+  max_isometric_force: 907.839344262294
+  optimal_fiber_length: 0.05270000000205144
+  tendon_slack_length: 0.35433967685061135
+  pennation_at_optimal: 0.25802551
+  points:
+  - body: tibia_r
+    p_BP: [-0.031, -0.2163, 0.02]
+  - body: tibia_r
+    p_BP: [-0.0242, -0.3671, -0.0076]
+  - body: calcn_r
+    p_BP: [0.0374, 0.0276, -0.0241]
+  - body: calcn_r
+    p_BP: [0.1038, 0.0068, -0.0256]
+  - body: calcn_r
+    p_BP: [0.1726, -0.0053, -0.0269]
+  - body: toes_r
+    p_BP: [0.0155, -0.0064, -0.0265]
+  - body: toes_r
+    p_BP: [0.0562, -0.0102, -0.0181]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: gaslat_r
+  max_isometric_force: 1575.05901639344
+  optimal_fiber_length: 0.069
+  tendon_slack_length: 0.374
+  pennation_at_optimal: 0.21022682
+  points:
+  - body: femur_r
+    p_BP: [0.002, -0.381, 0.02059]
+  - body: calcn_r
+    p_BP: [0.0044, 0.031, -0.0053]
+  wraps:
+  - cylinder: GasLat_at_shank_r
+    first: null
+    last: null
+  - cylinder: GasLat_at_condyles_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: gasmed_r
+  max_isometric_force: 3115.51475409836
+  optimal_fiber_length: 0.059
+  tendon_slack_length: 0.387
+  pennation_at_optimal: 0.16568155
+  points:
+  - body: femur_r
+    p_BP: [0.006, -0.385, -0.022]
+  - body: calcn_r
+    p_BP: [0.0044, 0.031, -0.0053]
+  wraps:
+  - cylinder: GasMed_at_shank_r
+    first: null
+    last: null
+  - cylinder: GasMed_at_condyles_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: glmax1_r
+  max_isometric_force: 983.783606557378
+  optimal_fiber_length: 0.14699999985077486
+  tendon_slack_length: 0.0873
+  pennation_at_optimal: 0.35401178
+  points:
+  - body: pelvis
+    p_BP: [-0.1231, 0.0345, 0.0563]
+  - body: pelvis
+    p_BP: [-0.1257, -0.0242, 0.0779]
+  - body: femur_r
+    p_BP: [-0.0444, -0.0326, 0.0302]
+  - body: femur_r
+    p_BP: [-0.0277, -0.0566, 0.047]
+  wraps:
+  - cylinder: Gmax1_at_pelvis_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: glmax2_r
+  max_isometric_force: 1406.04590163935
+  optimal_fiber_length: 0.15699999979493634
+  tendon_slack_length: 0.109
+  pennation_at_optimal: 0.36738206
+  points:
+  - body: pelvis
+    p_BP: [-0.1317, 0.0087, 0.0462]
+  - body: pelvis
+    p_BP: [-0.1344, -0.0609, 0.0813]
+  - body: femur_r
+    p_BP: [-0.045, -0.0584, 0.0252]
+  - body: femur_r
+    p_BP: [-0.0156, -0.1016, 0.0419]
+  wraps:
+  - cylinder: Gmax2_at_pelvis_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: glmax3_r
+  max_isometric_force: 947.754098360656
+  optimal_fiber_length: 0.16699999962441678
+  tendon_slack_length: 0.103
+  pennation_at_optimal: 0.38241613
+  points:
+  - body: pelvis
+    p_BP: [-0.13, -0.0525, 0.009]
+  - body: pelvis
+    p_BP: [-0.1273, -0.1263, 0.0435]
+  - body: femur_r
+    p_BP: [-0.0281, -0.1125, 0.0094]
+  - body: femur_r
+    p_BP: [-0.006, -0.1419, 0.0411]
+  wraps:
+  - cylinder: Gmax3_at_pelvis_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: glmed1_r
+  max_isometric_force: 1093.4667688
+  optimal_fiber_length: 0.0765
+  tendon_slack_length: 0.0585
+  pennation_at_optimal: 0.31655591
+  points:
+  - body: pelvis
+    p_BP: [-0.049, 0.026, 0.115]
+  - body: femur_r
+    p_BP: [-0.014, -0.018, 0.059]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmed2_r
+  max_isometric_force: 765.0916616
+  optimal_fiber_length: 0.084
+  tendon_slack_length: 0.07545
+  pennation_at_optimal: 0.31655591
+  points:
+  - body: pelvis
+    p_BP: [-0.085, 0.055, 0.082]
+  - body: femur_r
+    p_BP: [-0.022, -0.01, 0.056]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmed3_r
+  max_isometric_force: 871.1992642
+  optimal_fiber_length: 0.0781
+  tendon_slack_length: 0.0484
+  pennation_at_optimal: 0.31655591
+  points:
+  - body: pelvis
+    p_BP: [-0.1, 0.016, 0.064]
+  - body: femur_r
+    p_BP: [-0.0309, -0.0047, 0.0518]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmin1_r
+  max_isometric_force: 374.045901639344
+  optimal_fiber_length: 0.0813
+  tendon_slack_length: 0.0193
+  pennation_at_optimal: 0.17453293
+  points:
+  - body: pelvis
+    p_BP: [-0.03, -0.0, 0.118]
+  - body: femur_r
+    p_BP: [0.005, -0.015, 0.056]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmin2_r
+  max_isometric_force: 394.819672131148
+  optimal_fiber_length: 0.0687
+  tendon_slack_length: 0.03202
+  pennation_at_optimal: 0.0
+  points:
+  - body: pelvis
+    p_BP: [-0.0616, 0.01, 0.101]
+  - body: femur_r
+    p_BP: [0.004, -0.009, 0.052]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmin3_r
+  max_isometric_force: 446.773770491804
+  optimal_fiber_length: 0.0353
+  tendon_slack_length: 0.0472
+  pennation_at_optimal: 0.01745329
+  points:
+  - body: pelvis
+    p_BP: [-0.0789, -0.0155, 0.0798]
+  - body: femur_r
+    p_BP: [-0.004, -0.001, 0.051]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: grac_r
+  max_isometric_force: 281.311475409836
+  optimal_fiber_length: 0.22780083649497473
+  tendon_slack_length: 0.1720144422091848
+  pennation_at_optimal: 0.17200156
+  points:
+  - body: pelvis
+    p_BP: [-0.04736, -0.12932, 0.02456]
+  - body: tibia_r
+    p_BP: [-0.01842, -0.04755, -0.02961]
+  - body: tibia_r
+    p_BP: [0.00178, -0.06962, -0.01573]
+  wraps:
+  - cylinder: GR_at_condyles_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: iliacus_r
+  max_isometric_force: 1021.14098360656
+  optimal_fiber_length: 0.10660000009399155
+  tendon_slack_length: 0.09612070848307752
+  pennation_at_optimal: 0.27991397
+  points:
+  - body: pelvis
+    p_BP: [-0.0605, 0.0309, 0.0843]
+  - body: pelvis
+    p_BP: [-0.0135, -0.0557, 0.0756]
+  - body: femur_r
+    p_BP: [-0.0023, -0.0565, 0.0139]
+  - body: femur_r
+    p_BP: [-0.0122, -0.0637, 0.0196]
+  wraps:
+  - cylinder: IL_at_brim_r
+    first: 1
+    last: 2
+  max_contraction_velocity: 10.0
+- name: perbrev_r
+  max_isometric_force: 521.2015988
+  optimal_fiber_length: 0.045400000001609125
+  tendon_slack_length: 0.14752753396176685
+  pennation_at_optimal: 0.20523612
+  points:
+  - body: tibia_r
+    p_BP: [-0.0243, -0.2532, 0.0251]
+  - body: tibia_r
+    p_BP: [-0.0339, -0.3893, 0.0249]
+  - body: tibia_r
+    p_BP: [-0.0285, -0.4004, 0.0255]
+  - body: calcn_r
+    p_BP: [0.0471, 0.027, 0.0233]
+  - body: calcn_r
+    p_BP: [0.0677, 0.0219, 0.0343]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: perlong_r
+  max_isometric_force: 1115.3714214
+  optimal_fiber_length: 0.05080000000136352
+  tendon_slack_length: 0.33222076264689515
+  pennation_at_optimal: 0.24795247
+  points:
+  - body: tibia_r
+    p_BP: [-0.02, -0.1373, 0.0282]
+  - body: tibia_r
+    p_BP: [-0.0317, -0.39, 0.0237]
+  - body: tibia_r
+    p_BP: [-0.0272, -0.4014, 0.024]
+  - body: calcn_r
+    p_BP: [0.0438, 0.023, 0.0221]
+  - body: calcn_r
+    p_BP: [0.0681, 0.0106, 0.0284]
+  - body: calcn_r
+    p_BP: [0.0852, 0.0069, 0.0118]
+  - body: calcn_r
+    p_BP: [0.1203, 0.0085, -0.0184]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: piri_r
+  max_isometric_force: 1029.7868852459
+  optimal_fiber_length: 0.026000000002415362
+  tendon_slack_length: 0.11490623835345963
+  pennation_at_optimal: 0.17453293
+  points:
+  - body: pelvis
+    p_BP: [-0.10181, -0.00653, 0.01351]
+  - body: pelvis
+    p_BP: [-0.10202, -0.03066, 0.06092]
+  - body: femur_r
+    p_BP: [-0.0148, -0.0036, 0.0437]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: psoas_r
+  max_isometric_force: 1426.79016393443
+  optimal_fiber_length: 0.11690000005443217
+  tendon_slack_length: 0.0995431659018586
+  pennation_at_optimal: 0.21552513
+  points:
+  - body: pelvis
+    p_BP: [-0.0606, 0.062, 0.039]
+  - body: pelvis
+    p_BP: [-0.0205, -0.0654, 0.0656]
+  - body: femur_r
+    p_BP: [-0.0132, -0.0467, 0.0046]
+  - body: femur_r
+    p_BP: [-0.0235, -0.0524, 0.0088]
+  wraps:
+  - cylinder: PS_at_brim_r
+    first: 1
+    last: 2
+  max_contraction_velocity: 10.0
+- name: recfem_r
+  max_isometric_force: 2191.74098360656
+  optimal_fiber_length: 0.07589948570776486
+  tendon_slack_length: 0.4504
+  pennation_at_optimal: 0.2170149
+  points:
+  - body: pelvis
+    p_BP: [-0.024, -0.0388, 0.0933]
+  - body: patella_r
+    p_BP: [0.01, 0.049, 0.0007]
+  - body: patella_r
+    p_BP: [0.0121, 0.0437, -0.001]
+  - body: patella_r
+    p_BP: [0.005, 0.00247, 3.0e-05]
+  - body: tibia_r
+    p_BP: [0.0326, -0.06312, -0.00047]
+  wraps:
+  - cylinder: KnExt_at_fem_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: sart_r
+  max_isometric_force: 249.413114754098
+  optimal_fiber_length: 0.4030005606751179
+  tendon_slack_length: 0.12400000270958665
+  pennation_at_optimal: 0.02613542
+  points:
+  - body: pelvis
+    p_BP: [-0.0195, -0.0156, 0.1056]
+  - body: femur_r
+    p_BP: [-0.003, -0.3568, -0.0421]
+  - body: tibia_r
+    p_BP: [-0.0251, -0.0401, -0.0365]
+  - body: tibia_r
+    p_BP: [-0.0159, -0.0599, -0.0264]
+  - body: tibia_r
+    p_BP: [0.0136, -0.081, -0.0026]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: semimem_r
+  max_isometric_force: 2200.9868852459
+  optimal_fiber_length: 0.086
+  tendon_slack_length: 0.335
+  pennation_at_optimal: 0.25456146
+  points:
+  - body: pelvis
+    p_BP: [-0.0987, -0.114, 0.0614]
+  - body: tibia_r
+    p_BP: [-0.027, -0.041, -0.0196]
+  wraps:
+  - cylinder: SM_at_condyles_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: semiten_r
+  max_isometric_force: 591.295081967214
+  optimal_fiber_length: 0.19300118447397843
+  tendon_slack_length: 0.24720046213967523
+  pennation_at_optimal: 0.241295
+  points:
+  - body: pelvis
+    p_BP: [-0.1038, -0.1253, 0.0515]
+  - body: tibia_r
+    p_BP: [-0.0312, -0.0508, -0.0229]
+  - body: tibia_r
+    p_BP: [0.0019, -0.0773, -0.0117]
+  wraps:
+  - cylinder: ST_at_condyles_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: soleus_r
+  max_isometric_force: 6194.84262295082
+  optimal_fiber_length: 0.0440000000064923
+  tendon_slack_length: 0.28135
+  pennation_at_optimal: 0.38142888
+  points:
+  - body: tibia_r
+    p_BP: [-0.0076, -0.0916, 0.0098]
+  - body: calcn_r
+    p_BP: [0.0044, 0.031, -0.0053]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: tfl_r
+  max_isometric_force: 411.20655737705
+  optimal_fiber_length: 0.09315
+  tendon_slack_length: 0.44075
+  pennation_at_optimal: 0.05235988
+  points:
+  - body: pelvis
+    p_BP: [-0.02, 0.011, 0.129]
+  - body: femur_r
+    p_BP: [0.0294, -0.0995, 0.0597]
+  - body: femur_r
+    p_BP: [0.0107, -0.405, 0.0324]
+  - body: tibia_r
+    p_BP: [0.0108, -0.041, 0.0346]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: tibant_r
+  max_isometric_force: 1227.45245901639
+  optimal_fiber_length: 0.06829999998904245
+  tendon_slack_length: 0.2404610263707892
+  pennation_at_optimal: 0.19518281
+  points:
+  - body: tibia_r
+    p_BP: [0.0154, -0.1312, 0.0162]
+  - body: tibia_r
+    p_BP: [0.0251, -0.1906, 0.0128]
+  - body: tibia_r
+    p_BP: [0.0233, -0.3659, -0.0132]
+  - body: calcn_r
+    p_BP: [0.1166, 0.0178, -0.0305]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: tibpost_r
+  max_isometric_force: 1730.15409836065
+  optimal_fiber_length: 0.03780000000121245
+  tendon_slack_length: 0.2807796138929601
+  pennation_at_optimal: 0.22648907
+  points:
+  - body: tibia_r
+    p_BP: [-0.0041, -0.1304, 0.0103]
+  - body: tibia_r
+    p_BP: [-0.0164, -0.3655, -0.0175]
+  - body: calcn_r
+    p_BP: [0.0417, 0.0334, -0.0286]
+  - body: calcn_r
+    p_BP: [0.0772, 0.0159, -0.0281]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: vasint_r
+  max_isometric_force: 1697.36065573771
+  optimal_fiber_length: 0.117
+  tendon_slack_length: 0.205
+  pennation_at_optimal: 0.06309973
+  points:
+  - body: femur_r
+    p_BP: [0.029, -0.1924, 0.031]
+  - body: femur_r
+    p_BP: [0.0335, -0.2084, 0.0285]
+  - body: patella_r
+    p_BP: [0.0058, 0.048, -0.0006]
+  - body: patella_r
+    p_BP: [0.005, 0.00247, -0.00039]
+  - body: tibia_r
+    p_BP: [0.03257, -0.0632, 0.00043]
+  wraps:
+  - cylinder: KnExt_at_fem_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: vaslat_r
+  max_isometric_force: 5148.76721311476
+  optimal_fiber_length: 0.117
+  tendon_slack_length: 0.221
+  pennation_at_optimal: 0.25286729
+  points:
+  - body: femur_r
+    p_BP: [0.0048, -0.1854, 0.0349]
+  - body: femur_r
+    p_BP: [0.0269, -0.2591, 0.0409]
+  - body: patella_r
+    p_BP: [0.0103, 0.0423, 0.0141]
+  - body: patella_r
+    p_BP: [0.005, 0.00247, 0.00733]
+  - body: tibia_r
+    p_BP: [0.03254, -0.06338, 0.00511]
+  wraps:
+  - cylinder: KnExtVL_at_fem_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: vasmed_r
+  max_isometric_force: 2747.82295081966
+  optimal_fiber_length: 0.11
+  tendon_slack_length: 0.208
+  pennation_at_optimal: 0.42222253
+  points:
+  - body: femur_r
+    p_BP: [0.014, -0.2099, 0.0188]
+  - body: femur_r
+    p_BP: [0.0356, -0.2769, 0.0009]
+  - body: patella_r
+    p_BP: [0.0063, 0.0445, -0.017]
+  - body: patella_r
+    p_BP: [0.005, 0.00247, -0.0085]
+  - body: tibia_r
+    p_BP: [0.0319, -0.06357, -0.00678]
+  wraps:
+  - cylinder: KnExt_at_fem_r
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addbrev_l
+  max_isometric_force: 625.819672131148
+  optimal_fiber_length: 0.10310000000580612
+  tendon_slack_length: 0.0354502913266724
+  pennation_at_optimal: 0.11478092
+  points:
+  - body: pelvis
+    p_BP: [-0.0191, -0.094, -0.0154]
+  - body: femur_l
+    p_BP: [-0.002, -0.118, -0.0249]
+  wraps:
+  - cylinder: AB_at_femshaft_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addlong_l
+  max_isometric_force: 916.8
+  optimal_fiber_length: 0.10820000002074838
+  tendon_slack_length: 0.13179936336729978
+  pennation_at_optimal: 0.13777039
+  points:
+  - body: pelvis
+    p_BP: [-0.00758, -0.0889, -0.01888]
+  - body: femur_l
+    p_BP: [0.01126, -0.23937, -0.01583]
+  wraps:
+  - cylinder: AL_at_femshaft_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addmagDist_l
+  max_isometric_force: 597.295081967214
+  optimal_fiber_length: 0.1771999998927837
+  tendon_slack_length: 0.0873806954089023
+  pennation_at_optimal: 0.19470502
+  points:
+  - body: pelvis
+    p_BP: [-0.07404, -0.12767, -0.03982]
+  - body: femur_l
+    p_BP: [0.01125, -0.2625, -0.0193]
+  wraps:
+  - cylinder: AMdist_at_femshaft_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addmagIsch_l
+  max_isometric_force: 597.295081967214
+  optimal_fiber_length: 0.1561999999260451
+  tendon_slack_length: 0.2163430233519126
+  pennation_at_optimal: 0.16804429
+  points:
+  - body: pelvis
+    p_BP: [-0.08962, -0.12976, -0.04171]
+  - body: femur_l
+    p_BP: [0.00481, -0.38797, 0.03273]
+  wraps:
+  - cylinder: AMisch_at_condyles_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addmagMid_l
+  max_isometric_force: 597.295081967214
+  optimal_fiber_length: 0.13769999992148274
+  tendon_slack_length: 0.04662769988045905
+  pennation_at_optimal: 0.20730759
+  points:
+  - body: pelvis
+    p_BP: [-0.05266, -0.12075, -0.02854]
+  - body: femur_l
+    p_BP: [0.00242, -0.1624, -0.02922]
+  wraps:
+  - cylinder: AMmid_at_femshaft_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: addmagProx_l
+  max_isometric_force: 597.295081967214
+  optimal_fiber_length: 0.105599999988651
+  tendon_slack_length: 0.0403240979189338
+  pennation_at_optimal: 0.31148326
+  points:
+  - body: pelvis
+    p_BP: [-0.03098, -0.10755, -0.01365]
+  - body: femur_l
+    p_BP: [-0.01527, -0.07886, -0.03202]
+  wraps:
+  - cylinder: AMprox_at_femshaft_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: bflh_l
+  max_isometric_force: 1313.18360655738
+  optimal_fiber_length: 0.09760034124082517
+  tendon_slack_length: 0.3325
+  pennation_at_optimal: 0.17591823
+  points:
+  - body: pelvis
+    p_BP: [-0.104, -0.1191, -0.0586]
+  - body: tibia_l
+    p_BP: [-0.03436, -0.03648, -0.03618]
+  - body: tibia_l
+    p_BP: [-0.02704, -0.05008, -0.03476]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: bfsh_l
+  max_isometric_force: 557.11475409836
+  optimal_fiber_length: 0.11030049458536244
+  tendon_slack_length: 0.105817693073679
+  pennation_at_optimal: 0.26422317
+  points:
+  - body: femur_l
+    p_BP: [0.005, -0.2111, -0.0234]
+  - body: tibia_l
+    p_BP: [-0.02866, -0.03284, -0.03204]
+  wraps:
+  - cylinder: BF_at_gastroc_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: edl_l
+  max_isometric_force: 603.4981556
+  optimal_fiber_length: 0.06929999999821501
+  tendon_slack_length: 0.3688752454557237
+  pennation_at_optimal: 0.21825825
+  points:
+  - body: tibia_l
+    p_BP: [-0.016, -0.1157, -0.0205]
+  - body: tibia_l
+    p_BP: [0.0164, -0.376, -0.0112]
+  - body: calcn_l
+    p_BP: [0.0919, 0.036, -0.0008]
+  - body: calcn_l
+    p_BP: [0.1616, 0.0055, -0.013]
+  - body: toes_l
+    p_BP: [0.0003, 0.0047, -0.0153]
+  - body: toes_l
+    p_BP: [0.0443, -0.0004, -0.025]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: ehl_l
+  max_isometric_force: 285.8675474
+  optimal_fiber_length: 0.07479999999775969
+  tendon_slack_length: 0.32679527952739923
+  pennation_at_optimal: 0.19726811
+  points:
+  - body: tibia_l
+    p_BP: [-0.014, -0.155, -0.0189]
+  - body: tibia_l
+    p_BP: [0.0071, -0.2909, -0.0164]
+  - body: tibia_l
+    p_BP: [0.02, -0.3693, 0.0028]
+  - body: calcn_l
+    p_BP: [0.097, 0.0389, 0.0211]
+  - body: calcn_l
+    p_BP: [0.1293, 0.0309, 0.0257]
+  - body: calcn_l
+    p_BP: [0.1734, 0.0139, 0.028]
+  - body: toes_l
+    p_BP: [0.0298, 0.0041, 0.0245]
+  - body: toes_l
+    p_BP: [0.0563, 0.0034, 0.0186]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: fdl_l
+  max_isometric_force: 423.177049180328
+  optimal_fiber_length: 0.04460000000025452
+  tendon_slack_length: 0.37877285679600353
+  pennation_at_optimal: 0.22483915
+  points:
+  - body: tibia_l
+    p_BP: [-0.0023, -0.1832, 0.0018]
+  - body: tibia_l
+    p_BP: [-0.0176, -0.3645, 0.0124]
+  - body: calcn_l
+    p_BP: [0.0436, 0.0315, 0.028]
+  - body: calcn_l
+    p_BP: [0.0708, 0.0176, 0.0263]
+  - body: calcn_l
+    p_BP: [0.1658, -0.0081, -0.0116]
+  - body: toes_l
+    p_BP: [-0.0019, -0.0078, -0.0147]
+  - body: toes_l
+    p_BP: [0.0285, -0.0071, -0.0215]
+  - body: toes_l
+    p_BP: [0.0441, -0.006, -0.0242]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: fhl_l
+  max_isometric_force: 907.839344262294
+  optimal_fiber_length: 0.05270000000055641
+  tendon_slack_length: 0.35433967684055917
+  pennation_at_optimal: 0.25802551
+  points:
+  - body: tibia_l
+    p_BP: [-0.031, -0.2163, -0.02]
+  - body: tibia_l
+    p_BP: [-0.0242, -0.3671, 0.0076]
+  - body: calcn_l
+    p_BP: [0.0374, 0.0276, 0.0241]
+  - body: calcn_l
+    p_BP: [0.1038, 0.0068, 0.0256]
+  - body: calcn_l
+    p_BP: [0.1726, -0.0053, 0.0269]
+  - body: toes_l
+    p_BP: [0.0155, -0.0064, 0.0265]
+  - body: toes_l
+    p_BP: [0.0562, -0.0102, 0.0181]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: gaslat_l
+  max_isometric_force: 1575.05901639344
+  optimal_fiber_length: 0.069
+  tendon_slack_length: 0.374
+  pennation_at_optimal: 0.21022682
+  points:
+  - body: femur_l
+    p_BP: [0.002, -0.381, -0.02059]
+  - body: calcn_l
+    p_BP: [0.0044, 0.031, 0.0053]
+  wraps:
+  - cylinder: GasLat_at_shank_l
+    first: null
+    last: null
+  - cylinder: GasLat_at_condyles_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: gasmed_l
+  max_isometric_force: 3115.51475409836
+  optimal_fiber_length: 0.059
+  tendon_slack_length: 0.387
+  pennation_at_optimal: 0.16568155
+  points:
+  - body: femur_l
+    p_BP: [0.006, -0.385, 0.022]
+  - body: calcn_l
+    p_BP: [0.0044, 0.031, 0.0053]
+  wraps:
+  - cylinder: GasMed_at_shank_l
+    first: null
+    last: null
+  - cylinder: GasMed_at_condyles_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: glmax1_l
+  max_isometric_force: 983.783606557378
+  optimal_fiber_length: 0.1469999999146854
+  tendon_slack_length: 0.0873
+  pennation_at_optimal: 0.35401178
+  points:
+  - body: pelvis
+    p_BP: [-0.1231, 0.0345, -0.0563]
+  - body: pelvis
+    p_BP: [-0.1257, -0.0242, -0.0779]
+  - body: femur_l
+    p_BP: [-0.0444, -0.0326, -0.0302]
+  - body: femur_l
+    p_BP: [-0.0277, -0.0566, -0.047]
+  wraps:
+  - cylinder: Gmax1_at_pelvis_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: glmax2_l
+  max_isometric_force: 1406.04590163935
+  optimal_fiber_length: 0.15699999988309107
+  tendon_slack_length: 0.109
+  pennation_at_optimal: 0.36738206
+  points:
+  - body: pelvis
+    p_BP: [-0.1317, 0.0087, -0.0462]
+  - body: pelvis
+    p_BP: [-0.1344, -0.0609, -0.0813]
+  - body: femur_l
+    p_BP: [-0.045, -0.0584, -0.0252]
+  - body: femur_l
+    p_BP: [-0.0156, -0.1016, -0.0419]
+  wraps:
+  - cylinder: Gmax2_at_pelvis_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: glmax3_l
+  max_isometric_force: 947.754098360656
+  optimal_fiber_length: 0.1669999997870926
+  tendon_slack_length: 0.103
+  pennation_at_optimal: 0.38241613
+  points:
+  - body: pelvis
+    p_BP: [-0.13, -0.0525, -0.009]
+  - body: pelvis
+    p_BP: [-0.1273, -0.1263, -0.0435]
+  - body: femur_l
+    p_BP: [-0.0281, -0.1125, -0.0094]
+  - body: femur_l
+    p_BP: [-0.006, -0.1419, -0.0411]
+  wraps:
+  - cylinder: Gmax3_at_pelvis_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: glmed1_l
+  max_isometric_force: 1093.4667688
+  optimal_fiber_length: 0.0765
+  tendon_slack_length: 0.0585
+  pennation_at_optimal: 0.31655591
+  points:
+  - body: pelvis
+    p_BP: [-0.049, 0.026, -0.115]
+  - body: femur_l
+    p_BP: [-0.014, -0.018, -0.059]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmed2_l
+  max_isometric_force: 765.0916616
+  optimal_fiber_length: 0.084
+  tendon_slack_length: 0.07545
+  pennation_at_optimal: 0.31655591
+  points:
+  - body: pelvis
+    p_BP: [-0.085, 0.055, -0.082]
+  - body: femur_l
+    p_BP: [-0.022, -0.01, -0.056]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmed3_l
+  max_isometric_force: 871.1992642
+  optimal_fiber_length: 0.0781
+  tendon_slack_length: 0.0484
+  pennation_at_optimal: 0.31655591
+  points:
+  - body: pelvis
+    p_BP: [-0.1, 0.016, -0.064]
+  - body: femur_l
+    p_BP: [-0.0309, -0.0047, -0.0518]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmin1_l
+  max_isometric_force: 374.045901639344
+  optimal_fiber_length: 0.0813
+  tendon_slack_length: 0.0193
+  pennation_at_optimal: 0.17453293
+  points:
+  - body: pelvis
+    p_BP: [-0.03, 0.0, -0.118]
+  - body: femur_l
+    p_BP: [0.005, -0.015, -0.056]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmin2_l
+  max_isometric_force: 394.819672131148
+  optimal_fiber_length: 0.0687
+  tendon_slack_length: 0.03202
+  pennation_at_optimal: 0.0
+  points:
+  - body: pelvis
+    p_BP: [-0.0616, 0.01, -0.101]
+  - body: femur_l
+    p_BP: [0.004, -0.009, -0.052]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: glmin3_l
+  max_isometric_force: 446.773770491804
+  optimal_fiber_length: 0.0353
+  tendon_slack_length: 0.0472
+  pennation_at_optimal: 0.01745329
+  points:
+  - body: pelvis
+    p_BP: [-0.0789, -0.0155, -0.0798]
+  - body: femur_l
+    p_BP: [-0.004, -0.001, -0.051]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: grac_l
+  max_isometric_force: 281.311475409836
+  optimal_fiber_length: 0.22780057054057287
+  tendon_slack_length: 0.17201424138464527
+  pennation_at_optimal: 0.17200156
+  points:
+  - body: pelvis
+    p_BP: [-0.04736, -0.12932, -0.02456]
+  - body: tibia_l
+    p_BP: [-0.01842, -0.04755, 0.02961]
+  - body: tibia_l
+    p_BP: [0.00178, -0.06962, 0.01573]
+  wraps:
+  - cylinder: GR_at_condyles_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: iliacus_l
+  max_isometric_force: 1021.14098360656
+  optimal_fiber_length: 0.10660000005344888
+  tendon_slack_length: 0.0961207084465204
+  pennation_at_optimal: 0.27991397
+  points:
+  - body: pelvis
+    p_BP: [-0.0605, 0.0309, -0.0843]
+  - body: pelvis
+    p_BP: [-0.0135, -0.0557, -0.0756]
+  - body: femur_l
+    p_BP: [-0.0023, -0.0565, -0.0139]
+  - body: femur_l
+    p_BP: [-0.0122, -0.0637, -0.0196]
+  wraps:
+  - cylinder: IL_at_brim_l
+    first: 1
+    last: 2
+  max_contraction_velocity: 10.0
+- name: perbrev_l
+  max_isometric_force: 521.2015988
+  optimal_fiber_length: 0.04540000000043645
+  tendon_slack_length: 0.14752753395795626
+  pennation_at_optimal: 0.20523612
+  points:
+  - body: tibia_l
+    p_BP: [-0.0243, -0.2532, -0.0251]
+  - body: tibia_l
+    p_BP: [-0.0339, -0.3893, -0.0249]
+  - body: tibia_l
+    p_BP: [-0.0285, -0.4004, -0.0255]
+  - body: calcn_l
+    p_BP: [0.0471, 0.027, -0.0233]
+  - body: calcn_l
+    p_BP: [0.0677, 0.0219, -0.0343]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: perlong_l
+  max_isometric_force: 1115.3714214
+  optimal_fiber_length: 0.05080000000036982
+  tendon_slack_length: 0.33222076264039657
+  pennation_at_optimal: 0.24795247
+  points:
+  - body: tibia_l
+    p_BP: [-0.02, -0.1373, -0.0282]
+  - body: tibia_l
+    p_BP: [-0.0317, -0.39, -0.0237]
+  - body: tibia_l
+    p_BP: [-0.0272, -0.4014, -0.024]
+  - body: calcn_l
+    p_BP: [0.0438, 0.023, -0.0221]
+  - body: calcn_l
+    p_BP: [0.0681, 0.0106, -0.0284]
+  - body: calcn_l
+    p_BP: [0.0852, 0.0069, -0.0118]
+  - body: calcn_l
+    p_BP: [0.1203, 0.0085, 0.0184]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: piri_l
+  max_isometric_force: 1029.7868852459
+  optimal_fiber_length: 0.026000000001258513
+  tendon_slack_length: 0.11490623834834697
+  pennation_at_optimal: 0.17453293
+  points:
+  - body: pelvis
+    p_BP: [-0.10181, -0.00653, -0.01351]
+  - body: pelvis
+    p_BP: [-0.10202, -0.03066, -0.06092]
+  - body: femur_l
+    p_BP: [-0.0148, -0.0036, -0.0437]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: psoas_l
+  max_isometric_force: 1426.79016393443
+  optimal_fiber_length: 0.11690000003104992
+  tendon_slack_length: 0.09954316588194806
+  pennation_at_optimal: 0.21552513
+  points:
+  - body: pelvis
+    p_BP: [-0.0606, 0.062, -0.039]
+  - body: pelvis
+    p_BP: [-0.0205, -0.0654, -0.0656]
+  - body: femur_l
+    p_BP: [-0.0132, -0.0467, -0.0046]
+  - body: femur_l
+    p_BP: [-0.0235, -0.0524, -0.0088]
+  wraps:
+  - cylinder: PS_at_brim_l
+    first: 1
+    last: 2
+  max_contraction_velocity: 10.0
+- name: recfem_l
+  max_isometric_force: 2191.74098360656
+  optimal_fiber_length: 0.07589964921444395
+  tendon_slack_length: 0.4504
+  pennation_at_optimal: 0.2170149
+  points:
+  - body: pelvis
+    p_BP: [-0.024, -0.0388, -0.0933]
+  - body: patella_l
+    p_BP: [0.01, 0.049, -0.0007]
+  - body: patella_l
+    p_BP: [0.0121, 0.0437, 0.001]
+  - body: patella_l
+    p_BP: [0.005, 0.00247, -3.0e-05]
+  - body: tibia_l
+    p_BP: [0.0326, -0.06312, 0.00047]
+  wraps:
+  - cylinder: KnExt_at_fem_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: sart_l
+  max_isometric_force: 249.413114754098
+  optimal_fiber_length: 0.4030003823883879
+  tendon_slack_length: 0.12399994785220637
+  pennation_at_optimal: 0.02613542
+  points:
+  - body: pelvis
+    p_BP: [-0.0195, -0.0156, -0.1056]
+  - body: femur_l
+    p_BP: [-0.003, -0.3568, 0.0421]
+  - body: tibia_l
+    p_BP: [-0.0251, -0.0401, 0.0365]
+  - body: tibia_l
+    p_BP: [-0.0159, -0.0599, 0.0264]
+  - body: tibia_l
+    p_BP: [0.0136, -0.081, 0.0026]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: semimem_l
+  max_isometric_force: 2200.9868852459
+  optimal_fiber_length: 0.086
+  tendon_slack_length: 0.335
+  pennation_at_optimal: 0.25456146
+  points:
+  - body: pelvis
+    p_BP: [-0.0987, -0.114, -0.0614]
+  - body: tibia_l
+    p_BP: [-0.027, -0.041, 0.0196]
+  wraps:
+  - cylinder: SM_at_condyles_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: semiten_l
+  max_isometric_force: 591.295081967214
+  optimal_fiber_length: 0.19300080789977597
+  tendon_slack_length: 0.24719997981456862
+  pennation_at_optimal: 0.241295
+  points:
+  - body: pelvis
+    p_BP: [-0.1038, -0.1253, -0.0515]
+  - body: tibia_l
+    p_BP: [-0.0312, -0.0508, 0.0229]
+  - body: tibia_l
+    p_BP: [0.0019, -0.0773, 0.0117]
+  wraps:
+  - cylinder: ST_at_condyles_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: soleus_l
+  max_isometric_force: 6194.84262295082
+  optimal_fiber_length: 0.04400000000176091
+  tendon_slack_length: 0.28135
+  pennation_at_optimal: 0.38142888
+  points:
+  - body: tibia_l
+    p_BP: [-0.0076, -0.0916, -0.0098]
+  - body: calcn_l
+    p_BP: [0.0044, 0.031, 0.0053]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: tfl_l
+  max_isometric_force: 411.20655737705
+  optimal_fiber_length: 0.09315
+  tendon_slack_length: 0.44075
+  pennation_at_optimal: 0.05235988
+  points:
+  - body: pelvis
+    p_BP: [-0.02, 0.011, -0.129]
+  - body: femur_l
+    p_BP: [0.0294, -0.0995, -0.0597]
+  - body: femur_l
+    p_BP: [0.0107, -0.405, -0.0324]
+  - body: tibia_l
+    p_BP: [0.0108, -0.041, -0.0346]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: tibant_l
+  max_isometric_force: 1227.45245901639
+  optimal_fiber_length: 0.06829999999702802
+  tendon_slack_length: 0.24046102639890365
+  pennation_at_optimal: 0.19518281
+  points:
+  - body: tibia_l
+    p_BP: [0.0154, -0.1312, -0.0162]
+  - body: tibia_l
+    p_BP: [0.0251, -0.1906, -0.0128]
+  - body: tibia_l
+    p_BP: [0.0233, -0.3659, 0.0132]
+  - body: calcn_l
+    p_BP: [0.1166, 0.0178, 0.0305]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: tibpost_l
+  max_isometric_force: 1730.15409836065
+  optimal_fiber_length: 0.037800000000328855
+  tendon_slack_length: 0.2807796138863968
+  pennation_at_optimal: 0.22648907
+  points:
+  - body: tibia_l
+    p_BP: [-0.0041, -0.1304, -0.0103]
+  - body: tibia_l
+    p_BP: [-0.0164, -0.3655, 0.0175]
+  - body: calcn_l
+    p_BP: [0.0417, 0.0334, 0.0286]
+  - body: calcn_l
+    p_BP: [0.0772, 0.0159, 0.0281]
+  wraps: []
+  max_contraction_velocity: 10.0
+- name: vasint_l
+  max_isometric_force: 1697.36065573771
+  optimal_fiber_length: 0.117
+  tendon_slack_length: 0.205
+  pennation_at_optimal: 0.06309973
+  points:
+  - body: femur_l
+    p_BP: [0.029, -0.1924, -0.031]
+  - body: femur_l
+    p_BP: [0.0335, -0.2084, -0.0285]
+  - body: patella_l
+    p_BP: [0.0058, 0.048, 0.0006]
+  - body: patella_l
+    p_BP: [0.005, 0.00247, 0.00039]
+  - body: tibia_l
+    p_BP: [0.03257, -0.0632, -0.00043]
+  wraps:
+  - cylinder: KnExt_at_fem_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: vaslat_l
+  max_isometric_force: 5148.76721311476
+  optimal_fiber_length: 0.117
+  tendon_slack_length: 0.221
+  pennation_at_optimal: 0.25286729
+  points:
+  - body: femur_l
+    p_BP: [0.0048, -0.1854, -0.0349]
+  - body: femur_l
+    p_BP: [0.0269, -0.2591, -0.0409]
+  - body: patella_l
+    p_BP: [0.0103, 0.0423, -0.0141]
+  - body: patella_l
+    p_BP: [0.005, 0.00247, -0.00733]
+  - body: tibia_l
+    p_BP: [0.03254, -0.06338, -0.00511]
+  wraps:
+  - cylinder: KnExtVL_at_fem_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
+- name: vasmed_l
+  max_isometric_force: 2747.82295081966
+  optimal_fiber_length: 0.11
+  tendon_slack_length: 0.208
+  pennation_at_optimal: 0.42222253
+  points:
+  - body: femur_l
+    p_BP: [0.014, -0.2099, -0.0188]
+  - body: femur_l
+    p_BP: [0.0356, -0.2769, -0.0009]
+  - body: patella_l
+    p_BP: [0.0063, 0.0445, 0.017]
+  - body: patella_l
+    p_BP: [0.005, 0.00247, 0.0085]
+  - body: tibia_l
+    p_BP: [0.0319, -0.06357, 0.00678]
+  wraps:
+  - cylinder: KnExt_at_fem_l
+    first: null
+    last: null
+  max_contraction_velocity: 10.0
