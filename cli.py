@@ -55,6 +55,18 @@ def _dynamics(args) -> None:
           f"iterations ({solver['wall_time_s']:.0f} s); results in {args.out}")
 
 
+def _muscles(args) -> None:
+    from drakecap.muscles import run_muscles
+
+    report = run_muscles(args.folder, args.out, model=args.model, config_path=args.config,
+                         quiet=args.quiet)
+    flagged = [f["coordinate"] for f in report["flags"] if f["flag"] == "reserves"]
+    print(f"{report['muscles']} muscles over {report['knots']} knots ({report['wall_time_s']:.1f} s); "
+          f"reserves {100 * report['reserves_share']:.1f} % of the joint moments"
+          + (f", over {100 * report['reserve_flag']:g} % of the peak at {', '.join(flagged)}" if flagged else "")
+          + f"; results in {args.out}")
+
+
 def _setup(args) -> None:
     from drakecap.examples import fetch_example
     from drakecap.pose.weights import setup
@@ -105,6 +117,7 @@ def _process(args) -> None:
     summary = run_process(args.video, args.out, height=args.height, mass=args.mass,
                           activity=args.activity, calibration=args.intrinsics, device=args.device,
                           person=_point(args.person), dynamics=not args.no_dynamics,
+                          muscles=not args.no_muscles,
                           first=args.first, last=args.last, force=args.force, window=args.window,
                           progress=not (args.quiet or args.log_json), log=log,
                           threads=args.threads, extrinsics=not args.ignore_extrinsics)
@@ -126,7 +139,8 @@ def _batch(args) -> int:
         if args.log_json:
             print(json.dumps({"time": round(time.time(), 3), **event}), flush=True)
 
-    options = BatchOptions(last=args.last, dynamics=not args.no_dynamics, threads=resolve(args.threads),
+    options = BatchOptions(last=args.last, dynamics=not args.no_dynamics, muscles=not args.no_muscles,
+                           threads=resolve(args.threads),
                            retry=args.retry, rerun_failed=args.rerun_failed)
     results = run_batch(args.manifest, args.out, workers=args.workers, options=options,
                         use_ray=args.ray is not None, ray_address=args.ray or None,
@@ -243,6 +257,13 @@ def _parser() -> argparse.ArgumentParser:
                                "(Drake's IPOPT on the same transcription; slower)")
     _outputs(dynamics, _dynamics)
 
+    muscles = commands.add_parser("muscles", help="muscle activations and forces that reproduce the "
+                                  "joint moments of a dynamics or id folder")
+    muscles.add_argument("folder", help="a drakecap dynamics or drakecap id output folder")
+    muscles.add_argument("--model", help="the model, if not the one the folder's report names")
+    muscles.add_argument("--config", help="a settings .yaml whose muscles: section overrides the shipped one")
+    _outputs(muscles, _muscles)
+
     setup = commands.add_parser("setup", help="fetch and convert the BlazePose weights (once)")
     setup.add_argument("--wheel", help="a downloaded mediapipe==0.10.21 wheel, for offline machines")
     setup.add_argument("--no-example", action="store_true",
@@ -289,6 +310,7 @@ def _parser() -> argparse.ArgumentParser:
                          help="estimate the floor and the vertical from the body even where --intrinsics "
                               "has the camera's extrinsics")
     process.add_argument("--no-dynamics", action="store_true", help="stop after kinematics")
+    process.add_argument("--no-muscles", action="store_true", help="stop after the joint moments")
     process.add_argument("--window", type=float, nargs=2, metavar=("START", "END"),
                          help="simulate these seconds of the video (default: a gait cycle, every squat or rise)")
     process.add_argument("--from", dest="first", choices=STAGES,
@@ -313,6 +335,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="run again the videos that failed before with the same inputs")
     batch.add_argument("--to", dest="last", choices=STAGES, help="stop each video after this stage")
     batch.add_argument("--no-dynamics", action="store_true", help="stop each video after kinematics")
+    batch.add_argument("--no-muscles", action="store_true", help="stop each video after the joint moments")
     batch.add_argument("--log-json", action="store_true", help="a JSON line per event, no progress bar")
     _outputs(batch, _batch)
 

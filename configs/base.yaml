@@ -14,6 +14,17 @@ dynamics:                     # the tracking simulation (drakecap dynamics)
   coordinate_factors:         # multipliers of a coordinate's tracking weights (none: 1)
     mtp_angle_r: 0.01         # the toes are locked in IK and free here
     mtp_angle_l: 0.01
+muscles:                      # muscle forces from the joint moments (drakecap muscles)
+  min_activation: 0.01        # lowest activation (the model's minimum)
+  activation_s: 0.015         # activation time constant of De Groote et al. 2016 (s)
+  deactivation_s: 0.06        # deactivation time constant (s)
+  reserve_optimal_Nm: 1.0     # reserve torque per unit reserve control, every muscle-actuated coordinate (Nm)
+  reserve_flag: 0.05          # flag reserves above this share of the coordinate's peak joint moment
+  activation_dynamics: true   # De Groote's rise and fall limits between knots; false: every knot apart (static optimisation)
+  passive_forces: true        # the fibres' passive (and damping) forces; false: active forces only, as OpenSim's StaticOptimization
+  weights:
+    activations: 1.0          # squared activations, summed over the muscles, per s
+    reserves: 1.0             # squared reserve controls, per s
 refine:                       # the pose refinement (drakecap refine); each term is divided by its first value
   filter_hz: 8                # low-pass of the 2D keypoints (Hz)
   solver: gauss-newton        # gauss-newton or lbfgs (solvers/least_squares.py)

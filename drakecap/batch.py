@@ -91,16 +91,19 @@ class Task:
             command += ["--window", repr(self.window[0]), repr(self.window[1])]
         if not options.dynamics:
             command.append("--no-dynamics")
+        if not options.muscles:
+            command.append("--no-muscles")
         return command
 
 
 @dataclass(frozen=True)
 class BatchOptions:
-    """How each video is processed: `last` stage (None: all), `dynamics`, `threads` per video,
+    """How each video is processed: `last` stage (None: all), `dynamics`, `muscles`, `threads` per video,
     `retry` times for a lost video, `rerun_failed`: run again a recorded failure of the same inputs."""
 
     last: str | None = None
     dynamics: bool = True
+    muscles: bool = True
     threads: int = thread_settings.DEFAULT
     retry: int = 0
     rerun_failed: bool = False
@@ -380,7 +383,7 @@ def _skipped(task: Task, folder: Path, options: BatchOptions) -> Result | None:
             return Result(id=task.id, status="failed before", stage=record.get("stage"), error=record["error"])
     try:
         pending = pending_stage(task.video, folder, **task.process_options(), last=options.last,
-                                dynamics=options.dynamics)
+                                dynamics=options.dynamics, muscles=options.muscles)
     except DrakecapError:
         return None
     return None if pending else Result(id=task.id, status="up to date", stage=_reached(folder))
@@ -389,7 +392,7 @@ def _skipped(task: Task, folder: Path, options: BatchOptions) -> Result | None:
 def _signature(task: Task, options: BatchOptions) -> str:
     """Of everything a video's result depends on: the row, its files' contents, the version."""
     inputs = [__version__, asdict(task), file_hash(task.video), file_hash(task.intrinsics),
-              options.last, options.dynamics]
+              options.last, options.dynamics, options.muscles]
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
 

@@ -20,7 +20,7 @@ ACTIVITIES = ("walking", "squats", "sts", "other")
 SETTINGS_FILE = "settings.yaml"          # the resolved settings, beside a stage's results
 # Mappings whose keys are the user's (coordinate names): an override adds to them.
 OPEN_MAPPINGS = ("coordinate_factors",)
-STAGES = ("keypoints", "refine", "ik", "dynamics")   # drakecap process's stages, in order: OUT/<stage>/
+STAGES = ("keypoints", "refine", "ik", "dynamics", "muscles")   # drakecap process's stages, in order: OUT/<stage>/
 
 
 @dataclass
@@ -65,6 +65,26 @@ class PoseWeights:
     pose_prior: float
 
 
+@dataclass
+class MuscleWeights:
+    activations: float
+    reserves: float
+
+
+@dataclass
+class MusclesConfig:
+    """The muscle redundancy problem (solvers/muscle_redundancy.py)."""
+
+    min_activation: float
+    activation_s: float
+    deactivation_s: float
+    reserve_optimal_Nm: float
+    reserve_flag: float
+    activation_dynamics: bool
+    passive_forces: bool
+    weights: MuscleWeights
+
+
 REFINE_SOLVERS = ("gauss-newton", "lbfgs")
 
 
@@ -88,6 +108,7 @@ class RefineConfig:
 class ActivityConfig:
     dynamics: DynamicsConfig
     refine: RefineConfig
+    muscles: MusclesConfig
 
 
 def load_config(activity_or_path: str) -> ActivityConfig:
@@ -184,5 +205,7 @@ def _value(hint, value, key):
     if hint is int and isinstance(value, int) and not isinstance(value, bool):
         return value
     if hint is str and isinstance(value, str):
+        return value
+    if hint is bool and isinstance(value, bool):
         return value
     raise DrakecapError(f"{key} must be {hint.__name__}, found {value!r}")

@@ -1,6 +1,7 @@
-"""`drakecap process`: video -> keypoints -> refined body -> scaled model and IK -> dynamics.
+"""`drakecap process`: video -> keypoints -> refined body -> scaled model and IK -> dynamics
+-> muscles.
 
-Each stage writes its own folder under OUT/ (keypoints/, refine/, ik/, dynamics/), atomically,
+Each stage writes its own folder under OUT/ (keypoints/, refine/, ik/, dynamics/, muscles/), atomically,
 and then a stamp (OUT/<stage>/stage.json) with what it was computed from; a re-run skips a
 stage whose inputs, settings and drakecap version are unchanged, so a run resumes after a
 failure or Ctrl-C from the first stage that did not finish. OUT/summary.json gathers the
@@ -23,7 +24,8 @@ from drakecap.activity import detect_activity, dynamics_windows
 from drakecap.config import ACTIVITIES, STAGES, load_config, settings_dict
 from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, write_json
-from drakecap.quality import outcomes, quality_flags, repetition_outcomes
+from drakecap.io.moments_file import MOMENTS_FILE
+from drakecap.quality import muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
 from drakecap.solvers.scaling import check_subject
 
 STAMP = "stage.json"
@@ -31,6 +33,7 @@ STAMP = "stage.json"
 
 def run_process(video, out_dir, *, height: float, mass: float, activity: str | None = None,
                 calibration=None, device: str | None = None, person=None, dynamics: bool = True,
+                muscles: bool = True,
                 first: str | None = None, last: str | None = None, force: bool = False,
                 window: tuple[float, float] | None = None, progress: bool = True, log=print,
                 threads: int | None = None, extrinsics: bool = True, dry_run: bool = False) -> dict:
@@ -40,6 +43,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     would run (see pending_stage)."""
     from drakecap.keypoints import run_keypoints
     from drakecap.kinematics import run_ik
+    from drakecap.muscles import run_muscles
     from drakecap.refine import run_refine
     from drakecap.report import write_report
     from drakecap.simulation import run_dynamics
@@ -54,9 +58,13 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     check_output_folder(out)
     if window is not None and not 0 <= window[0] < window[1]:
         raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s: it must start at 0 s or later and end after it starts")
-    stages = _selected(first, last, dynamics)
-    stopped_before_dynamics = dynamics and "dynamics" not in stages
-    dynamics = "dynamics" in stages
+    stages = _selected(first, last, dynamics, muscles)
+    # A stage after --to is not reached; one before --from is read from its stamp.
+    reached = {name: name in STAGES[:STAGES.index(stages[-1]) + 1] for name in ("dynamics", "muscles")}
+    stopped_before = [name for name, wanted in (("dynamics", dynamics), ("muscles", dynamics and muscles))
+                      if wanted and not reached[name]]
+    dynamics = dynamics and reached["dynamics"]
+    muscles = dynamics and muscles and reached["muscles"]
     created = not out.exists()
     if not dry_run:
         out.mkdir(parents=True, exist_ok=True)
@@ -151,18 +159,45 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 # The kinematics stand; the summary says what happened before the run reports failure.
                 failure = error
                 summary["stages"]["dynamics"] = {"error": str(error)}
+            if muscles and failure is None:
+                def solve_muscles(folder):
+                    # Each repetition's muscles beside its dynamics; one whose dynamics failed has none.
+                    for k, (start, end) in enumerate(windows, 1):
+                        source = out / "dynamics" if k == 1 else out / "dynamics" / f"repetition_{k}"
+                        if k > 1 and not (source / MOMENTS_FILE).is_file():
+                            continue
+                        try:
+                            run_muscles(source, folder if k == 1 else folder / f"repetition_{k}",
+                                        model=str(ik / "model"), activity=chosen, quiet=not progress)
+                        except DrakecapError:
+                            if k == 1:
+                                raise
+                            log(f"muscles: repetition {k} ({start:g}-{end:g} s) failed")
+
+                try:
+                    stage("muscles", {"moments": file_hash(out / "dynamics" / MOMENTS_FILE),
+                                      "kinematics": file_hash(out / "dynamics" / "kinematics_sim.mot"),
+                                      "windows": windows, "config": _config_hash(chosen)}, solve_muscles)
+                except DrakecapError as error:
+                    failure = error
+                    summary["stages"]["muscles"] = {"error": str(error)}
             if len(windows) > 1:
-                summary["repetitions"] = repetition_outcomes(out / "dynamics", windows)
-        if stopped_before_dynamics:
-            summary["stages"]["dynamics"] = {"skipped": "after --to"}
+                summary["repetitions"] = repetition_outcomes(out / "dynamics", windows,
+                                                             out / "muscles" if muscles else None)
+        for name in stopped_before:
+            summary["stages"][name] = {"skipped": "after --to"}
         if dry_run:
             if not (out / "summary.json").is_file():
                 raise WouldRun("summary")
             return json.loads((out / "summary.json").read_text())
         summary["flags"] = quality_flags(out, dynamics, mass)
         if failure is not None:
-            summary["flags"].append({"flag": "dynamics failed", "error": str(failure)})
+            failed = "muscles" if "error" in summary["stages"].get("muscles", {}) else "dynamics"
+            summary["flags"].append({"flag": f"{failed} failed", "error": str(failure)})
         summary["outcomes"] = outcomes(out, dynamics and failure is None)
+        if muscles and failure is None:
+            summary["muscles"] = muscle_outcomes(out / "muscles")
+            summary["flags"] += muscle_flags(out / "muscles")
         write_json(out / "summary.json", summary)
         export_html(out, out / "viz.html")
         write_report(out, summary)
@@ -195,8 +230,9 @@ def pending_stage(video, out_dir, **options) -> str | None:
     return None
 
 
-def _selected(first, last, dynamics) -> list[str]:
-    names = list(STAGES if dynamics else STAGES[:-1])
+def _selected(first, last, dynamics, muscles=True) -> list[str]:
+    names = [name for name in STAGES
+             if (dynamics or name not in ("dynamics", "muscles")) and (muscles or name != "muscles")]
     for given in (first, last):
         if given is not None and given not in names:
             raise DrakecapError(f"unknown stage {given!r} (stages: {', '.join(names)})")

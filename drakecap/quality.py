@@ -22,8 +22,9 @@ FOOT_LOADED_N = 20.0            # N of vertical force: a foot on the floor
 MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, in these activities: a fault
 
 
-def repetition_outcomes(dynamics: Path, windows: list[list[float]]) -> list[dict]:
-    """Each repetition's window and outcomes, or what became of it, from its report."""
+def repetition_outcomes(dynamics: Path, windows: list[list[float]], muscles: Path | None = None) -> list[dict]:
+    """Each repetition's window and outcomes (and its muscles' where `muscles` is the muscles
+    folder), or what became of it, from its reports."""
     rows = []
     for k, window in enumerate(windows, 1):
         report = (dynamics if k == 1 else dynamics / f"repetition_{k}") / "dynamics_report.json"
@@ -34,8 +35,33 @@ def repetition_outcomes(dynamics: Path, windows: list[list[float]]) -> list[dict
             dyn = json.loads(report.read_text())
             row.update({"outcomes": dyn.get("outcomes", {})} if dyn["solver"]["converged"]
                        else {"error": f"did not converge in {dyn['solver']['iterations']} iterations"})
+        if muscles is not None and "outcomes" in row:
+            row["muscles"] = muscle_outcomes(muscles if k == 1 else muscles / f"repetition_{k}")
         rows.append(row)
     return rows
+
+
+def muscle_outcomes(folder: Path) -> dict:
+    """The main groups' peak forces (body weights) and the reserves' share of the joint
+    moments, from a muscles folder's report ({} where it has none)."""
+    report = folder / "muscles_report.json"
+    if not report.is_file():
+        return {}
+    data = json.loads(report.read_text())
+    return {"peak_forces_bw": data["peak_forces_bw"], "reserves_share": data["reserves_share"]}
+
+
+def muscle_flags(folder: Path) -> list[dict]:
+    """The muscles report's reserve flags, and a flag for a solve that did not converge."""
+    report = folder / "muscles_report.json"
+    if not report.is_file():
+        return []
+    data = json.loads(report.read_text())
+    reserves = {flag["coordinate"]: round(flag["share"], 3) for flag in data["flags"] if flag["flag"] == "reserves"}
+    flags = [{"flag": "muscles need reserves", "share_of_peak_moment": reserves}] if reserves else []
+    if not data["solver"].get("converged", True):
+        flags.append({"flag": "muscle solve did not converge", "qps": data["solver"]["qps"]})
+    return flags
 
 
 def quality_flags(out: Path, dynamics: bool, mass: float) -> list[dict]:

@@ -22,7 +22,8 @@ matplotlib.use("Agg")                      # files only: no display here
 import matplotlib.pyplot as plt  # noqa: E402
 
 from drakecap.constants import GRAVITY  # noqa: E402
-from drakecap.io.opensim_files import read_storage  # noqa: E402
+from drakecap.io.opensim_files import TimeSeries, read_storage  # noqa: E402
+from drakecap.models.muscle_model import MUSCLE_GROUPS, group_forces  # noqa: E402
 
 ANGLES = ("hip_flexion", "knee_angle", "ankle_angle")
 MOMENTS = ("hip_flexion_{s}_moment", "knee_angle_{s}_moment", "ankle_angle_{s}_moment")
@@ -62,6 +63,7 @@ def write_report(out_dir, summary: dict) -> Path:
     moments = out / "dynamics" / "joint_moments.sto"
     if moments.is_file():
         sections.append(_figure("Joint moments (Nm)", read_storage(moments), MOMENTS))
+    sections += _muscle_sections(out / "muscles", summary)
     linked = []
     if (out / "keypoints" / "overlay.webm").is_file():
         sections.append("<h2>Video</h2><video controls width='480' src='keypoints/overlay.webm'></video>")
@@ -73,6 +75,34 @@ def write_report(out_dir, summary: dict) -> Path:
         sections.append(f"<p class='note'>The video and the replay are this folder's own files "
                         f"({', '.join(linked)}): send the folder, not this page alone.</p>")
     return _write_page(out / "report.html", "drakecap report", sections)
+
+
+def _muscle_sections(folder: Path, summary: dict) -> list[str]:
+    """The muscles' table (peak group forces, reserves), the groups' forces over time and a
+    heat map of every muscle's activation."""
+    forces, activations = folder / "muscle_forces.sto", folder / "activations.sto"
+    if not (forces.is_file() and activations.is_file() and summary.get("muscles")):
+        return []
+    muscles = summary["muscles"]
+    sections = [_table("Muscles (the first window)", {
+        **{f"{_label(name)} peak (BW)": value for name, value in muscles["peak_forces_bw"].items()},
+        "reserves (share of the joint moments)": muscles["reserves_share"]})]
+    series = read_storage(forces)
+    groups = group_forces(series.labels, series.values)
+    weight = summary["inputs"]["mass_kg"] * GRAVITY
+    sections.append(_figure("Muscle group forces (body weights)",
+                            TimeSeries(series.time, list(groups), np.column_stack(list(groups.values()))),
+                            list(MUSCLE_GROUPS), scale=1.0 / weight))
+    series = read_storage(activations)
+    figure, axis = plt.subplots(figsize=(10, 0.12 * len(series.labels) + 1.2))
+    image = axis.imshow(series.values.T, aspect="auto", cmap="magma", vmin=0.0, vmax=1.0, interpolation="nearest",
+                        extent=(series.time[0], series.time[-1], len(series.labels) - 0.5, -0.5))
+    axis.set_yticks(range(len(series.labels)), series.labels, fontsize=6)
+    axis.set_xlabel("time (s)")
+    figure.colorbar(image, ax=axis, label="activation", fraction=0.03)
+    figure.tight_layout()
+    sections.append("<h2>Muscle activations</h2>" + _png(figure))
+    return sections
 
 
 def write_batch_report(out_dir, rows: list[dict]) -> Path:
@@ -191,8 +221,8 @@ def _table(title: str, rows: dict) -> str:
 
 
 def _figure(title: str, series, names, scale: float = 1.0, window=None) -> str:
-    """One panel per quantity, right and left legs together; a quantity absent is left out;
-    `window` (start, end) s shaded."""
+    """One panel per quantity (four to a row), right and left legs together; a quantity absent
+    is left out; `window` (start, end) s shaded."""
     panels = []
     for name in names:
         columns = {side: (name.format(s=side) if "{s}" in name else f"{name}_{side}") for side in "rl"}
@@ -200,8 +230,12 @@ def _figure(title: str, series, names, scale: float = 1.0, window=None) -> str:
             panels.append((name.replace("_{s}", "").replace("_", " "), columns))
     if not panels:
         return ""
-    figure, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3), squeeze=False)
-    for axis, (label, columns) in zip(axes[0], panels):
+    per_row = min(len(panels), 4)
+    lines = (len(panels) + per_row - 1) // per_row
+    figure, axes = plt.subplots(lines, per_row, figsize=(4 * per_row, 3 * lines), squeeze=False)
+    for axis in list(axes.flat)[len(panels):]:
+        axis.set_visible(False)
+    for axis, (label, columns) in zip(axes.flat, panels):
         for side, column in columns.items():
             if column in series.labels:
                 values = series.column(column) * scale

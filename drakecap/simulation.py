@@ -22,7 +22,7 @@ from drakecap.config import ACTIVITIES, SETTINGS_FILE, load_config, write_settin
 from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
-from drakecap.io.kinematics_file import read_kinematics, write_kinematics
+from drakecap.io.kinematics_file import check_ranges, read_kinematics, write_kinematics
 from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
@@ -107,7 +107,7 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     last = min(time_s[-1], end + config.padding_s)
     knots = np.linspace(first, last, max(3, int(round((last - first) * config.knots_per_second)) + 1))
     simulated = (time_s >= first - 1e-9) & (time_s <= last + 1e-9)
-    _check_ranges(sp, time_s[simulated], values[simulated])
+    check_ranges(skeleton, time_s[simulated], values[simulated])
     # The low-pass rings where the IK sat on a joint limit (a straight knee):
     # such overshoot is the filter's, not the subject's, so it is cut off.
     x_ref = np.clip(make_interp_spline(time_s, filtered, k=5)(knots),
@@ -168,20 +168,6 @@ def _crop(problem: TrackingProblem, solution: DynamicsSolution, start: float, en
         xdd=solution.xdd[inside], u=solution.u[inside], f_W=solution.f_W[inside],
         p_WC=solution.p_WC[inside], residual=solution.residual[inside])
     return problem, solution
-
-
-def _check_ranges(sp, time_s: np.ndarray, values: np.ndarray) -> None:
-    """The kinematics must stay inside the model's ranges (1 deg of slack)."""
-    for i, coordinate in enumerate(sp.skeleton.coordinates):
-        low, high = coordinate.range
-        slack = np.deg2rad(1.0) if coordinate.kind == "rotational" else 0.01
-        outside = np.flatnonzero((values[:, i] < low - slack) | (values[:, i] > high + slack))
-        if len(outside):
-            k = outside[0]
-            unit, scale = ("deg", np.rad2deg(1.0)) if coordinate.kind == "rotational" else ("m", 1.0)
-            raise DrakecapError(
-                f"{coordinate.name} is {values[k, i] * scale:.1f} {unit} at {time_s[k]:.2f} s, outside "
-                f"the model's range {low * scale:.1f} to {high * scale:.1f} {unit}")
 
 
 def _check_on_floor(sp, knots: np.ndarray, x_ref: np.ndarray) -> None:

@@ -2,8 +2,9 @@
 
 The scaled skeleton's geometry and contact spheres move with the kinematics (the
 dynamically consistent motion where the dynamics ran, else IK), the refined virtual
-markers alongside, the floor, and an arrow per foot for the ground reaction force
-(1 m per body weight), all as one Meshcat animation at the video's time.
+markers alongside, the floor, an arrow per foot for the ground reaction force
+(1 m per body weight) and, where the muscles ran, each muscle's path as lines coloured by
+its activation, all as one Meshcat animation at the video's time.
 `drakecap view` serves it on 127.0.0.1; `drakecap export-html` writes it as one
 self-contained HTML file (Meshcat's static export).
 """
@@ -30,6 +31,13 @@ from drakecap.models.skeleton import Skeleton
 MARKER_COLOUR = Rgba(0.1, 0.6, 1.0, 1.0)
 GRF_COLOUR = Rgba(0.9, 0.2, 0.1, 0.9)
 SPHERE_COLOUR = Rgba(0.2, 0.8, 0.3, 0.6)
+# Activation bands, each its own colour: Meshcat animates transforms and visibility, so a
+# muscle segment is drawn once per band and the band of its activation is the one shown.
+ACTIVATION_BANDS = (0.1, 0.3, 0.6)
+ACTIVATION_COLOURS = (Rgba(0.55, 0.55, 0.7, 0.8), Rgba(0.95, 0.8, 0.2, 0.9), Rgba(0.95, 0.5, 0.1, 0.95),
+                      Rgba(0.85, 0.05, 0.05, 1.0))
+MUSCLE_RADIUS = 0.004
+MUSCLE_KEYS_PER_S = 25.0
 METRES_PER_BODY_WEIGHT = 1.0
 
 
@@ -43,6 +51,8 @@ def _paths(folder: Path) -> dict:
     return {"model": ik / "model",
             "kinematics": simulated if simulated.is_file() else ik / "kinematics.mot",
             "grf": dynamics / "grf.mot" if (dynamics / "grf.mot").is_file() else None,
+            "activations": folder / "muscles" / "activations.sto" if simulated.is_file() and
+            (folder / "muscles" / "activations.sto").is_file() else None,
             "markers": folder / "refine" / "markers.trc" if (folder / "refine" / "markers.trc").is_file() else None}
 
 
@@ -94,8 +104,12 @@ def build_scene(folder, meshcat: Meshcat) -> float:
         meshcat.SetObject(f"/drakecap/grf/{side}", Cylinder(0.01, 1.0), GRF_COLOUR)
         meshcat.SetProperty(f"/drakecap/grf/{side}", "visible", grf is not None)
     weight = skeleton.mass * float(np.linalg.norm(skeleton.gravity))
+    muscles = _muscle_lines(meshcat, sp, coordinates, paths["activations"])
 
     rate = 1.0 / np.median(np.diff(times)) if len(times) > 1 else 30.0
+    # Hundreds of muscle segments: keyed at MUSCLE_KEYS_PER_S at most (Meshcat interpolates
+    # between), which keeps the export a few MB.
+    muscle_step = max(1, int(np.ceil(rate / MUSCLE_KEYS_PER_S)))
     meshcat.StartRecording(frames_per_second=rate, set_visualizations_while_recording=False)
     animation = meshcat.get_mutable_recording()
     for k, clip_t in enumerate(clip_times):
@@ -119,6 +133,8 @@ def build_scene(folder, meshcat: Meshcat) -> float:
         if grf is not None:
             for side in ("r", "l"):
                 _set_arrow(animation, frame, side, grf, clip_t, weight)
+        if muscles is not None and (k % muscle_step == 0 or k == len(clip_times) - 1):
+            _set_muscles(animation, frame, muscles, k, clip_t)
     meshcat.StopRecording()
     meshcat.PublishRecording()
     return float(times[-1])
@@ -139,6 +155,45 @@ def _set_arrow(animation, frame, side, grf, t, weight):
     # The cylinder is 1 m long about its centre, along z: scaled to the force, standing on the CoP.
     animation.SetTransform(frame, path, RigidTransform(R, cop_W + 0.5 * length * force_W / np.linalg.norm(force_W)))
     animation.SetProperty(frame, path, "scale", [1.0, 1.0, length])
+
+
+def _muscle_lines(meshcat, sp, coordinates, activations_path):
+    """The muscles' segments (per muscle (T, S, 2, 3)), activations and the bands shown so
+    far, their objects set; None without muscles."""
+    if activations_path is None or not sp.skeleton.muscles:
+        return None
+    from drakecap.models.muscle_paths import MusclePaths
+
+    activations = read_storage(activations_path)
+    names = [m.name for m in sp.skeleton.muscles if m.name in activations.labels]
+    lines = MusclePaths(sp, names).lines(coordinates)
+    for name, segments in zip(names, lines):
+        for s in range(segments.shape[1]):
+            for band, colour in enumerate(ACTIVATION_COLOURS):
+                meshcat.SetObject(f"/drakecap/muscles/{name}/{s}/{band}", Cylinder(MUSCLE_RADIUS, 1.0), colour)
+                meshcat.SetProperty(f"/drakecap/muscles/{name}/{s}/{band}", "visible", False)
+    return names, lines, activations, {}
+
+
+def _set_muscles(animation, frame, muscles, k, t):
+    """Each segment shown in its activation's band, the other bands hidden. Visibility is a
+    step track: it is keyed only where it changes, which keeps the export small."""
+    names, lines, activations, shown_before = muscles
+    for name, segments in zip(names, lines):
+        band = int(np.searchsorted(ACTIVATION_BANDS, np.interp(t, activations.time, activations.column(name))))
+        for s, (p_A, p_B) in enumerate(segments[k]):
+            d = p_B - p_A
+            length = float(np.linalg.norm(d))
+            shown = band if np.isfinite(length) and length > 1e-6 else None
+            if shown_before.get((name, s), -1) != shown:
+                for other in range(len(ACTIVATION_COLOURS)):
+                    animation.SetProperty(frame, f"/drakecap/muscles/{name}/{s}/{other}", "visible", other == shown)
+                shown_before[(name, s)] = shown
+            if shown is not None:
+                path = f"/drakecap/muscles/{name}/{s}/{band}"
+                animation.SetTransform(frame, path, RigidTransform(RotationMatrix.MakeFromOneVector(d, 2),
+                                                                   p_A + 0.5 * d))
+                animation.SetProperty(frame, path, "scale", [1.0, 1.0, length])
 
 
 def export_html(folder, path) -> Path:

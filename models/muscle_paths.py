@@ -108,9 +108,20 @@ class MusclePaths:
 
     # --- the path ----------------------------------------------------------------
 
+    def lines(self, coordinates: np.ndarray) -> list[np.ndarray]:
+        """Each muscle's path as straight segments (T, S, 2, 3) in W (m), a wrap's arc as its
+        chord; NaN where a frame's path has fewer segments. For drawing."""
+        X_WB, _ = self._body_kinematics(np.atleast_2d(coordinates), False, None)
+        lines = []
+        for muscle in self.muscles:
+            _, segments = self._path(muscle, X_WB)
+            lines.append(np.stack([np.stack([p_a, p_b], axis=1) for _, p_a, _, p_b in segments], axis=1))
+        return lines
+
     def _path(self, muscle: Muscle, X_WB):
-        """-> lengths (T,), and the straight segments [(body_a, p_Wa, body_b, p_Wb)] with
-        (T, 3) end points (NaN where a frame's path lacks that segment)."""
+        """-> lengths (T,), and the path's straight segments [(body_a, p_Wa, body_b, p_Wb)]
+        with (T, 3) end points (NaN where a frame's path lacks that segment); a wrap's chord is
+        one of them, on the cylinder's body at both ends, so that it adds no moment."""
         points = [(p.body, self._station(X_WB, p.body, p.p_BP)) for p in muscle.points]
         if len(muscle.wraps) <= 1:
             return self._single_wrap_path(muscle, points, X_WB)
@@ -170,6 +181,7 @@ class MusclePaths:
             # cylinder's body; elsewhere a->b.
             segments.append((a[0], a[1], b[0], np.where(here, nan, b[1])))
             segments.append((a[0], np.where(here, a[1], nan), cylinder.body, np.where(here, r1, nan)))
+            segments.append((cylinder.body, np.where(here, r1, nan), cylinder.body, np.where(here, r2, nan)))
             segments.append((cylinder.body, np.where(here, r2, nan), b[0], np.where(here, b[1], nan)))
         return lengths, segments
 
@@ -217,9 +229,8 @@ class MusclePaths:
             for k, path in enumerate(per_frame):
                 if s + 1 < len(path):
                     e, f = path[s], path[s + 1]
-                    if not (e[0] == "wrap" and f[0] == "wrap" and e[1] == f[1]):
-                        a[k], b[k] = e[3], f[3]
-                        bodies.add((e[2], f[2]))
+                    a[k], b[k] = e[3], f[3]
+                    bodies.add((e[2], f[2]))
             for body_a, body_b in bodies:
                 mask = np.array([s + 1 < len(p) and (p[s][2], p[s + 1][2]) == (body_a, body_b) for p in per_frame])
                 segments.append((body_a, np.where(mask[:, None], a, np.nan), body_b,

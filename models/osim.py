@@ -209,8 +209,21 @@ def _muscles(model: ET.Element, skeleton: Skeleton) -> list[Muscle]:
             tendon_slack_length=number("tendon_slack_length"),
             pennation_at_optimal=number("pennation_angle_at_optimal", 0.0),
             max_contraction_velocity=number("max_contraction_velocity", 10.0),
+            passive_strain=_passive_strain(element), fiber_damping=number("fiber_damping", 0.0),
+            active_width_scale=number("active_force_width_scale", 1.0),
             points=points, wraps=wraps))
     return muscles
+
+
+def _passive_strain(element: ET.Element) -> float:
+    """The fibre strain at one normalised passive force, wherever the muscle type keeps it
+    (as DeGrooteFregly2016Muscle::replaceMuscles reads it)."""
+    for path in ("FiberForceLengthCurve/strain_at_one_norm_force", "FmaxMuscleStrain",
+                 "passive_fiber_strain_at_one_norm_force"):
+        text = element.findtext(path)
+        if text is not None:
+            return float(text)
+    return 0.6
 
 
 # --- XML helpers -------------------------------------------------------------

@@ -204,7 +204,10 @@ class Muscle:
     `wraps` are the wrap cylinders its path is checked against, in order (OpenSim's
     PathWrapSet). Forces in N, lengths in m, the pennation
     angle at optimal fibre length in rad, the maximum contraction velocity in optimal
-    fibre lengths per second."""
+    fibre lengths per second; `passive_strain` the fibre strain at which the passive force
+    is the maximum isometric force, `fiber_damping` the damping force per normalised fibre
+    speed, in maximum isometric forces; `active_width_scale` widens the active force-length
+    curve about its peak (DeGrooteFregly2016Muscle's active_force_width_scale)."""
 
     name: str
     max_isometric_force: float
@@ -214,6 +217,9 @@ class Muscle:
     points: list[PathPoint]
     wraps: list[PathWrap] = field(default_factory=list)
     max_contraction_velocity: float = 10.0
+    passive_strain: float = 0.6
+    fiber_damping: float = 0.0
+    active_width_scale: float = 1.0
 
 
 @dataclass

@@ -57,9 +57,12 @@ def test_process_runs_the_stages_then_skips_them(tmp_path, capsys):
 
 
 def test_stage_selection():
-    assert _selected(None, None, True) == ["keypoints", "refine", "ik", "dynamics"]
+    assert _selected(None, None, True) == ["keypoints", "refine", "ik", "dynamics", "muscles"]
+    assert _selected(None, None, True, muscles=False) == ["keypoints", "refine", "ik", "dynamics"]
     assert _selected("refine", "ik", True) == ["refine", "ik"]
     assert _selected(None, None, False) == ["keypoints", "refine", "ik"]
+    with pytest.raises(DrakecapError, match="unknown stage"):
+        _selected("muscles", None, True, muscles=False)
     with pytest.raises(DrakecapError, match="comes after"):
         _selected("ik", "refine", True)
     with pytest.raises(DrakecapError, match="unknown stage"):
@@ -217,3 +220,34 @@ def test_each_repetition_reports_its_outcome_or_what_became_of_it(tmp_path):
                "stages": {}, "flags": [], "outcomes": rise, "repetitions": rows}
     report = write_report(tmp_path, summary).read_text()
     assert "Repetitions" in report and "3-4.5 s" in report and "did not converge" in report
+
+
+def test_process_takes_the_example_video_through_the_muscles(tmp_path, capsys):
+    """Every stage on the example video (the walking woman): a gait cycle simulated, its
+    muscles solved, their outcomes in the summary and the report; a re-run does nothing."""
+    from drakecap.examples import example_video
+
+    needs_blazepose()
+    if not example_video().is_file():
+        pytest.skip(f"the example video is not in {example_video().parent}: run `drakecap setup`")
+    out = tmp_path / "out"
+    args = ["process", str(example_video()), "--height", "1.65", "--mass", "60", "-o", str(out), "--log-json"]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert "signature" in summary["stages"]["muscles"]
+    report = json.loads((out / "muscles" / "muscles_report.json").read_text())
+    assert report["solver"]["converged"] and report["muscles"] == 80
+    assert report["window_s"] == pytest.approx(summary["dynamics_window_s"], abs=0.02)
+    peaks = summary["muscles"]["peak_forces_bw"]
+    assert set(peaks) == {f"{g}_{s}" for g in ("vasti", "rectus_femoris", "hamstrings", "gluteus_maximus",
+                                              "soleus", "gastrocnemius", "tibialis_anterior", "iliopsoas")
+                          for s in "rl"}
+    # Walking: the plantarflexors carry more than a body weight at push-off; the reserves a small share.
+    assert peaks["soleus_r"] + peaks["gastrocnemius_r"] > 1.0 and peaks["soleus_l"] + peaks["gastrocnemius_l"] > 1.0
+    assert summary["muscles"]["reserves_share"] < 0.1
+    page = (out / "report.html").read_text()
+    assert "Muscle activations" in page and "Muscle group forces" in page
+    capsys.readouterr()
+    assert main(args) == 0
+    messages = [json.loads(line)["message"] for line in capsys.readouterr().out.splitlines()]
+    assert "muscles: up to date, skipped" in messages

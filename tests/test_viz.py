@@ -224,3 +224,48 @@ def test_view_refuses_a_port_it_cannot_have_in_one_line(processed, capsys):
             error = capsys.readouterr()
             assert message in error.err and len(error.err.strip().splitlines()) == 1
             assert "Meshcat" not in error.out + error.err
+
+
+def test_muscles_replay_coloured_by_their_activation(processed, generic, tmp_path):
+    """With muscles/activations.sto beside a simulated window, each muscle's path is drawn,
+    every segment shown in its activation's colour band only."""
+    import shutil
+
+    from drakecap.io.opensim_files import TimeSeries, write_storage
+    from drakecap.viz import ACTIVATION_BANDS, ACTIVATION_COLOURS, MUSCLE_KEYS_PER_S
+
+    folder = tmp_path / "out"
+    shutil.copytree(processed, folder)
+    times = np.arange(12) / 30
+    motion = synthetic_motion(generic, 12)
+    (folder / "dynamics").mkdir()
+    write_kinematics(folder / "dynamics" / "kinematics_sim.mot", generic, times, motion)
+    names = [m.name for m in generic.muscles]
+    activations = np.full((12, len(names)), 0.05)
+    activations[:, names.index("soleus_r")] = np.linspace(0.05, 0.9, 12)       # rises through every band
+    (folder / "muscles").mkdir()
+    write_storage(folder / "muscles" / "activations.sto", TimeSeries(times, names, activations))
+    html = tmp_path / "viz.html"
+    assert main(["export-html", str(folder), str(html)]) == 0
+    commands = _commands(html)
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert {f"/drakecap/muscles/soleus_r/0/{band}" for band in range(len(ACTIVATION_COLOURS))} <= objects
+    animation = {a["path"]: a["clip"]["tracks"]
+                 for a in next(c for c in commands if c["type"] == "set_animation")["animations"]}
+
+    def shown(path):
+        keys = next(t for t in animation[path] if t["name"] == ".visible")["keys"]
+        return [(k["time"], k["value"]) for k in keys]
+
+    # The idle muscle stays in the lowest band throughout; the soleus moves up through all of them,
+    # one band shown at a time.
+    assert shown("/drakecap/muscles/tibant_r/0/0") == [(0, True)]
+    assert shown("/drakecap/muscles/tibant_r/0/3") == [(0, False)]
+    # Keyed at most MUSCLE_KEYS_PER_S times a second (here every other frame) and at the end.
+    step = int(np.ceil(30 / MUSCLE_KEYS_PER_S))
+    keyed = [k for k in range(12) if k % step == 0 or k == 11]
+    bands = {k: int(np.searchsorted(ACTIVATION_BANDS, activations[k, names.index("soleus_r")])) for k in keyed}
+    assert sorted(set(bands.values())) == [0, 1, 2, 3]
+    for band in range(4):
+        first_shown = [t for t, v in shown(f"/drakecap/muscles/soleus_r/0/{band}") if v]
+        assert first_shown == [min(k for k in keyed if bands[k] == band)]

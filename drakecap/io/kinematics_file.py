@@ -34,3 +34,19 @@ def read_kinematics(path, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     if found == 0:
         raise DrakecapError(f"{path}: none of the model's coordinates are in the file")
     return series.time, coordinates
+
+
+def check_ranges(skeleton: Skeleton, time_s: np.ndarray, values: np.ndarray, slack_deg: float = 1.0,
+                 slack_m: float = 0.01) -> None:
+    """The kinematics (T, N) must stay inside the model's ranges (give or take the slack):
+    outside them its joint functions and muscle paths are not defined."""
+    for i, coordinate in enumerate(skeleton.coordinates):
+        low, high = coordinate.range
+        slack = np.deg2rad(slack_deg) if coordinate.kind == "rotational" else slack_m
+        outside = np.flatnonzero((values[:, i] < low - slack) | (values[:, i] > high + slack))
+        if len(outside):
+            k = outside[0]
+            unit, scale = ("deg", np.rad2deg(1.0)) if coordinate.kind == "rotational" else ("m", 1.0)
+            raise DrakecapError(
+                f"{coordinate.name} is {values[k, i] * scale:.1f} {unit} at {time_s[k]:.2f} s, outside "
+                f"the model's range {low * scale:.1f} to {high * scale:.1f} {unit}")

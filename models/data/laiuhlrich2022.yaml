@@ -2026,6 +2026,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addlong_r
   max_isometric_force: 916.8
   optimal_fiber_length: 0.10820000003526961
@@ -2041,6 +2043,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addmagDist_r
   max_isometric_force: 597.295081967214
   optimal_fiber_length: 0.17719999980994516
@@ -2056,6 +2060,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addmagIsch_r
   max_isometric_force: 597.295081967214
   optimal_fiber_length: 0.15619999986938368
@@ -2071,6 +2077,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addmagMid_r
   max_isometric_force: 597.295081967214
   optimal_fiber_length: 0.13769999985931536
@@ -2086,6 +2094,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addmagProx_r
   max_isometric_force: 597.295081967214
   optimal_fiber_length: 0.10559999997795093
@@ -2101,6 +2111,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: bflh_r
   max_isometric_force: 1313.18360655738
   optimal_fiber_length: 0.09760050029329186
@@ -2115,6 +2127,8 @@ muscles:
     p_BP: [-0.02704, -0.05008, 0.03476]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: bfsh_r
   max_isometric_force: 557.11475409836
   optimal_fiber_length: 0.11030072513105804
@@ -2130,6 +2144,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: edl_r
   max_isometric_force: 603.4981556
   optimal_fiber_length: 0.06929999999341888
@@ -2150,6 +2166,8 @@ muscles:
     p_BP: [0.0443, -0.0004, 0.025]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: ehl_r
   max_isometric_force: 285.8675474
   optimal_fiber_length: 0.0747999999917401
@@ -2174,6 +2192,8 @@ muscles:
     p_BP: [0.0563, 0.0034, -0.0186]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: fdl_r
   max_isometric_force: 423.177049180328
   optimal_fiber_length: 0.04460000000093839
@@ -2198,6 +2218,8 @@ muscles:
     p_BP: [0.0441, -0.006, 0.0242]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: fhl_r
   max_isometric_force: 907.839344262294
   optimal_fiber_length: 0.05270000000205144
@@ -2220,6 +2242,8 @@ muscles:
     p_BP: [0.0562, -0.0102, -0.0181]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: gaslat_r
   max_isometric_force: 1575.05901639344
   optimal_fiber_length: 0.069
@@ -2238,6 +2262,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: gasmed_r
   max_isometric_force: 3115.51475409836
   optimal_fiber_length: 0.059
@@ -2256,6 +2282,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmax1_r
   max_isometric_force: 983.783606557378
   optimal_fiber_length: 0.14699999985077486
@@ -2275,6 +2303,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmax2_r
   max_isometric_force: 1406.04590163935
   optimal_fiber_length: 0.15699999979493634
@@ -2294,6 +2324,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmax3_r
   max_isometric_force: 947.754098360656
   optimal_fiber_length: 0.16699999962441678
@@ -2313,6 +2345,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmed1_r
   max_isometric_force: 1093.4667688
   optimal_fiber_length: 0.0765
@@ -2325,6 +2359,8 @@ muscles:
     p_BP: [-0.014, -0.018, 0.059]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmed2_r
   max_isometric_force: 765.0916616
   optimal_fiber_length: 0.084
@@ -2337,6 +2373,8 @@ muscles:
     p_BP: [-0.022, -0.01, 0.056]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmed3_r
   max_isometric_force: 871.1992642
   optimal_fiber_length: 0.0781
@@ -2349,6 +2387,8 @@ muscles:
     p_BP: [-0.0309, -0.0047, 0.0518]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmin1_r
   max_isometric_force: 374.045901639344
   optimal_fiber_length: 0.0813
@@ -2361,6 +2401,8 @@ muscles:
     p_BP: [0.005, -0.015, 0.056]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmin2_r
   max_isometric_force: 394.819672131148
   optimal_fiber_length: 0.0687
@@ -2373,6 +2415,8 @@ muscles:
     p_BP: [0.004, -0.009, 0.052]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmin3_r
   max_isometric_force: 446.773770491804
   optimal_fiber_length: 0.0353
@@ -2385,6 +2429,8 @@ muscles:
     p_BP: [-0.004, -0.001, 0.051]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: grac_r
   max_isometric_force: 281.311475409836
   optimal_fiber_length: 0.22780083649497473
@@ -2402,6 +2448,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: iliacus_r
   max_isometric_force: 1021.14098360656
   optimal_fiber_length: 0.10660000009399155
@@ -2421,6 +2469,8 @@ muscles:
     first: 1
     last: 2
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: perbrev_r
   max_isometric_force: 521.2015988
   optimal_fiber_length: 0.045400000001609125
@@ -2439,6 +2489,8 @@ muscles:
     p_BP: [0.0677, 0.0219, 0.0343]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: perlong_r
   max_isometric_force: 1115.3714214
   optimal_fiber_length: 0.05080000000136352
@@ -2461,6 +2513,8 @@ muscles:
     p_BP: [0.1203, 0.0085, -0.0184]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: piri_r
   max_isometric_force: 1029.7868852459
   optimal_fiber_length: 0.026000000002415362
@@ -2475,6 +2529,8 @@ muscles:
     p_BP: [-0.0148, -0.0036, 0.0437]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: psoas_r
   max_isometric_force: 1426.79016393443
   optimal_fiber_length: 0.11690000005443217
@@ -2494,6 +2550,8 @@ muscles:
     first: 1
     last: 2
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: recfem_r
   max_isometric_force: 2191.74098360656
   optimal_fiber_length: 0.07589948570776486
@@ -2515,6 +2573,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: sart_r
   max_isometric_force: 249.413114754098
   optimal_fiber_length: 0.4030005606751179
@@ -2533,6 +2593,8 @@ muscles:
     p_BP: [0.0136, -0.081, -0.0026]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: semimem_r
   max_isometric_force: 2200.9868852459
   optimal_fiber_length: 0.086
@@ -2548,6 +2610,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: semiten_r
   max_isometric_force: 591.295081967214
   optimal_fiber_length: 0.19300118447397843
@@ -2565,6 +2629,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: soleus_r
   max_isometric_force: 6194.84262295082
   optimal_fiber_length: 0.0440000000064923
@@ -2577,6 +2643,8 @@ muscles:
     p_BP: [0.0044, 0.031, -0.0053]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: tfl_r
   max_isometric_force: 411.20655737705
   optimal_fiber_length: 0.09315
@@ -2593,6 +2661,8 @@ muscles:
     p_BP: [0.0108, -0.041, 0.0346]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: tibant_r
   max_isometric_force: 1227.45245901639
   optimal_fiber_length: 0.06829999998904245
@@ -2609,6 +2679,8 @@ muscles:
     p_BP: [0.1166, 0.0178, -0.0305]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: tibpost_r
   max_isometric_force: 1730.15409836065
   optimal_fiber_length: 0.03780000000121245
@@ -2625,6 +2697,8 @@ muscles:
     p_BP: [0.0772, 0.0159, -0.0281]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: vasint_r
   max_isometric_force: 1697.36065573771
   optimal_fiber_length: 0.117
@@ -2646,6 +2720,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: vaslat_r
   max_isometric_force: 5148.76721311476
   optimal_fiber_length: 0.117
@@ -2667,6 +2743,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: vasmed_r
   max_isometric_force: 2747.82295081966
   optimal_fiber_length: 0.11
@@ -2688,6 +2766,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addbrev_l
   max_isometric_force: 625.819672131148
   optimal_fiber_length: 0.10310000000580612
@@ -2703,6 +2783,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addlong_l
   max_isometric_force: 916.8
   optimal_fiber_length: 0.10820000002074838
@@ -2718,6 +2800,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addmagDist_l
   max_isometric_force: 597.295081967214
   optimal_fiber_length: 0.1771999998927837
@@ -2733,6 +2817,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addmagIsch_l
   max_isometric_force: 597.295081967214
   optimal_fiber_length: 0.1561999999260451
@@ -2748,6 +2834,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addmagMid_l
   max_isometric_force: 597.295081967214
   optimal_fiber_length: 0.13769999992148274
@@ -2763,6 +2851,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: addmagProx_l
   max_isometric_force: 597.295081967214
   optimal_fiber_length: 0.105599999988651
@@ -2778,6 +2868,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: bflh_l
   max_isometric_force: 1313.18360655738
   optimal_fiber_length: 0.09760034124082517
@@ -2792,6 +2884,8 @@ muscles:
     p_BP: [-0.02704, -0.05008, -0.03476]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: bfsh_l
   max_isometric_force: 557.11475409836
   optimal_fiber_length: 0.11030049458536244
@@ -2807,6 +2901,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: edl_l
   max_isometric_force: 603.4981556
   optimal_fiber_length: 0.06929999999821501
@@ -2827,6 +2923,8 @@ muscles:
     p_BP: [0.0443, -0.0004, -0.025]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: ehl_l
   max_isometric_force: 285.8675474
   optimal_fiber_length: 0.07479999999775969
@@ -2851,6 +2949,8 @@ muscles:
     p_BP: [0.0563, 0.0034, 0.0186]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: fdl_l
   max_isometric_force: 423.177049180328
   optimal_fiber_length: 0.04460000000025452
@@ -2875,6 +2975,8 @@ muscles:
     p_BP: [0.0441, -0.006, -0.0242]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: fhl_l
   max_isometric_force: 907.839344262294
   optimal_fiber_length: 0.05270000000055641
@@ -2897,6 +2999,8 @@ muscles:
     p_BP: [0.0562, -0.0102, 0.0181]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: gaslat_l
   max_isometric_force: 1575.05901639344
   optimal_fiber_length: 0.069
@@ -2915,6 +3019,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: gasmed_l
   max_isometric_force: 3115.51475409836
   optimal_fiber_length: 0.059
@@ -2933,6 +3039,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmax1_l
   max_isometric_force: 983.783606557378
   optimal_fiber_length: 0.1469999999146854
@@ -2952,6 +3060,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmax2_l
   max_isometric_force: 1406.04590163935
   optimal_fiber_length: 0.15699999988309107
@@ -2971,6 +3081,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmax3_l
   max_isometric_force: 947.754098360656
   optimal_fiber_length: 0.1669999997870926
@@ -2990,6 +3102,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmed1_l
   max_isometric_force: 1093.4667688
   optimal_fiber_length: 0.0765
@@ -3002,6 +3116,8 @@ muscles:
     p_BP: [-0.014, -0.018, -0.059]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmed2_l
   max_isometric_force: 765.0916616
   optimal_fiber_length: 0.084
@@ -3014,6 +3130,8 @@ muscles:
     p_BP: [-0.022, -0.01, -0.056]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmed3_l
   max_isometric_force: 871.1992642
   optimal_fiber_length: 0.0781
@@ -3026,6 +3144,8 @@ muscles:
     p_BP: [-0.0309, -0.0047, -0.0518]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmin1_l
   max_isometric_force: 374.045901639344
   optimal_fiber_length: 0.0813
@@ -3038,6 +3158,8 @@ muscles:
     p_BP: [0.005, -0.015, -0.056]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmin2_l
   max_isometric_force: 394.819672131148
   optimal_fiber_length: 0.0687
@@ -3050,6 +3172,8 @@ muscles:
     p_BP: [0.004, -0.009, -0.052]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: glmin3_l
   max_isometric_force: 446.773770491804
   optimal_fiber_length: 0.0353
@@ -3062,6 +3186,8 @@ muscles:
     p_BP: [-0.004, -0.001, -0.051]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: grac_l
   max_isometric_force: 281.311475409836
   optimal_fiber_length: 0.22780057054057287
@@ -3079,6 +3205,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: iliacus_l
   max_isometric_force: 1021.14098360656
   optimal_fiber_length: 0.10660000005344888
@@ -3098,6 +3226,8 @@ muscles:
     first: 1
     last: 2
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: perbrev_l
   max_isometric_force: 521.2015988
   optimal_fiber_length: 0.04540000000043645
@@ -3116,6 +3246,8 @@ muscles:
     p_BP: [0.0677, 0.0219, -0.0343]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: perlong_l
   max_isometric_force: 1115.3714214
   optimal_fiber_length: 0.05080000000036982
@@ -3138,6 +3270,8 @@ muscles:
     p_BP: [0.1203, 0.0085, 0.0184]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: piri_l
   max_isometric_force: 1029.7868852459
   optimal_fiber_length: 0.026000000001258513
@@ -3152,6 +3286,8 @@ muscles:
     p_BP: [-0.0148, -0.0036, -0.0437]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: psoas_l
   max_isometric_force: 1426.79016393443
   optimal_fiber_length: 0.11690000003104992
@@ -3171,6 +3307,8 @@ muscles:
     first: 1
     last: 2
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: recfem_l
   max_isometric_force: 2191.74098360656
   optimal_fiber_length: 0.07589964921444395
@@ -3192,6 +3330,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: sart_l
   max_isometric_force: 249.413114754098
   optimal_fiber_length: 0.4030003823883879
@@ -3210,6 +3350,8 @@ muscles:
     p_BP: [0.0136, -0.081, 0.0026]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: semimem_l
   max_isometric_force: 2200.9868852459
   optimal_fiber_length: 0.086
@@ -3225,6 +3367,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: semiten_l
   max_isometric_force: 591.295081967214
   optimal_fiber_length: 0.19300080789977597
@@ -3242,6 +3386,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: soleus_l
   max_isometric_force: 6194.84262295082
   optimal_fiber_length: 0.04400000000176091
@@ -3254,6 +3400,8 @@ muscles:
     p_BP: [0.0044, 0.031, 0.0053]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: tfl_l
   max_isometric_force: 411.20655737705
   optimal_fiber_length: 0.09315
@@ -3270,6 +3418,8 @@ muscles:
     p_BP: [0.0108, -0.041, -0.0346]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: tibant_l
   max_isometric_force: 1227.45245901639
   optimal_fiber_length: 0.06829999999702802
@@ -3286,6 +3436,8 @@ muscles:
     p_BP: [0.1166, 0.0178, 0.0305]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: tibpost_l
   max_isometric_force: 1730.15409836065
   optimal_fiber_length: 0.037800000000328855
@@ -3302,6 +3454,8 @@ muscles:
     p_BP: [0.0772, 0.0159, 0.0281]
   wraps: []
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: vasint_l
   max_isometric_force: 1697.36065573771
   optimal_fiber_length: 0.117
@@ -3323,6 +3477,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: vaslat_l
   max_isometric_force: 5148.76721311476
   optimal_fiber_length: 0.117
@@ -3344,6 +3500,8 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01
 - name: vasmed_l
   max_isometric_force: 2747.82295081966
   optimal_fiber_length: 0.11
@@ -3365,3 +3523,5 @@ muscles:
     first: null
     last: null
   max_contraction_velocity: 10.0
+  passive_strain: 0.7
+  fiber_damping: 0.01

@@ -1,0 +1,209 @@
+"""Muscle forces against OpenSim 4.6's StaticOptimization, from the lab's force plates.
+
+    python benchmarks/muscles_vs_opensim.py [--data ../shared/data] [--trials STS1 squats1 walking1]
+
+Both start from the same IK (drakecap ik of the markers, LaiUhlrich2022 scaled on static1;
+OpenSim's model scaled by the same factors) and the same force plates (plate 1 on calcn_r,
+plate 2 on calcn_l). drakecap: `drakecap id` then `drakecap muscles` (rigid-tendon De Groote
+muscles, activation dynamics). OpenSim: StaticOptimization (sum of squared activations, every
+frame apart, inextensible tendons) of the model with its muscles made DeGrooteFregly2016Muscles
+by OpenSim's own replaceMuscles (the curves drakecap uses), and, for comparison, with the
+model's own Millard2012 muscles, whose LaiUhlrich2022 curves are wider; the same reserves
+(1 Nm per unit control on every muscle-actuated coordinate) and free actuators on the pelvis,
+trunk and arms, which our problem leaves out. The windows: STS1's first rise (the pelvis
+from 20 % to 95 % of its rise), squats1's first squat (standing to standing) and the whole
+walking1 (1.3 s: the left stance whole). Printed per muscle group and side: the correlation
+of force over time, the peaks, their difference; the reserves' share; and the wall times.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import lab_validation_arguments  # noqa: E402
+from muscle_paths import _opensim_model  # noqa: E402
+
+from drakecap.io.moments_file import MOMENTS_FILE, Kinetics  # noqa: E402
+from drakecap.io.opensim_files import read_storage  # noqa: E402
+from drakecap.kinematics import run_ik  # noqa: E402
+from drakecap.kinetics import run_id  # noqa: E402
+from drakecap.models.skeleton import Skeleton  # noqa: E402
+from drakecap.models.muscle_model import MUSCLE_GROUPS  # noqa: E402
+from drakecap.muscles import FORCES_FILE, run_muscles  # noqa: E402
+
+MASS = 60.0
+CUTOFF_HZ = 6.0
+PLATES = {"ForcePlate1": "calcn_r", "ForcePlate2": "calcn_l"}
+
+
+def _window(trial: str, time_s: np.ndarray, pelvis_y: np.ndarray) -> tuple[float, float]:
+    low, high = np.percentile(pelvis_y, 2), np.percentile(pelvis_y, 98)
+    level = (pelvis_y - low) / (high - low)
+    if trial.startswith("STS"):
+        start = np.flatnonzero(level > 0.2)[0]
+        end = start + np.flatnonzero(level[start:] > 0.95)[0]
+    elif trial.startswith("squat"):
+        down = np.flatnonzero(level < 0.9)[0]
+        start = np.flatnonzero(level[:down] > 0.95)[-1]
+        bottom = down + np.argmin(level[down:down + int(3 / np.median(np.diff(time_s)))])
+        end = bottom + np.flatnonzero(level[bottom:] > 0.95)[0]
+    else:
+        start, end = 5, len(time_s) - 6
+    return float(time_s[start]), float(time_s[end])
+
+
+def _loads_xml(path: Path, grf: Path) -> None:
+    forces = "".join(
+        f"""<ExternalForce name="{name}"><applied_to_body>{body}</applied_to_body>
+<force_expressed_in_body>ground</force_expressed_in_body><point_expressed_in_body>ground</point_expressed_in_body>
+<force_identifier>ground_force_{i}_v</force_identifier><point_identifier>ground_force_{i}_p</point_identifier>
+<torque_identifier>ground_force_{i}_m</torque_identifier></ExternalForce>"""
+        for i, (name, body) in enumerate(PLATES.items(), 1))
+    path.write_text(f"""<?xml version="1.0"?><OpenSimDocument Version="40000"><ExternalLoads name="plates">
+<objects>{forces}</objects><datafile>{grf}</datafile></ExternalLoads></OpenSimDocument>""")
+
+
+def _opensim_so(model, state, actuated: list[str], kinematics: Path, loads: Path, work: Path,
+                t0: float, t1: float, de_groote: bool):
+    """StaticOptimization of `model` with reserves: 1 Nm on `actuated`, 1e4 elsewhere; its
+    muscles replaced by DeGrooteFregly2016Muscles (as OpenSim converts them) if `de_groote`."""
+    import opensim as osim
+
+    tag = "dgf" if de_groote else "millard"
+    if de_groote:
+        osim.DeGrooteFregly2016Muscle.replaceMuscles(model)
+        for muscle in model.getMuscles():
+            muscle.set_ignore_tendon_compliance(True)
+        state = model.initSystem()
+    free = [c.getName() for c in model.getCoordinateSet() if not (c.get_locked() or c.isConstrained(state))]
+    forces = model.updForceSet()
+    for i in reversed(range(forces.getSize())):
+        if forces.get(i).getConcreteClassName() == "CoordinateActuator":
+            forces.remove(i)
+    for name in free:
+        actuator = osim.CoordinateActuator(name)
+        actuator.setName(f"{name}_reserve")
+        actuator.setOptimalForce(1.0 if name in actuated else 1e4)
+        actuator.setMinControl(-np.inf)
+        actuator.setMaxControl(np.inf)
+        model.addForce(actuator)
+    model.finalizeConnections()
+    model_path = work / f"so_{tag}.osim"
+    model.printToXML(str(model_path))
+    setup = work / f"so_{tag}.xml"
+    setup.write_text(f"""<?xml version="1.0"?><OpenSimDocument Version="40000"><AnalyzeTool name="so_{tag}">
+<model_file>{model_path}</model_file><replace_force_set>false</replace_force_set>
+<results_directory>{work}</results_directory><initial_time>{t0}</initial_time><final_time>{t1}</final_time>
+<solve_for_equilibrium_for_auxiliary_states>false</solve_for_equilibrium_for_auxiliary_states>
+<AnalysisSet><objects><StaticOptimization name="StaticOptimization"><on>true</on>
+<start_time>{t0}</start_time><end_time>{t1}</end_time><step_interval>1</step_interval>
+<use_model_force_set>true</use_model_force_set><activation_exponent>2</activation_exponent>
+<use_muscle_physiology>true</use_muscle_physiology><optimizer_convergence_criterion>0.0001</optimizer_convergence_criterion>
+<optimizer_max_iterations>200</optimizer_max_iterations></StaticOptimization></objects></AnalysisSet>
+<external_loads_file>{loads}</external_loads_file><coordinates_file>{kinematics}</coordinates_file>
+<lowpass_cutoff_frequency_for_coordinates>{CUTOFF_HZ}</lowpass_cutoff_frequency_for_coordinates>
+</AnalyzeTool></OpenSimDocument>""")
+    begin = time.perf_counter()
+    osim.AnalyzeTool(str(setup)).run()
+    wall = time.perf_counter() - begin
+    return read_storage(work / f"so_{tag}_StaticOptimization_force.sto"), wall
+
+
+def _correlation(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.corrcoef(a, b)[0, 1]) if a.std() > 1e-9 and b.std() > 1e-9 else float("nan")
+
+
+def _total_share(peer, actuated: list[str], moments: Kinetics) -> float:
+    """OpenSim's reserves summed over time and coordinates, over the joint moments'."""
+    total = sum(np.abs(np.interp(moments.time, peer.time, peer.column(f"{c}_reserve"))).sum() for c in actuated)
+    return float(total / max(sum(np.abs(moments.column(c)).sum() for c in actuated), 1e-9))
+
+
+def main() -> int:
+    args, subject = lab_validation_arguments(__doc__.splitlines()[0])
+    if subject is None:
+        return 1
+    try:
+        import opensim  # noqa: F401
+    except ImportError:
+        print("opensim is not installed (pip install opensim==4.6): no peer to compare with")
+        return 1
+    trials = args.trials if args.trials != ["walking1", "squats1", "STS1"] else ["STS1", "squats1", "walking1"]
+    work = Path(tempfile.mkdtemp(prefix="muscles_bench_"))
+    all_r, all_peak = [], []
+    for trial in trials:
+        out = work / trial
+        run_ik(markers_path=subject / f"MarkerData/{trial}.trc", static_path=subject / "MarkerData/static1.trc",
+               mass=MASS, out_dir=out / "ik", quiet=True)
+        skeleton = Skeleton.load(out / "ik/model")
+        kinematics = read_storage(out / "ik/kinematics.mot")
+        t0, t1 = _window(trial, kinematics.time, kinematics.column("pelvis_ty"))
+        loads = out / "loads.xml"
+        _loads_xml(loads, subject / f"ID/{trial}_grf.mot")
+        run_id(kinematics_path=out / "ik/kinematics.mot", model=str(out / "ik/model"),
+               grf_path=subject / f"ID/{trial}_grf.mot", external_forces_path=loads, out_dir=out / "id",
+               cutoff_hz=CUTOFF_HZ, start=t0, end=t1, quiet=True)
+        # StaticOptimization leaves the fibres' passive forces out (it overrides each muscle's
+        # force with activation x active force) and solves every frame apart: the same problem
+        # is drakecap's with passive_forces and activation_dynamics off. Then drakecap's
+        # default, activation dynamics on, still without and then with the passive forces.
+        variants = {}
+        for label, settings in (("static", "  passive_forces: false\n  activation_dynamics: false\n"),
+                                ("dynamic", "  passive_forces: false\n"), ("passive", "  passive_forces: true\n")):
+            config = work / f"{label}.yaml"
+            config.write_text(f"muscles:\n{settings}")
+            begin = time.perf_counter()
+            report = run_muscles(out / "id", out / f"muscles_{label}", config_path=config, quiet=True)
+            variants[label] = (report, read_storage(out / f"muscles_{label}" / FORCES_FILE),
+                               time.perf_counter() - begin)
+        report, ours, our_wall = variants["static"]
+        peers = {}
+        for de_groote in (True, False):
+            model, state = _opensim_model(args.data / "models/LaiUhlrich2022.osim", skeleton)
+            peers[de_groote] = _opensim_so(model, state, report["actuated_coordinates"], out / "ik/kinematics.mot",
+                                           loads, out, t0, t1, de_groote)
+        theirs, their_wall = peers[True]
+        print(f"\n== {trial}: {t0:.2f}-{t1:.2f} s, {report['knots']} knots; drakecap muscles {our_wall:.1f} s "
+              f"static, {variants['dynamic'][2]:.1f} s with activation dynamics "
+              f"({variants['dynamic'][0]['solver']['qps']} QPs); OpenSim StaticOptimization {their_wall:.1f} s")
+        actuated = report["actuated_coordinates"]
+        peak_moments = np.array([report["reserves"][c]["peak_moment_Nm"] for c in actuated])
+        share = (np.array([np.abs(theirs.column(f"{c}_reserve")).max() for c in actuated])
+                 / np.maximum(peak_moments, 1e-9))
+        print("reserves, % of the moments (largest share of a coordinate's peak): OpenSim "
+              f"{100 * _total_share(theirs, actuated, Kinetics.load(out / 'id' / MOMENTS_FILE, skeleton)):.1f} ({share.max():.2f}), "
+              + ", ".join(f"drakecap {label} {100 * v[0]['reserves_share']:.1f} "
+                          f"({max(r['share_of_peak_moment'] for r in v[0]['reserves'].values()):.2f})"
+                          for label, v in variants.items()))
+        print(f"{'group':22s} {'r':>6s} {'static':>7s} {'OpenSim':>8s} {'diff':>7s} | {'r':>6s} {'dynamic':>8s} | "
+              f"{'passive':>8s} | {'Millard':>8s}  (peaks in BW; r: correlation over time with OpenSim)")
+        weight = skeleton.mass * 9.80665
+        millard = peers[False][0]
+        for group, members in MUSCLE_GROUPS.items():
+            for side in ("r", "l"):
+                names = [f"{m}_{side}" for m in members]
+                b = np.interp(ours.time, theirs.time, sum(theirs.column(n) for n in names))
+                peaks = {label: sum(v[1].column(n) for n in names) for label, v in variants.items()}
+                a = peaks["static"]
+                r = _correlation(a, b)
+                difference = (a.max() - b.max()) / max(b.max(), 1e-9)
+                all_r.append(r)
+                all_peak.append(abs(difference))
+                peak_m = sum(millard.column(n) for n in names).max()
+                print(f"{group + '_' + side:22s} {r:6.3f} {a.max() / weight:7.2f} {b.max() / weight:8.2f} "
+                      f"{100 * difference:6.1f}% | {_correlation(peaks['dynamic'], b):6.3f} "
+                      f"{peaks['dynamic'].max() / weight:8.2f} | {peaks['passive'].max() / weight:8.2f} | "
+                      f"{peak_m / weight:8.2f}")
+    print(f"\nall: correlation median {np.nanmedian(all_r):.3f}, min {np.nanmin(all_r):.3f} (target 0.9); "
+          f"peak difference median {100 * np.median(all_peak):.1f} %, max {100 * max(all_peak):.1f} % (target 15)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,156 @@
+"""The muscles stage (`drakecap muscles`): muscle activations and forces from kinematics and
+joint moments.
+
+Input: a `drakecap dynamics` folder (its simulated kinematics and joint moments) or a
+`drakecap id` folder (the kinematics it was given and its moments from force plates), and the
+model they used (with muscles: `drakecap ik`'s OUT/model of the shipped LaiUhlrich2022).
+Output: `activations.sto`, `muscle_forces.sto` (N along the tendon), `reserves.sto` (Nm) and
+`muscles_report.json` (reserves' share per coordinate, the main groups' peak forces in body
+weights, flags).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from drakecap.config import load_config, write_settings, SETTINGS_FILE
+from drakecap.constants import GRAVITY
+from drakecap.errors import DrakecapError
+from drakecap.filters import smooth_derivatives
+from drakecap.io.kinematics_file import check_ranges, read_kinematics
+from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
+from drakecap.io.opensim_files import TimeSeries, write_storage
+from drakecap.io.outputs import check_output_folder, staged_output, write_json
+from drakecap.models.library import load_model
+from drakecap.models.muscle_model import MAX_FIBER_LENGTH, MIN_FIBER_LENGTH, fiber_state, group_forces
+from drakecap.models.muscle_paths import MusclePaths
+from drakecap.models.plant import build_plant
+from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
+
+ACTIVATIONS_FILE, FORCES_FILE, RESERVES_FILE = "activations.sto", "muscle_forces.sto", "reserves.sto"
+REPORT_FILE = "muscles_report.json"
+# A coordinate is muscle-actuated where some muscle's moment arm about it exceeds this (m);
+# the pelvis' six are the body's, not a joint's.
+_ACTUATED_ARM = 1e-3
+_ID_CUTOFF_HZ = 6.0
+_RANGE_SLACK_DEG, _RANGE_SLACK_M = 30.0, 0.1
+
+
+def muscle_inputs(folder: str | Path, model: str | None = None):
+    """-> (skeleton, time (T,), coordinates (T, N), speeds (T, N), Kinetics) of a dynamics or
+    id folder, the kinematics resampled onto the moments' times."""
+    folder = Path(folder)
+    if (folder / "dynamics_report.json").is_file():
+        report = json.loads((folder / "dynamics_report.json").read_text())
+        kinematics, cutoff = folder / "kinematics_sim.mot", None
+    elif (folder / "id_report.json").is_file():
+        report = json.loads((folder / "id_report.json").read_text())
+        kinematics = Path(report["inputs"]["kinematics"])
+        cutoff = report["inputs"].get("cutoff_hz", _ID_CUTOFF_HZ)
+    else:
+        raise DrakecapError(f"{folder}: neither a drakecap dynamics nor a drakecap id folder "
+                            "(no dynamics_report.json or id_report.json)")
+    if not (folder / MOMENTS_FILE).is_file():
+        raise DrakecapError(f"{folder}: no {MOMENTS_FILE}")
+    if not kinematics.is_file():
+        raise DrakecapError(f"{kinematics}: no such file (the kinematics {folder} was computed from)")
+    skeleton = load_model(model or report["inputs"]["model"])
+    if not skeleton.muscles:
+        raise DrakecapError(f"the model {model or report['inputs']['model']} has no muscles")
+    time_s, values = read_kinematics(kinematics, skeleton)
+    moments = Kinetics.load(folder / MOMENTS_FILE, skeleton)
+    slack = 0.5 * float(np.median(np.diff(time_s)))
+    if moments.time[0] < time_s[0] - slack or moments.time[-1] > time_s[-1] + slack or len(moments.time) < 2:
+        raise DrakecapError(f"{folder / MOMENTS_FILE} ({moments.time[0]:g}-{moments.time[-1]:g} s) does not "
+                            f"match its kinematics {kinematics} ({time_s[0]:g}-{time_s[-1]:g} s)")
+    # A simulated knee a degree past straight, or toes bent 20 deg past their range, are the
+    # simulation's (it has no joint limits) and the paths are defined there: reported, not
+    # refused. Far outside, the file is not this model's motion (degrees read as radians, say).
+    check_ranges(skeleton, time_s, values, slack_deg=_RANGE_SLACK_DEG, slack_m=_RANGE_SLACK_M)
+    values, speeds, _ = smooth_derivatives(time_s, values, cutoff)
+    resample = lambda x: np.column_stack([np.interp(moments.time, time_s, x[:, i])  # noqa: E731
+                                          for i in range(x.shape[1])])
+    return skeleton, moments.time, resample(values), resample(speeds), moments
+
+
+def run_muscles(folder: str | Path, out_dir: str | Path, *, model: str | None = None,
+                config_path: str | Path | None = None, activity: str = "other",
+                quiet: bool = False) -> dict:
+    """Solves for the muscles of a dynamics or id folder's motion; writes OUT; returns the report."""
+    check_output_folder(out_dir)
+    config = load_config(str(config_path) if config_path else activity).muscles
+    begin = time.perf_counter()
+    skeleton, time_s, coordinates, speeds, moments = muscle_inputs(folder, model)
+    sp = build_plant(skeleton)
+    paths = MusclePaths(sp)
+    with tqdm(total=len(time_s), desc="muscle paths", unit="frame", disable=quiet) as bar:
+        state = paths.evaluate(coordinates, progress=bar.update)
+    fibers = fiber_state(paths.muscles, state.lengths, state.lengthening_speeds(speeds))
+    if not config.passive_forces:
+        fibers.passive[:] = 0.0
+    names = sp.coordinate_names
+    reach = np.abs(state.moment_arms).max(axis=(0, 1))
+    actuated = [i for i, n in enumerate(names) if reach[i] > _ACTUATED_ARM and not n.startswith("pelvis_")]
+    problem = RedundancyProblem(
+        time_s, state.moment_arms[:, :, actuated], fibers.active, fibers.passive, moments.forces[:, actuated],
+        RedundancyGoals(**vars(config.weights)), min_activation=config.min_activation,
+        reserve_optimal=config.reserve_optimal_Nm, activation_s=config.activation_s,
+        deactivation_s=config.deactivation_s, dynamics=config.activation_dynamics)
+    if not quiet:
+        print(f"muscles: {len(paths.muscles)} muscles, {len(actuated)} coordinates, {len(time_s)} knots")
+    solution = solve_redundancy(problem)
+    muscle_names = [m.name for m in paths.muscles]
+    actuated_names = [names[i] for i in actuated]
+    report = _report(skeleton, folder, model, time_s, coordinates, moments.forces[:, actuated], actuated_names,
+                     muscle_names, fibers, solution, config)
+    report["wall_time_s"] = time.perf_counter() - begin
+    with staged_output(out_dir) as staging:
+        write_storage(staging / ACTIVATIONS_FILE, TimeSeries(time_s, muscle_names, solution.activations,
+                                                             name="Activations"))
+        write_storage(staging / FORCES_FILE, TimeSeries(time_s, muscle_names, solution.forces,
+                                                        name="Muscle forces (N)"))
+        write_storage(staging / RESERVES_FILE, TimeSeries(time_s, [f"{n}_reserve" for n in actuated_names],
+                                                          solution.reserves, name="Reserve actuators (Nm)"))
+        write_json(staging / REPORT_FILE, report)
+        write_settings(staging / SETTINGS_FILE, "muscles", config)
+    return report
+
+
+def _report(skeleton, folder, model, time_s, coordinates, moments, actuated, muscle_names, fibers, solution,
+            config) -> dict:
+    weight = skeleton.mass * GRAVITY
+    peak_moment = np.abs(moments).max(axis=0)
+    peak_reserve = np.abs(solution.reserves).max(axis=0)
+    share = peak_reserve / np.maximum(peak_moment, 1e-9)
+    outside = (fibers.length < MIN_FIBER_LENGTH) | (fibers.length > MAX_FIBER_LENGTH)
+    flags = [{"flag": "reserves", "coordinate": name, "peak_reserve_Nm": float(peak_reserve[c]),
+              "peak_moment_Nm": float(peak_moment[c]), "share": float(share[c])}
+             for c, name in enumerate(actuated) if share[c] > config.reserve_flag and peak_reserve[c] > 1.0]
+    low, high = np.array([c.range for c in skeleton.coordinates]).T
+    beyond = np.maximum(low - coordinates, coordinates - high).max(axis=0)
+    flags += [{"flag": "coordinate outside the model's range", "coordinate": c.name,
+               "beyond": float(np.degrees(beyond[i]) if c.kind == "rotational" else beyond[i]),
+               "unit": "deg" if c.kind == "rotational" else "m"}
+              for i, c in enumerate(skeleton.coordinates) if beyond[i] > 0]
+    flags += [{"flag": "fibre length outside the muscle model's range", "muscle": name,
+               "frames": float(outside[:, j].mean()), "range": [MIN_FIBER_LENGTH, MAX_FIBER_LENGTH]}
+              for j, name in enumerate(muscle_names) if outside[:, j].any()]
+    groups = group_forces(muscle_names, solution.forces)
+    return {
+        "inputs": {"folder": str(folder), "model": model},
+        "knots": int(len(time_s)), "window_s": [float(time_s[0]), float(time_s[-1])],
+        "muscles": len(muscle_names), "actuated_coordinates": actuated,
+        "solver": {"qps": solution.qps, "converged": solution.converged, "wall_time_s": solution.wall_time_s},
+        "reserves": {name: {"peak_Nm": float(peak_reserve[c]), "peak_moment_Nm": float(peak_moment[c]),
+                            "share_of_peak_moment": float(share[c])} for c, name in enumerate(actuated)},
+        "reserve_flag": config.reserve_flag,
+        "reserves_share": float(np.abs(solution.reserves).sum() / max(np.abs(moments).sum(), 1e-9)),
+        "peak_forces_bw": {name: float(force.max() / weight) for name, force in groups.items()},
+        "mean_activation": {name: float(solution.activations[:, j].mean()) for j, name in enumerate(muscle_names)},
+        "flags": flags,
+    }
