@@ -59,7 +59,7 @@ def _muscles(args) -> None:
     from drakecap.muscles import run_muscles
 
     report = run_muscles(args.folder, args.out, model=args.model, config_path=args.config,
-                         quiet=args.quiet)
+                         quiet=args.quiet).report
     flagged = [f["coordinate"] for f in report["flags"] if f["flag"] == "reserves"]
     print(f"{report['muscles']} muscles over {report['knots']} knots ({report['wall_time_s']:.1f} s); "
           f"reserves {100 * report['reserves_share']:.1f} % of the joint moments"

@@ -125,6 +125,52 @@ def _total_share(peer, actuated: list[str], moments: Kinetics) -> float:
     return float(total / max(sum(np.abs(moments.column(c)).sum() for c in actuated), 1e-9))
 
 
+def _with_opensim_gastrocnemius_lengths(out: Path, data: Path, skeleton, theirs, weight: float) -> None:
+    """The plantarflexors split the ankle moment by their fibre lengths; OpenSim's gastrocnemius
+    lengths carry its stale wrap points (benchmarks/muscle_paths.py). drakecap's static problem
+    solved again with those lengths put in shows how much of the gastrocnemius/soleus difference
+    that is."""
+    import opensim as osim
+
+    from drakecap.models.muscle_model import fiber_state
+    from drakecap.models.muscle_paths import MusclePaths
+    from drakecap.models.plant import build_plant
+    from drakecap.muscles import muscle_inputs
+    from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
+
+    inputs = muscle_inputs(out / "id")
+    skeleton, time_s, coordinates, speeds, moments = (inputs.skeleton, inputs.time, inputs.coordinates,
+                                                      inputs.speeds, inputs.moments)
+    sp = build_plant(skeleton)
+    state = MusclePaths(sp).evaluate(coordinates)
+    names = [m.name for m in skeleton.muscles]
+    gastrocnemii = [names.index(f"{m}_{s}") for s in "rl" for m in ("gasmed", "gaslat")]
+    model, osim_state = _opensim_model(data / "models/LaiUhlrich2022.osim", skeleton)
+    handles = [model.getCoordinateSet().get(n) for n in sp.coordinate_names]
+    lengths = state.lengths.copy()
+    for k, values in enumerate(coordinates):
+        for handle, value in zip(handles, values):
+            handle.setValue(osim_state, float(value), False)
+        model.assemble(osim_state)
+        model.realizePosition(osim_state)
+        for j in gastrocnemii:
+            lengths[k, j] = osim.Muscle.safeDownCast(model.getMuscles().get(names[j])).getLength(osim_state)
+    reach = np.abs(state.moment_arms).max(axis=(0, 1))
+    actuated = [i for i, n in enumerate(sp.coordinate_names) if reach[i] > 1e-3 and not n.startswith("pelvis_")]
+    fibers = fiber_state(skeleton.muscles, lengths, state.lengthening_speeds(speeds))
+    fibers.passive[:] = 0.0
+    solution = solve_redundancy(RedundancyProblem(time_s, state.moment_arms[:, :, actuated], fibers.active,
+                                                  fibers.passive, moments.forces[:, actuated], RedundancyGoals(),
+                                                  dynamics=False))
+    print(f"with OpenSim's gastrocnemius lengths (up to {1e3 * np.abs(lengths - state.lengths).max():.1f} mm "
+          "shorter), peaks in BW, drakecap static / OpenSim:")
+    for side in "rl":
+        for group, members in (("gastrocnemius", ("gasmed", "gaslat")), ("soleus", ("soleus",))):
+            ours = sum(solution.forces[:, names.index(f"{m}_{side}")] for m in members).max()
+            peer = sum(theirs.column(f"{m}_{side}") for m in members).max()
+            print(f"  {group}_{side}: {ours / weight:.2f} / {peer / weight:.2f}")
+
+
 def main() -> int:
     args, subject = lab_validation_arguments(__doc__.splitlines()[0])
     if subject is None:
@@ -159,7 +205,7 @@ def main() -> int:
             config = work / f"{label}.yaml"
             config.write_text(f"muscles:\n{settings}")
             begin = time.perf_counter()
-            report = run_muscles(out / "id", out / f"muscles_{label}", config_path=config, quiet=True)
+            report = run_muscles(out / "id", out / f"muscles_{label}", config_path=config, quiet=True).report
             variants[label] = (report, read_storage(out / f"muscles_{label}" / FORCES_FILE),
                                time.perf_counter() - begin)
         report, ours, our_wall = variants["static"]
@@ -200,6 +246,7 @@ def main() -> int:
                       f"{100 * difference:6.1f}% | {_correlation(peaks['dynamic'], b):6.3f} "
                       f"{peaks['dynamic'].max() / weight:8.2f} | {peaks['passive'].max() / weight:8.2f} | "
                       f"{peak_m / weight:8.2f}")
+        _with_opensim_gastrocnemius_lengths(out, args.data, skeleton, peers[True][0], weight)
     print(f"\nall: correlation median {np.nanmedian(all_r):.3f}, min {np.nanmin(all_r):.3f} (target 0.9); "
           f"peak difference median {100 * np.median(all_peak):.1f} %, max {100 * max(all_peak):.1f} % (target 15)")
     return 0

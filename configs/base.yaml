@@ -21,7 +21,7 @@ muscles:                      # muscle forces from the joint moments (drakecap m
   reserve_optimal_Nm: 1.0     # reserve torque per unit reserve control, every muscle-actuated coordinate (Nm)
   reserve_flag: 0.05          # flag reserves above this share of the coordinate's peak joint moment
   activation_dynamics: true   # De Groote's rise and fall limits between knots; false: every knot apart (static optimisation)
-  passive_forces: true        # the fibres' passive (and damping) forces; false: active forces only, as OpenSim's StaticOptimization
+  passive_forces: false       # the fibres' passive (and damping) forces; off, as OpenSim's StaticOptimization and MocoInverse's LaiUhlrich2022 examples (why: docs/method.md)
   weights:
     activations: 1.0          # squared activations, summed over the muscles, per s
     reserves: 1.0             # squared reserve controls, per s

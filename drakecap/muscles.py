@@ -11,6 +11,7 @@ weights, flags).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -18,18 +19,19 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from drakecap.config import load_config, write_settings, SETTINGS_FILE
+from drakecap.config import SETTINGS_FILE, load_config, write_settings
 from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.kinematics_file import check_ranges, read_kinematics
 from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
-from drakecap.io.opensim_files import TimeSeries, write_storage
+from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.models.library import load_model
 from drakecap.models.muscle_model import MAX_FIBER_LENGTH, MIN_FIBER_LENGTH, fiber_state, group_forces
 from drakecap.models.muscle_paths import MusclePaths
 from drakecap.models.plant import build_plant
+from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
 
 ACTIVATIONS_FILE, FORCES_FILE, RESERVES_FILE = "activations.sto", "muscle_forces.sto", "reserves.sto"
@@ -41,9 +43,58 @@ _ID_CUTOFF_HZ = 6.0
 _RANGE_SLACK_DEG, _RANGE_SLACK_M = 30.0, 0.1
 
 
-def muscle_inputs(folder: str | Path, model: str | None = None):
-    """-> (skeleton, time (T,), coordinates (T, N), speeds (T, N), Kinetics) of a dynamics or
-    id folder, the kinematics resampled onto the moments' times."""
+@dataclasses.dataclass
+class MusclesResult:
+    """The stage's output: time (K,) s; activations and forces (K, M) (N along the tendon),
+    muscles in `muscles` order; reserves (K, C) Nm on the `coordinates`; the report
+    (muscles_report.json)."""
+
+    time: np.ndarray
+    muscles: list[str]
+    activations: np.ndarray
+    forces: np.ndarray
+    coordinates: list[str]
+    reserves: np.ndarray
+    report: dict
+
+    def save(self, out_dir) -> None:
+        out_dir = Path(out_dir)
+        write_storage(out_dir / ACTIVATIONS_FILE, TimeSeries(self.time, self.muscles, self.activations,
+                                                             name="Activations"))
+        write_storage(out_dir / FORCES_FILE, TimeSeries(self.time, self.muscles, self.forces,
+                                                        name="Muscle forces (N)"))
+        write_storage(out_dir / RESERVES_FILE, TimeSeries(self.time, [f"{c}_reserve" for c in self.coordinates],
+                                                          self.reserves, name="Reserve actuators (Nm)"))
+        write_json(out_dir / REPORT_FILE, self.report)
+
+    @classmethod
+    def load(cls, out_dir) -> "MusclesResult":
+        out_dir = Path(out_dir)
+        if not (out_dir / REPORT_FILE).is_file():
+            raise DrakecapError(f"{out_dir}: no {REPORT_FILE} (drakecap muscles writes one)")
+        activations, forces = read_storage(out_dir / ACTIVATIONS_FILE), read_storage(out_dir / FORCES_FILE)
+        reserves = read_storage(out_dir / RESERVES_FILE)
+        return cls(activations.time, activations.labels, activations.values, forces.values,
+                   [label.removesuffix("_reserve") for label in reserves.labels], reserves.values,
+                   json.loads((out_dir / REPORT_FILE).read_text()))
+
+
+@dataclasses.dataclass
+class MuscleInputs:
+    """What a dynamics or id folder gives the muscles: the model (and where it came from), the
+    moments' times (T,) s, the coordinates and speeds there (T, N) and the moments."""
+
+    skeleton: Skeleton
+    model: str
+    time: np.ndarray
+    coordinates: np.ndarray
+    speeds: np.ndarray
+    moments: Kinetics
+
+
+def muscle_inputs(folder: str | Path, model: str | None = None) -> MuscleInputs:
+    """The inputs of a dynamics or id folder (with another `model` if given), the kinematics
+    resampled onto the moments' times."""
     folder = Path(folder)
     if (folder / "dynamics_report.json").is_file():
         report = json.loads((folder / "dynamics_report.json").read_text())
@@ -59,9 +110,10 @@ def muscle_inputs(folder: str | Path, model: str | None = None):
         raise DrakecapError(f"{folder}: no {MOMENTS_FILE}")
     if not kinematics.is_file():
         raise DrakecapError(f"{kinematics}: no such file (the kinematics {folder} was computed from)")
-    skeleton = load_model(model or report["inputs"]["model"])
+    model = model or report["inputs"]["model"]
+    skeleton = load_model(model)
     if not skeleton.muscles:
-        raise DrakecapError(f"the model {model or report['inputs']['model']} has no muscles")
+        raise DrakecapError(f"the model {model} has no muscles")
     time_s, values = read_kinematics(kinematics, skeleton)
     moments = Kinetics.load(folder / MOMENTS_FILE, skeleton)
     slack = 0.5 * float(np.median(np.diff(time_s)))
@@ -75,17 +127,19 @@ def muscle_inputs(folder: str | Path, model: str | None = None):
     values, speeds, _ = smooth_derivatives(time_s, values, cutoff)
     resample = lambda x: np.column_stack([np.interp(moments.time, time_s, x[:, i])  # noqa: E731
                                           for i in range(x.shape[1])])
-    return skeleton, moments.time, resample(values), resample(speeds), moments
+    return MuscleInputs(skeleton, str(model), moments.time, resample(values), resample(speeds), moments)
 
 
 def run_muscles(folder: str | Path, out_dir: str | Path, *, model: str | None = None,
                 config_path: str | Path | None = None, activity: str = "other",
-                quiet: bool = False) -> dict:
-    """Solves for the muscles of a dynamics or id folder's motion; writes OUT; returns the report."""
+                quiet: bool = False) -> MusclesResult:
+    """Solves for the muscles of a dynamics or id folder's motion; writes OUT and returns it."""
     check_output_folder(out_dir)
     config = load_config(str(config_path) if config_path else activity).muscles
     begin = time.perf_counter()
-    skeleton, time_s, coordinates, speeds, moments = muscle_inputs(folder, model)
+    inputs = muscle_inputs(folder, model)
+    skeleton, time_s, coordinates, speeds, moments = (inputs.skeleton, inputs.time, inputs.coordinates,
+                                                      inputs.speeds, inputs.moments)
     sp = build_plant(skeleton)
     paths = MusclePaths(sp)
     with tqdm(total=len(time_s), desc="muscle paths", unit="frame", disable=quiet) as bar:
@@ -103,22 +157,19 @@ def run_muscles(folder: str | Path, out_dir: str | Path, *, model: str | None = 
         deactivation_s=config.deactivation_s, dynamics=config.activation_dynamics)
     if not quiet:
         print(f"muscles: {len(paths.muscles)} muscles, {len(actuated)} coordinates, {len(time_s)} knots")
-    solution = solve_redundancy(problem)
+    with tqdm(desc="muscles", unit="QP", disable=quiet) as bar:
+        solution = solve_redundancy(problem, progress=bar.update)
     muscle_names = [m.name for m in paths.muscles]
     actuated_names = [names[i] for i in actuated]
-    report = _report(skeleton, folder, model, time_s, coordinates, moments.forces[:, actuated], actuated_names,
+    report = _report(skeleton, folder, inputs.model, time_s, coordinates, moments.forces[:, actuated], actuated_names,
                      muscle_names, fibers, solution, config)
     report["wall_time_s"] = time.perf_counter() - begin
+    result = MusclesResult(time_s, muscle_names, solution.activations, solution.forces, actuated_names,
+                           solution.reserves, report)
     with staged_output(out_dir) as staging:
-        write_storage(staging / ACTIVATIONS_FILE, TimeSeries(time_s, muscle_names, solution.activations,
-                                                             name="Activations"))
-        write_storage(staging / FORCES_FILE, TimeSeries(time_s, muscle_names, solution.forces,
-                                                        name="Muscle forces (N)"))
-        write_storage(staging / RESERVES_FILE, TimeSeries(time_s, [f"{n}_reserve" for n in actuated_names],
-                                                          solution.reserves, name="Reserve actuators (Nm)"))
-        write_json(staging / REPORT_FILE, report)
+        result.save(staging)
         write_settings(staging / SETTINGS_FILE, "muscles", config)
-    return report
+    return result
 
 
 def _report(skeleton, folder, model, time_s, coordinates, moments, actuated, muscle_names, fibers, solution,

@@ -120,7 +120,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
         log(f"activity: {chosen} ({evidence})")
         stage("refine", {"keypoints": file_hash(keypoints / "keypoints.npz"),
                          "camera": file_hash(keypoints / "camera.yaml"), "height": height,
-                         "activity": chosen, "config": _config_hash(chosen), "extrinsics": extrinsics},
+                         "activity": chosen, "config": _config_hash(chosen, "refine"), "extrinsics": extrinsics},
               lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
                                         folder, activity=chosen, progress=progress, threads=threads,
                                         extrinsics=extrinsics))
@@ -154,7 +154,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
 
             try:
                 stage("dynamics", {"kinematics": file_hash(ik / "kinematics.mot"), "activity": chosen,
-                                   "windows": windows, "config": _config_hash(chosen)}, simulate)
+                                   "windows": windows, "config": _config_hash(chosen, "dynamics")}, simulate)
             except DrakecapError as error:
                 # The kinematics stand; the summary says what happened before the run reports failure.
                 failure = error
@@ -177,7 +177,8 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 try:
                     stage("muscles", {"moments": file_hash(out / "dynamics" / MOMENTS_FILE),
                                       "kinematics": file_hash(out / "dynamics" / "kinematics_sim.mot"),
-                                      "windows": windows, "config": _config_hash(chosen)}, solve_muscles)
+                                      "windows": windows, "config": _config_hash(chosen, "muscles")},
+                          solve_muscles)
                 except DrakecapError as error:
                     failure = error
                     summary["stages"]["muscles"] = {"error": str(error)}
@@ -256,9 +257,11 @@ def file_hash(path) -> str | None:
     return digest.hexdigest()
 
 
-def _config_hash(activity: str) -> str:
-    """Of the settings the activity resolves to (configs/base.yaml and the activity's own)."""
-    return hashlib.sha256(json.dumps(settings_dict(load_config(activity)), sort_keys=True).encode()).hexdigest()
+def _config_hash(activity: str, section: str) -> str:
+    """Of the settings of one stage (`section` of configs/base.yaml) the activity resolves to:
+    a muscle setting changed reruns the muscles, not the refinement."""
+    settings = settings_dict(load_config(activity))[section]
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()
 
 
 def _signature(inputs: dict) -> str:

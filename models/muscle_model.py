@@ -85,12 +85,20 @@ def fiber_state(muscles: list[Muscle], lengths: np.ndarray, speeds: np.ndarray) 
     return FiberState(length, speed, cos_pennation, active, passive)
 
 
-def activation_time_factor(a: np.ndarray) -> np.ndarray:
+def activation_rate_bounds(a: np.ndarray, activation_s: float = ACTIVATION_TIME_S,
+                           deactivation_s: float = DEACTIVATION_TIME_S):
     """De Groote et al. (2016)'s activation dynamics, da/dt = (u - a) / tau(a, u), with
     tau = tau_a s(a) when u > a, else tau_d / s(a), s(a) = 0.5 + 1.5 a, for excitations u
-    in [0, 1]: the fastest rise is (1 - a) / (tau_a s(a)), the fastest fall a s(a) / tau_d.
-    Returns s(a)."""
-    return 0.5 + 1.5 * np.asarray(a, dtype=float)
+    in [0, 1]: the fastest rise g(a) = (1 - a) / (tau_a s(a)) (convex in a) and the fastest
+    fall h(a) = -a s(a) / tau_d (concave), and their slopes: -> (g, dg/da, h, dh/da) (1/s),
+    each shaped as `a`."""
+    a = np.asarray(a, dtype=float)
+    s = 0.5 + 1.5 * a
+    rise = (1.0 - a) / (activation_s * s)
+    rise_slope = -(s + 1.5 * (1.0 - a)) / (activation_s * s * s)
+    fall = -a * s / deactivation_s
+    fall_slope = -(0.5 + 3.0 * a) / deactivation_s
+    return rise, rise_slope, fall, fall_slope
 
 
 # The groups the summary reports, by LaiUhlrich2022's muscle names (without the side).

@@ -16,7 +16,7 @@ from drakecap.models.muscle_model import (
 from drakecap.models.muscle_paths import MANDATORY_WRAP, NO_WRAP, MusclePaths, wrap_line
 from drakecap.models.osim import convert_osim
 from drakecap.models.plant import build_plant
-from drakecap.muscles import REPORT_FILE, run_muscles
+from drakecap.muscles import MusclesResult, run_muscles
 from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
 from drakecap.solvers.scaling import scale_skeleton
 
@@ -107,10 +107,14 @@ def test_a_moment_beyond_the_muscles_is_met_by_the_reserves_and_flagged(tmp_path
     (tmp_path / "id" / "id_report.json").write_text(json.dumps(
         {"inputs": {"kinematics": str(tmp_path / "kinematics.mot"), "model": str(tmp_path / "model"),
                     "cutoff_hz": None}}))
-    report = run_muscles(tmp_path / "id", tmp_path / "muscles", quiet=True)
-    reserves = np.loadtxt(tmp_path / "muscles" / "reserves.sto", skiprows=7)[:, 1]
+    result = run_muscles(tmp_path / "id", tmp_path / "muscles", quiet=True)
+    report = result.report
+    loaded = MusclesResult.load(tmp_path / "muscles")
+    assert loaded.muscles == ["flexor"] and loaded.coordinates == ["elbow_flex"]
+    np.testing.assert_allclose(loaded.forces, result.forces, rtol=1e-7)
+    reserves = loaded.reserves[:, 0]
     # Where the moment exceeds what full activation gives, the reserve gives the rest.
-    late = np.loadtxt(tmp_path / "muscles" / "activations.sto", skiprows=7)[:, 0] > 0.3
+    late = time_s > 0.25
     assert reserves[late].max() > 0.3 * 1000.0 * r.min()
     assert [f["coordinate"] for f in report["flags"] if f["flag"] == "reserves"] == ["elbow_flex"]
     assert report["reserves"]["elbow_flex"]["share_of_peak_moment"] > 0.05
