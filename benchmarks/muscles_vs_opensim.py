@@ -13,7 +13,9 @@ model's own Millard2012 muscles, whose LaiUhlrich2022 curves are wider; the same
 trunk and arms, which our problem leaves out. The windows: STS1's first rise (the pelvis
 from 20 % to 95 % of its rise), squats1's first squat (standing to standing) and the whole
 walking1 (1.3 s: the left stance whole). Printed per muscle group and side: the correlation
-of force over time, the peaks, their difference; the reserves' share; and the wall times.
+of force over time, the peaks, their difference; the reserves' share; the wall times; and
+drakecap's static problem with OpenSim's two departures put in (its gastrocnemius lengths, its
+active force without cos(pennation)), which leaves the two implementations' own difference.
 """
 
 from __future__ import annotations
@@ -125,11 +127,12 @@ def _total_share(peer, actuated: list[str], moments: Kinetics) -> float:
     return float(total / max(sum(np.abs(moments.column(c)).sum() for c in actuated), 1e-9))
 
 
-def _with_opensim_gastrocnemius_lengths(out: Path, data: Path, skeleton, theirs, weight: float) -> None:
-    """The plantarflexors split the ankle moment by their fibre lengths; OpenSim's gastrocnemius
-    lengths carry its stale wrap points (benchmarks/muscle_paths.py). drakecap's static problem
-    solved again with those lengths put in shows how much of the gastrocnemius/soleus difference
-    that is."""
+def _as_opensim_computes_it(out: Path, data: Path, theirs, weight: float) -> list[tuple[float, float]]:
+    """drakecap's static problem with OpenSim's two departures put in: its gastrocnemius lengths,
+    which carry its stale wrap points (benchmarks/muscle_paths.py), and the active force it uses,
+    DeGrooteFregly2016Muscle::calcInextensibleTendonActiveFiberForce, which is along the fibre (no
+    cos(pennation)) though StaticOptimization applies it along the tendon. What remains is the two
+    implementations'. Prints each group's peaks; -> (|peak difference|, correlation) per group."""
     import opensim as osim
 
     from drakecap.models.muscle_model import fiber_state
@@ -139,16 +142,15 @@ def _with_opensim_gastrocnemius_lengths(out: Path, data: Path, skeleton, theirs,
     from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
 
     inputs = muscle_inputs(out / "id")
-    skeleton, time_s, coordinates, speeds, moments = (inputs.skeleton, inputs.time, inputs.coordinates,
-                                                      inputs.speeds, inputs.moments)
+    skeleton = inputs.skeleton
     sp = build_plant(skeleton)
-    state = MusclePaths(sp).evaluate(coordinates)
+    state = MusclePaths(sp).evaluate(inputs.coordinates)
     names = [m.name for m in skeleton.muscles]
     gastrocnemii = [names.index(f"{m}_{s}") for s in "rl" for m in ("gasmed", "gaslat")]
     model, osim_state = _opensim_model(data / "models/LaiUhlrich2022.osim", skeleton)
     handles = [model.getCoordinateSet().get(n) for n in sp.coordinate_names]
     lengths = state.lengths.copy()
-    for k, values in enumerate(coordinates):
+    for k, values in enumerate(inputs.coordinates):
         for handle, value in zip(handles, values):
             handle.setValue(osim_state, float(value), False)
         model.assemble(osim_state)
@@ -157,18 +159,25 @@ def _with_opensim_gastrocnemius_lengths(out: Path, data: Path, skeleton, theirs,
             lengths[k, j] = osim.Muscle.safeDownCast(model.getMuscles().get(names[j])).getLength(osim_state)
     reach = np.abs(state.moment_arms).max(axis=(0, 1))
     actuated = [i for i, n in enumerate(sp.coordinate_names) if reach[i] > 1e-3 and not n.startswith("pelvis_")]
-    fibers = fiber_state(skeleton.muscles, lengths, state.lengthening_speeds(speeds))
+    fibers = fiber_state(skeleton.muscles, lengths, state.lengthening_speeds(inputs.speeds))
     fibers.passive[:] = 0.0
-    solution = solve_redundancy(RedundancyProblem(time_s, state.moment_arms[:, :, actuated], fibers.active,
-                                                  fibers.passive, moments.forces[:, actuated], RedundancyGoals(),
-                                                  dynamics=False))
-    print(f"with OpenSim's gastrocnemius lengths (up to {1e3 * np.abs(lengths - state.lengths).max():.1f} mm "
-          "shorter), peaks in BW, drakecap static / OpenSim:")
-    for side in "rl":
-        for group, members in (("gastrocnemius", ("gasmed", "gaslat")), ("soleus", ("soleus",))):
-            ours = sum(solution.forces[:, names.index(f"{m}_{side}")] for m in members).max()
-            peer = sum(theirs.column(f"{m}_{side}") for m in members).max()
-            print(f"  {group}_{side}: {ours / weight:.2f} / {peer / weight:.2f}")
+    fibers.active = fibers.active / np.maximum(fibers.cos_pennation, 1e-6)
+    solution = solve_redundancy(RedundancyProblem(inputs.time, state.moment_arms[:, :, actuated], fibers.active,
+                                                  fibers.passive, inputs.moments.forces[:, actuated],
+                                                  RedundancyGoals(), dynamics=False))
+    rows = []
+    print(f"as OpenSim computes it (its gastrocnemius lengths, up to {1e3 * np.abs(lengths - state.lengths).max():.1f} "
+          "mm shorter; its active force without cos(pennation)): r, peaks drakecap / OpenSim (BW)")
+    line = []
+    for group, members in MUSCLE_GROUPS.items():
+        for side in "rl":
+            a = sum(solution.forces[:, names.index(f"{m}_{side}")] for m in members)
+            b = np.interp(inputs.time, theirs.time, sum(theirs.column(f"{m}_{side}") for m in members))
+            rows.append((abs(a.max() - b.max()) / max(b.max(), 1e-9), _correlation(a, b)))
+            line.append(f"{group}_{side} {rows[-1][1]:.3f} {a.max() / weight:.2f}/{b.max() / weight:.2f}")
+    for i in range(0, len(line), 4):
+        print("  " + ";  ".join(line[i:i + 4]))
+    return rows
 
 
 def main() -> int:
@@ -182,7 +191,7 @@ def main() -> int:
         return 1
     trials = args.trials if args.trials != ["walking1", "squats1", "STS1"] else ["STS1", "squats1", "walking1"]
     work = Path(tempfile.mkdtemp(prefix="muscles_bench_"))
-    all_r, all_peak = [], []
+    all_r, all_peak, as_opensim = [], [], []
     for trial in trials:
         out = work / trial
         run_ik(markers_path=subject / f"MarkerData/{trial}.trc", static_path=subject / "MarkerData/static1.trc",
@@ -246,9 +255,12 @@ def main() -> int:
                       f"{100 * difference:6.1f}% | {_correlation(peaks['dynamic'], b):6.3f} "
                       f"{peaks['dynamic'].max() / weight:8.2f} | {peaks['passive'].max() / weight:8.2f} | "
                       f"{peak_m / weight:8.2f}")
-        _with_opensim_gastrocnemius_lengths(out, args.data, skeleton, peers[True][0], weight)
-    print(f"\nall: correlation median {np.nanmedian(all_r):.3f}, min {np.nanmin(all_r):.3f} (target 0.9); "
-          f"peak difference median {100 * np.median(all_peak):.1f} %, max {100 * max(all_peak):.1f} % (target 15)")
+        as_opensim += _as_opensim_computes_it(out, args.data, peers[True][0], weight)
+    for label, rows in (("drakecap static", list(zip(all_peak, all_r))), ("as OpenSim computes it", as_opensim)):
+        peak, r = np.array(rows).T
+        print(f"\n{label}: correlation median {np.nanmedian(r):.3f}, min {np.nanmin(r):.3f}; peak difference "
+              f"median {100 * np.median(peak):.1f} %, max {100 * peak.max():.1f} %; correlation >= 0.9 and peak "
+              f"within 15 %: {int(((r >= 0.9) & (peak <= 0.15)).sum())} of {len(rows)}")
     return 0
 
 
