@@ -10,6 +10,7 @@ import numpy as np
 
 from drakecap.constants import GRAVITY
 from drakecap.io.opensim_files import read_storage
+from drakecap.models.muscle_model import MUSCLE_GROUPS
 
 # Quality flags: a result past one of these should not be trusted as it is.
 MAX_REPROJECTION_PX = 15.0
@@ -139,8 +140,8 @@ COHORT_RANGES = ("hip_flexion", "knee_angle", "ankle_angle")
 def cohort_row(out: Path) -> dict:
     """One processed folder's outcomes as flat, named columns (units in the names) for a
     cohort table; what the folder lacks is None. From summary.json (activity, flags, the
-    activity's outcomes), dynamics/ (peaks of vertical GRF and knee extension moment) and
-    ik/ (joint ranges over the clip)."""
+    activity's outcomes, the muscle groups' peak forces), dynamics/ (peaks of vertical GRF and
+    knee extension moment) and ik/ (joint ranges over the clip)."""
     summary_path = out / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     row = {"activity": summary.get("activity", {}).get("name"),
@@ -168,6 +169,12 @@ def cohort_row(out: Path) -> dict:
         # The knee's extension moment is the negative of the knee_angle (flexion) coordinate's.
         row[f"knee_extension_moment_peak_{side}_nm_per_kg"] = (
             float(-moments.column(f"knee_angle_{side}_moment").min()) / mass if moments is not None else None)
+    # The muscles' outcomes are in a summary only where this run's muscles stage ran or was current.
+    muscles = summary.get("muscles") or {}
+    for group in MUSCLE_GROUPS:
+        for side in ("r", "l"):
+            row[f"{group}_peak_{side}_bw"] = muscles.get("peak_forces_bw", {}).get(f"{group}_{side}")
+    row["muscle_reserves_share"] = muscles.get("reserves_share")
     kinematics = out / "ik" / "kinematics.mot"
     angles = read_storage(kinematics) if kinematics.is_file() else None
     for name in COHORT_RANGES:

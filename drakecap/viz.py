@@ -35,7 +35,7 @@ SPHERE_COLOUR = Rgba(0.2, 0.8, 0.3, 0.6)
 # muscle segment is drawn once per band and the band of its activation is the one shown.
 ACTIVATION_BANDS = (0.1, 0.3, 0.6)
 ACTIVATION_COLOURS = (Rgba(0.55, 0.55, 0.7, 0.8), Rgba(0.95, 0.8, 0.2, 0.9), Rgba(0.95, 0.5, 0.1, 0.95),
-                      Rgba(0.85, 0.05, 0.05, 1.0))
+                      Rgba(0.75, 0.0, 0.4, 1.0))        # crimson: not the GRF arrows' red
 MUSCLE_RADIUS = 0.004
 MUSCLE_KEYS_PER_S = 25.0
 METRES_PER_BODY_WEIGHT = 1.0

@@ -295,9 +295,12 @@ def test_a_cohort_row_reads_the_outcomes_of_this_run_only(tmp_path):
         t, ["knee_angle_r", "knee_angle_l"], np.column_stack([60 * t, 10 + 0 * t]), name="IK"))
     summary = {"inputs": {"mass_kg": 60.0}, "activity": {"name": "walking"}, "flags": [{"flag": "f1"}],
                "stages": {"dynamics": {"signature": "s"}},
-               "outcomes": {"knee_adduction_moment_pct_bw_ht": {"r": {"first_peak": 2.5, "second_peak": 2.0}}}}
+               "outcomes": {"knee_adduction_moment_pct_bw_ht": {"r": {"first_peak": 2.5, "second_peak": 2.0}}},
+               "muscles": {"peak_forces_bw": {"soleus_r": 2.4, "vasti_l": 1.1}, "reserves_share": 0.02}}
     write_json(tmp_path / "summary.json", summary)
     row = cohort_row(tmp_path)
+    assert row["soleus_peak_r_bw"] == 2.4 and row["vasti_peak_l_bw"] == 1.1 and row["muscle_reserves_share"] == 0.02
+    assert row["soleus_peak_l_bw"] is None and "iliopsoas_peak_r_bw" in row
     assert row["activity"] == "walking" and row["flags"] == "f1"
     assert row["kam_first_peak_r_pct_bw_ht"] == 2.5 and row["kam_first_peak_l_pct_bw_ht"] is None
     assert row["vertical_grf_peak_r_bw"] == pytest.approx(0.5) and row["vertical_grf_peak_l_bw"] == pytest.approx(1.2)

@@ -251,3 +251,8 @@ def test_process_takes_the_example_video_through_the_muscles(tmp_path, capsys):
     assert main(args) == 0
     messages = [json.loads(line)["message"] for line in capsys.readouterr().out.splitlines()]
     assert "muscles: up to date, skipped" in messages
+    # Without the muscles nothing reruns, and the summary says nothing of them.
+    assert main(args + ["--no-muscles"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert "muscles" not in summary["stages"] and "muscles" not in summary
+    assert summary["stages"]["dynamics"]["skipped"] == "inputs unchanged"
