@@ -8,7 +8,8 @@ For each shared clip it prints:
   Pose.process() does and what benchmarks/mediapipe_reference.py times for it;
 - the whole stage: `run_keypoints` from the file, decoding, the people scan and the
   frame filter included, which is what a user waits for (after the one-off start-up,
-  printed first).
+  printed first), against MediaPipe's whole command: the video decoded with OpenCV and
+  every frame through Pose.process.
 MediaPipe runs from its own venv (--mediapipe-python; see mediapipe_reference.py for its
 set-up); without it only drakecap's figures are printed.
 """
@@ -53,12 +54,13 @@ def landmarks_only(model: BlazePose, images: list[np.ndarray]) -> float:
     return (time.perf_counter() - start) / len(images)
 
 
-def mediapipe_fps(python: str, video: Path) -> float | None:
+def mediapipe_fps(python: str, video: Path) -> tuple[float, float] | None:
+    """MediaPipe's frames/s: its landmark loop over decoded frames, its whole command."""
     script = Path(__file__).with_name("mediapipe_reference.py")
     result = subprocess.run([python, str(script), str(video), "--timing-only"],
                             capture_output=True, text=True)
-    match = re.search(r"mediapipe ([0-9.]+) frames/s", result.stdout)
-    return float(match.group(1)) if match else None
+    match = re.search(r"mediapipe ([0-9.]+) frames/s, whole command ([0-9.]+) frames/s", result.stdout)
+    return (float(match.group(1)), float(match.group(2))) if match else None
 
 
 def main():
@@ -78,16 +80,20 @@ def main():
         height, width = images[0].shape[:2]
         landmarks_only(model, images[:10])                      # warm-up
         ours = 1 / landmarks_only(model, images)
-        with tempfile.TemporaryDirectory() as out:
-            start = time.perf_counter()
-            run_keypoints(video, out, progress=False, model=model)
-            stage = len(images) / (time.perf_counter() - start)
+        stage = {}
+        for threads in (1, 2):
+            with tempfile.TemporaryDirectory() as out:
+                start = time.perf_counter()
+                run_keypoints(video, out, progress=False, model=model, threads=threads)
+                stage[threads] = len(images) / (time.perf_counter() - start)
         line = (f"{video.name} ({width}x{height}, {len(images)} frames): landmarks only {ours:.1f} "
-                f"frames/s, whole stage {stage:.1f} frames/s")
+                f"frames/s (Torch's default threads), whole stage {stage[1]:.1f} frames/s with --threads 1 "
+                f"(the default), {stage[2]:.1f} with --threads 2")
         if args.mediapipe_python:
             theirs = mediapipe_fps(args.mediapipe_python, video)
             if theirs:
-                line += f"; MediaPipe {theirs:.1f} frames/s, ratio {ours / theirs:.2f}x"
+                line += (f"; MediaPipe {theirs[0]:.1f} / {theirs[1]:.1f} frames/s; ratios {ours / theirs[0]:.2f}x "
+                         f"landmarks, {stage[1] / theirs[1]:.2f}x / {stage[2] / theirs[1]:.2f}x whole")
         print(line)
 
 

@@ -9,7 +9,8 @@ Per video it writes NAME.npz: landmarks (T, 33, 5) as x, y in pixels, z, visibil
 landmark model ran on in that frame, x, y, size in pixels and rotation (NaN where none), seconds, the time MediaPipe
 took per frame, and frame_sums (T,), each decoded frame's pixel sum: VP9 decoders differ between
 OpenCV builds, and the test compares only where it decodes the very same frames. Landmark smoothing is off: drakecap smooths in its own refinement stage.
-With --timing-only it prints frames per second and writes nothing (benchmarks/keypoints.py).
+With --timing-only it prints frames per second, of the landmark loop over decoded frames and of the
+whole command (decoding included), and writes nothing (benchmarks/keypoints.py).
 """
 
 import argparse
@@ -71,6 +72,23 @@ def run(video: Path):
     return landmarks, world, roi, seconds, frame_sums
 
 
+def whole_command_seconds(video: Path) -> float:
+    """Seconds per frame of what a user of MediaPipe waits for: the video decoded and each
+    frame through Pose.process, in one loop."""
+    with PoseWithRegions() as pose:
+        pose.process(np.zeros((64, 64, 3), np.uint8))            # the graph's start-up, not timed
+        start = time.perf_counter()
+        capture = cv2.VideoCapture(str(video))
+        count = 0
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                break
+            pose.process(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB))
+            count += 1
+        return (time.perf_counter() - start) / count
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("videos", nargs="+", type=Path)
@@ -79,7 +97,8 @@ def main():
     args = parser.parse_args()
     for video in args.videos:
         landmarks, world, roi, seconds, frame_sums = run(video)
-        print(f"{video.name}: mediapipe {1 / seconds:.1f} frames/s, "
+        whole = f", whole command {1 / whole_command_seconds(video):.1f} frames/s" if args.timing_only else ""
+        print(f"{video.name}: mediapipe {1 / seconds:.1f} frames/s{whole}, "
               f"{np.isfinite(landmarks[:, 0, 0]).sum()}/{len(landmarks)} frames with a person")
         if not args.timing_only:
             args.output.mkdir(parents=True, exist_ok=True)

@@ -33,6 +33,10 @@ from drakecap.pose.tracking import (FOLLOW_GATE, choose_track, is_following, lin
 from drakecap.threads import set_threads
 
 SCAN_RATE_HZ = 5.0
+# Frames decoded ahead in a thread of their own: decoding (4 ms a frame at 1080x1920) then
+# overlaps the networks. A queue, not a second pool of workers: nothing waits on a barrier,
+# so a busy machine costs it no more than the decoding itself.
+PREFETCH_FRAMES = 4
 # Frame filter, after OpenCap Monocular: the person fills 15-95 % of the image height,
 # stays clear of the edges, and most landmarks are confidently seen.
 MIN_BOX_HEIGHT, MAX_BOX_HEIGHT = 0.15, 0.95
@@ -70,15 +74,28 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     # decoding and a detection every `every` frames (1.7 s).
     landmarks, scan = (None, []) if person is not None else _landmark_pass(
         video, info, model, None, every, progress, "pose (and people scan)", stop_at_two=True)
-    if landmarks is None:
+    stopped = landmarks is not None and "stopped_at" in landmarks
+    if landmarks is None or stopped:
         scan += _scan(video, info, model, every, progress, after=scan[-1][0] if scan else -1)
     tracks = link_tracks(scan, every)
     track, why = choose_track(tracks, len(scan), person)
     if track is None:
         raise DrakecapError(f"{video}: no person found in the video")
     follow = track if len(tracks) > 1 else None
-    passes = 0 if landmarks is None else 1
-    if landmarks is None or (follow is not None and not _followed(landmarks, follow)):
+    resumed_at = None
+    followed = landmarks is not None and (follow is None or _followed(landmarks, follow))
+    if stopped and followed:
+        # The first pass was with the chosen person up to the second one's arrival: it goes on
+        # from there, guided, and every frame meets the landmark network once.
+        resumed_at = landmarks["stopped_at"]
+        landmarks, _ = _landmark_pass(video, info, model, follow, None, progress, "pose (the chosen person)",
+                                      resume=landmarks)
+        passes = 1
+    elif followed:
+        passes = 1
+    else:
+        # A stopped first pass is not counted: it did not cover the clip.
+        passes = 0 if landmarks is None or stopped else 1
         landmarks, _ = _landmark_pass(video, info, model, follow, None, progress, "pose (the chosen person)")
         passes += 1
     keypoints = _keypoints(landmarks, info)
@@ -91,6 +108,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
         "video": str(Path(video).resolve()), "width": info.width, "height": info.height,
         "fps": info.fps, "rotation_applied_deg": info.rotation, "codec": info.codec,
         "frames_in_container": info.frame_count, "frames_decoded": decoded, "landmark_passes": passes,
+        "first_pass_resumed_at_frame": resumed_at,
         "person": {"chosen": track.summary(len(scan)), "why": why,
                    "candidates": [t.summary(len(scan)) for t in tracks]},
         "filter": {name: int((keypoints.reason == i).sum()) for i, name in enumerate(REASONS)},
@@ -121,32 +139,41 @@ def _scan(video, info, model: BlazePose, every: int, progress, after: int = -1) 
     """The detector alone on every `every`-th frame past `after`: [(frame, time, detections)],
     as _landmark_pass's scan."""
     scan = []
-    for index, time, rgb in tqdm(frames(video, every), total=info.frame_count, desc="people scan",
-                                 unit="frame", disable=not progress, leave=False):
+    for index, time, rgb in tqdm(frames(video, every, prefetch=PREFETCH_FRAMES), total=info.frame_count,
+                                 desc="people scan", unit="frame", disable=not progress, leave=False):
         if rgb is not None and index > after:
             scan.append((index, time, model.detect(rgb)))
     return scan
 
 
 def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress, label: str,
-                   stop_at_two: bool = False):
+                   stop_at_two: bool = False, resume: dict | None = None):
     """One pass of the landmark tracker -> (per-frame arrays, scan).
 
     follow: the track to stay with (None: the detector's first person, as MediaPipe);
     scan_every: also run the detector every so many frames and return what it found,
     [(frame, time, detections)], reusing those detections where the tracker needs one;
-    stop_at_two: stop where the scan first sees two people -> (None, the scan so far).
+    stop_at_two: stop where the scan first sees two people -> (the arrays so far, with
+    "stopped_at", the frame, and "tracker", its state there; the scan so far);
+    resume: such a stopped pass, to go on with from its frame.
     """
     times, indices, pixels, world, presence, scan = [], [], [], [], [], []
     roi, smoother, last_centre = None, RoiSmoother(), None
-    for index, time, rgb in tqdm(frames(video), total=info.frame_count, desc=label, unit="frame",
-                                 disable=not progress, leave=False):
+    start = 0
+    if resume is not None:
+        times, indices, pixels, world = (list(resume[k]) for k in ("times", "indices", "pixels", "world"))
+        presence = list(resume["presence"])
+        roi, smoother, last_centre = resume["tracker"]
+        start = resume["stopped_at"]
+    for index, time, rgb in tqdm(frames(video, prefetch=PREFETCH_FRAMES, start=start), total=info.frame_count,
+                                 initial=start, desc=label, unit="frame", disable=not progress, leave=False):
         detections = None
         if scan_every and index % scan_every == 0:
             detections = model.detect(rgb)
             scan.append((index, time, detections))
             if stop_at_two and len(detections) > 1:
-                return None, scan
+                return {**_arrays(times, indices, pixels, world, presence), "stopped_at": index,
+                        "tracker": (roi, smoother, last_centre)}, scan
         pose = None
         # Guided by a track, nobody is looked for where the scan saw the person out of view.
         in_view = follow is None or follow.frames[0] - follow.every <= index <= follow.frames[-1] + follow.every
@@ -177,17 +204,20 @@ def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress, 
             last_centre = pose.auxiliary[0]
             filtered = smoother(pose.auxiliary)
             roi = roi_from_points(filtered[0], filtered[1])
-    arrays = dict(times=np.array(times), indices=np.array(indices), pixels=np.array(pixels),
-                  world=np.array(world), presence=np.array(presence, np.float32))
-    return arrays, scan
+    return _arrays(times, indices, pixels, world, presence), scan
+
+
+def _arrays(times, indices, pixels, world, presence) -> dict:
+    return dict(times=np.array(times), indices=np.array(indices, int), pixels=np.array(pixels).reshape(-1, 33, 5),
+                world=np.array(world).reshape(-1, 33, 3), presence=np.array(presence, np.float32))
 
 
 def _followed(landmarks: dict, track) -> bool:
-    """Whether a pass stayed with `track` wherever the scan saw it."""
+    """Whether a pass stayed with `track` wherever the scan saw it (in the frames the pass has)."""
     hips = landmarks["pixels"][:, 23:25, :2].mean(axis=1)
     row = {frame: i for i, frame in enumerate(landmarks["indices"])}
     return all(np.linalg.norm(hips[row[frame]] - centre) <= FOLLOW_GATE * track.size
-               for frame, centre in zip(track.frames, track.centres))
+               for frame, centre in zip(track.frames, track.centres) if frame in row)
 
 
 def _keypoints(landmarks: dict, info) -> Keypoints:
@@ -227,8 +257,8 @@ def _write_overlay(video, info, pixels: np.ndarray, path: Path, progress: bool):
     if not writer.isOpened():
         raise DrakecapError(f"{path}: OpenCV cannot write a WebM video here")
     try:
-        for row, (_, _, rgb) in enumerate(tqdm(frames(video), total=len(pixels), desc="overlay",
-                                               unit="frame", disable=not progress, leave=False)):
+        for row, (_, _, rgb) in enumerate(tqdm(frames(video, prefetch=PREFETCH_FRAMES), total=len(pixels),
+                                               desc="overlay", unit="frame", disable=not progress, leave=False)):
             writer.write(cv2.resize(_draw(rgb, pixels[row]), size, interpolation=cv2.INTER_AREA))
     finally:
         writer.release()

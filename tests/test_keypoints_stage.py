@@ -43,6 +43,43 @@ def test_video_reading_gives_size_rate_and_times(tmp_path):
     np.testing.assert_allclose([t for _, t, _ in decoded], np.arange(12) / 24.0, atol=1e-6)
 
 
+def test_frames_decoded_ahead_are_the_same_frames_and_the_thread_ends(tmp_path):
+    import threading
+
+    rng = np.random.default_rng(1)
+    images = [rng.integers(0, 255, (120, 160, 3), np.uint8) for _ in range(12)]
+    path = _write_video(tmp_path / "clip.mp4", images)
+    plain = list(frames(path, every=3))
+    ahead = list(frames(path, every=3, prefetch=2))
+    assert [(i, t) for i, t, _ in ahead] == [(i, t) for i, t, _ in plain]
+    assert all((a is None and b is None) or np.array_equal(a, b) for (_, _, a), (_, _, b) in zip(ahead, plain))
+    assert [i for i, _, _ in frames(path, start=7, prefetch=2)] == list(range(7, 12))
+    # A reader that stops early stops the decoding thread with it; a decoding error reaches the reader.
+    before = threading.active_count()
+    reader = frames(path, prefetch=2)
+    next(reader)
+    reader.close()
+    assert threading.active_count() == before
+    (tmp_path / "bad.mp4").write_bytes(b"not a video" * 10)
+    with pytest.raises(DrakecapError, match="not a video"):
+        list(frames(tmp_path / "bad.mp4", prefetch=2))
+
+
+def test_a_pass_with_the_chosen_person_goes_on_where_a_second_one_appears(tmp_path):
+    """cam02 of the 4-camera clip: the scan sees a second detection late (frame 84); the first
+    pass was with the man all along, so it goes on from there instead of starting again."""
+    video = needs_shared("video", "pose2sim_single_person", "videos", "cam02.mp4")
+    needs_blazepose()
+    keypoints = run_keypoints(video, tmp_path / "out", progress=False)
+    report = json.loads((tmp_path / "out" / "keypoints_report.json").read_text())
+    assert report["landmark_passes"] == 1 and report["first_pass_resumed_at_frame"] is not None
+    assert len(report["person"]["candidates"]) == 2
+    assert np.array_equal(keypoints.frame_index, np.arange(100)) and keypoints.usable.mean() > 0.9
+    chosen = report["person"]["chosen"]
+    hips = keypoints.pixels[:, 23:25, :2].mean(axis=1)
+    assert np.linalg.norm(hips[0] - chosen["start_xy_px"]) < 0.2 * keypoints.info["height"]
+
+
 @pytest.mark.parametrize("content,message", [
     (b"", "not a video"),
     (b"this is a text file, not a video\n" * 50, "not a video"),

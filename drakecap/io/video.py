@@ -9,6 +9,8 @@ frame's own time stamp rather than index / fps.
 from __future__ import annotations
 
 import os
+import queue
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -68,9 +70,15 @@ def video_info(path) -> VideoInfo:
     return info
 
 
-def frames(path, every: int = 1) -> Iterator[tuple[int, float, np.ndarray | None]]:
-    """(index, time in s, RGB frame) for every frame; the frame is None where index % every != 0
-    (those are decoded but not converted, which is most of the cost of skipping them)."""
+def frames(path, every: int = 1, prefetch: int = 0, start: int = 0) -> Iterator[tuple[int, float, np.ndarray | None]]:
+    """(index, time in s, RGB frame) for every frame from `start` on; the frame is None where
+    index % every != 0 (those are decoded but not converted, which is most of the cost of
+    skipping them; frames before `start` are decoded and not yielded). `prefetch` > 0: decode
+    in a thread of its own, up to that many frames ahead (OpenCV's decoder releases the GIL,
+    so decoding overlaps the caller's work on another core)."""
+    if prefetch > 0:
+        yield from _prefetched(path, every, prefetch, start)
+        return
     capture, info = open_video(path)
     index = 0
     previous_time = -np.inf
@@ -80,15 +88,53 @@ def frames(path, every: int = 1) -> Iterator[tuple[int, float, np.ndarray | None
             if not np.isfinite(time) or time <= previous_time:
                 time = index / info.fps                     # containers without usable stamps
             previous_time = time
-            if index % every == 0:
-                ok, frame = capture.retrieve()
-                if not ok:
-                    raise DrakecapError(f"{info.path}: frame {index} could not be decoded")
-                yield index, time, cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
-            else:
-                yield index, time, None
+            if index >= start:
+                if index % every == 0:
+                    ok, frame = capture.retrieve()
+                    if not ok:
+                        raise DrakecapError(f"{info.path}: frame {index} could not be decoded")
+                    yield index, time, cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+                else:
+                    yield index, time, None
             index += 1
     finally:
         capture.release()
     if index == 0:
         raise DrakecapError(f"{info.path}: the video has no frames that can be decoded")
+
+
+def _prefetched(path, every: int, depth: int, start: int):
+    """`frames` decoded by a thread into a queue of `depth`; the thread stops when the reader
+    stops reading (a generator closed early) and its errors are raised in the reader."""
+    done = object()
+    ahead: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def produce():
+        try:
+            for item in frames(path, every, start=start):
+                while not stop.is_set():
+                    try:
+                        ahead.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            ahead.put(done)
+        except BaseException as error:          # noqa: BLE001  (handed to the reader)
+            ahead.put(error)
+
+    worker = threading.Thread(target=produce, name="drakecap-decode", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = ahead.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join()
