@@ -3,7 +3,7 @@
     python benchmarks/muscles_vs_opensim.py [--data ../shared/data] [--trials STS1 squats1 walking1]
 
 Both start from the same IK (drakecap ik of the markers, LaiUhlrich2022 scaled on static1;
-OpenSim's model scaled by the same factors) and the same force plates (plate 1 on calcn_r,
+OpenSim's model scaled by the same factors), filtered once at 6 Hz, and the same force plates (plate 1 on calcn_r,
 plate 2 on calcn_l). drakecap: `drakecap id` then `drakecap muscles` (rigid-tendon De Groote
 muscles, activation dynamics). OpenSim: StaticOptimization (sum of squared activations, every
 frame apart, inextensible tendons) of the model with its muscles made DeGrooteFregly2016Muscles
@@ -31,6 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import lab_validation_arguments  # noqa: E402
 from muscle_paths import _opensim_model  # noqa: E402
 
+from drakecap.filters import smooth_derivatives  # noqa: E402
+from drakecap.io.kinematics_file import read_kinematics, write_kinematics  # noqa: E402
 from drakecap.io.moments_file import MOMENTS_FILE, Kinetics  # noqa: E402
 from drakecap.io.opensim_files import read_storage  # noqa: E402
 from drakecap.kinematics import run_ik  # noqa: E402
@@ -109,7 +111,7 @@ def _opensim_so(model, state, actuated: list[str], kinematics: Path, loads: Path
 <use_muscle_physiology>true</use_muscle_physiology><optimizer_convergence_criterion>0.0001</optimizer_convergence_criterion>
 <optimizer_max_iterations>200</optimizer_max_iterations></StaticOptimization></objects></AnalysisSet>
 <external_loads_file>{loads}</external_loads_file><coordinates_file>{kinematics}</coordinates_file>
-<lowpass_cutoff_frequency_for_coordinates>{CUTOFF_HZ}</lowpass_cutoff_frequency_for_coordinates>
+<lowpass_cutoff_frequency_for_coordinates>-1</lowpass_cutoff_frequency_for_coordinates>
 </AnalyzeTool></OpenSimDocument>""")
     begin = time.perf_counter()
     osim.AnalyzeTool(str(setup)).run()
@@ -201,9 +203,14 @@ def main() -> int:
         t0, t1 = _window(trial, kinematics.time, kinematics.column("pelvis_ty"))
         loads = out / "loads.xml"
         _loads_xml(loads, subject / f"ID/{trial}_grf.mot")
-        run_id(kinematics_path=out / "ik/kinematics.mot", model=str(out / "ik/model"),
+        # Both filter the kinematics the same way once (6 Hz, ours), and neither again: the
+        # moments then differ only by the two inverse dynamics (0.1 Nm, id_vs_opensim.py).
+        time_s, values = read_kinematics(out / "ik/kinematics.mot", skeleton)
+        filtered, _, _ = smooth_derivatives(time_s, values, CUTOFF_HZ)
+        write_kinematics(out / "filtered.mot", skeleton, time_s, filtered)
+        run_id(kinematics_path=out / "filtered.mot", model=str(out / "ik/model"),
                grf_path=subject / f"ID/{trial}_grf.mot", external_forces_path=loads, out_dir=out / "id",
-               cutoff_hz=CUTOFF_HZ, start=t0, end=t1, quiet=True)
+               cutoff_hz=None, start=t0, end=t1, quiet=True)
         # StaticOptimization leaves the fibres' passive forces out (it overrides each muscle's
         # force with activation x active force) and solves every frame apart: the same problem
         # is drakecap's with passive_forces and activation_dynamics off. Then drakecap's
@@ -221,7 +228,7 @@ def main() -> int:
         peers = {}
         for de_groote in (True, False):
             model, state = _opensim_model(args.data / "models/LaiUhlrich2022.osim", skeleton)
-            peers[de_groote] = _opensim_so(model, state, report["actuated_coordinates"], out / "ik/kinematics.mot",
+            peers[de_groote] = _opensim_so(model, state, report["actuated_coordinates"], out / "filtered.mot",
                                            loads, out, t0, t1, de_groote)
         theirs, their_wall = peers[True]
         print(f"\n== {trial}: {t0:.2f}-{t1:.2f} s, {report['knots']} knots; drakecap muscles {our_wall:.1f} s "
