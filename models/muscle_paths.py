@@ -218,24 +218,7 @@ class MusclePaths:
             live = still
             if not live:
                 break
-        per_frame = paths
-        # Straight segments per frame, padded to one list of (T, 3) arrays with NaN.
-        n = max(len(p) for p in per_frame) - 1
-        segments = []
-        for s in range(n):
-            a = np.full((T, 3), np.nan)
-            b = np.full((T, 3), np.nan)
-            bodies = set()
-            for k, path in enumerate(per_frame):
-                if s + 1 < len(path):
-                    e, f = path[s], path[s + 1]
-                    a[k], b[k] = e[3], f[3]
-                    bodies.add((e[2], f[2]))
-            for body_a, body_b in bodies:
-                mask = np.array([s + 1 < len(p) and (p[s][2], p[s + 1][2]) == (body_a, body_b) for p in per_frame])
-                segments.append((body_a, np.where(mask[:, None], a, np.nan), body_b,
-                                 np.where(mask[:, None], b, np.nan)))
-        return lengths, segments
+        return lengths, _padded_segments(paths)
 
     def _apply_wrap(self, muscle, w, wrap, slot, frames, paths, X_WC, results):
         """One wrap object over `frames`: its old points out, then each segment of its range
@@ -304,6 +287,18 @@ class MusclePaths:
                 tau += np.einsum("ti,tiv->tv", np.cross(r, f), J_WB[:, i, :3]) \
                     + np.einsum("ti,tiv->tv", f, J_WB[:, i, 3:])
         return np.einsum("tqn,tq->tn", G, tau)
+
+
+def _padded_segments(paths: list[list]) -> list:
+    """Each frame's path -> its segments as [(body_a, p_Wa (T, 3), body_b, p_Wb (T, 3))], one per
+    position along the path and pair of bodies, NaN in the frames that lack it."""
+    T = len(paths)
+    segments = {}
+    for k, path in enumerate(paths):
+        for s, (a, b) in enumerate(zip(path[:-1], path[1:])):
+            p_a, p_b = segments.setdefault((s, a[2], b[2]), (np.full((T, 3), np.nan), np.full((T, 3), np.nan)))
+            p_a[k], p_b[k] = a[3], b[3]
+    return [(body_a, p_a, body_b, p_b) for (_, body_a, body_b), (p_a, p_b) in segments.items()]
 
 
 def _path_length(path) -> float:
