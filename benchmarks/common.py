@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 from pathlib import Path
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
 
-def lab_validation_arguments(description: str, other_trials: tuple[str, ...] = ()
+def lab_validation_arguments(description: str, other_trials: tuple[str, ...] = (), opensim: bool = False
                              ) -> tuple[argparse.Namespace, Path | None]:
     """--data and --trials (the subject's, then `other_trials`, from other
-    data sets); -> (arguments, the subject folder or None if absent)."""
+    data sets); -> (arguments, the subject folder or None if absent, or if `opensim`, the
+    peer, is wanted and not installed)."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--trials", nargs="+", default=["walking1", "squats1", "STS1", *other_trials])
@@ -21,6 +23,9 @@ def lab_validation_arguments(description: str, other_trials: tuple[str, ...] = (
     subject = args.data / "mocap/labvalidation_subject4"
     if not subject.is_dir():
         print(f"no lab-validation data at {subject}: nothing to benchmark")
+        return args, None
+    if opensim and importlib.util.find_spec("opensim") is None:
+        print("opensim is not installed (pip install opensim==4.6): no peer to compare with")
         return args, None
     return args, subject
 

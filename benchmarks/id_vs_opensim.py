@@ -67,13 +67,8 @@ def _opensim_id(osim_model: Path, kinematics: Path, loads: Path, work: Path, tri
 
 
 def main() -> int:
-    args, subject = lab_validation_arguments(__doc__.splitlines()[0])
+    args, subject = lab_validation_arguments(__doc__.splitlines()[0], opensim=True)
     if subject is None:
-        return 1
-    try:
-        import opensim  # noqa: F401
-    except ImportError:
-        print("opensim is not installed (pip install opensim==4.6): no peer to compare with")
         return 1
     work = Path(tempfile.mkdtemp(prefix="id_bench_"))
     osim_model = subject / "Models/optimized_scale_and_markers.osim"

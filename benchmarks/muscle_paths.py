@@ -94,13 +94,8 @@ def _opensim_paths(model, state, names, coordinates, muscles, columns):
 
 
 def main() -> int:
-    args, subject = lab_validation_arguments(__doc__.splitlines()[0])
+    args, subject = lab_validation_arguments(__doc__.splitlines()[0], opensim=True)
     if subject is None:
-        return 1
-    try:
-        import opensim  # noqa: F401
-    except ImportError:
-        print("opensim is not installed (pip install opensim==4.6): no peer to compare with")
         return 1
     osim_path = args.data / "models/LaiUhlrich2022.osim"
     work = Path(tempfile.mkdtemp(prefix="muscle_paths_"))

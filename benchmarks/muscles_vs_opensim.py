@@ -183,13 +183,8 @@ def _as_opensim_computes_it(out: Path, data: Path, theirs, weight: float) -> lis
 
 
 def main() -> int:
-    args, subject = lab_validation_arguments(__doc__.splitlines()[0])
+    args, subject = lab_validation_arguments(__doc__.splitlines()[0], opensim=True)
     if subject is None:
-        return 1
-    try:
-        import opensim  # noqa: F401
-    except ImportError:
-        print("opensim is not installed (pip install opensim==4.6): no peer to compare with")
         return 1
     trials = args.trials if args.trials != ["walking1", "squats1", "STS1"] else ["STS1", "squats1", "walking1"]
     work = Path(tempfile.mkdtemp(prefix="muscles_bench_"))
