@@ -25,6 +25,7 @@ from drakecap.config import ACTIVITIES, STAGES, load_config, settings_dict
 from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, write_json
 from drakecap.io.moments_file import MOMENTS_FILE
+from drakecap.models.skeleton import SKELETON_FILE
 from drakecap.quality import muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
 from drakecap.solvers.scaling import check_subject
 
@@ -175,10 +176,11 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                             log(f"muscles: repetition {k} ({start:g}-{end:g} s) failed")
 
                 try:
-                    stage("muscles", {"moments": file_hash(out / "dynamics" / MOMENTS_FILE),
-                                      "kinematics": file_hash(out / "dynamics" / "kinematics_sim.mot"),
-                                      "windows": windows, "config": _config_hash(chosen, "muscles")},
-                          solve_muscles)
+                    # The dynamics' stamp covers every window's moments (its kinematics, windows,
+                    # settings and version).
+                    dynamics_stamp = json.loads((out / "dynamics" / STAMP).read_text())["signature"]
+                    stage("muscles", {"dynamics": dynamics_stamp, "model": file_hash(ik / "model" / SKELETON_FILE),
+                                      "config": _config_hash(chosen, "muscles")}, solve_muscles)
                 except DrakecapError as error:
                     failure = error
                     summary["stages"]["muscles"] = {"error": str(error)}

@@ -25,6 +25,7 @@ from drakecap.errors import DrakecapError
 from drakecap.io.kinematics_file import read_kinematics
 from drakecap.io.opensim_files import R_GW, read_storage, read_trc
 from drakecap.io.outputs import check_output_file
+from drakecap.models.muscle_paths import MusclePaths
 from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
 
@@ -162,8 +163,6 @@ def _muscle_lines(meshcat, sp, coordinates, activations_path):
     far, their objects set; None without muscles."""
     if activations_path is None or not sp.skeleton.muscles:
         return None
-    from drakecap.models.muscle_paths import MusclePaths
-
     activations = read_storage(activations_path)
     names = [m.name for m in sp.skeleton.muscles if m.name in activations.labels]
     lines = MusclePaths(sp, names).lines(coordinates)
