@@ -90,7 +90,7 @@ def activation_rate_bounds(a: np.ndarray, activation_s: float = ACTIVATION_TIME_
     """De Groote et al. (2016)'s activation dynamics, da/dt = (u - a) / tau(a, u), with
     tau = tau_a s(a) when u > a, else tau_d / s(a), s(a) = 0.5 + 1.5 a, for excitations u
     in [0, 1]: the fastest rise g(a) = (1 - a) / (tau_a s(a)) (convex in a) and the fastest
-    fall h(a) = -a s(a) / tau_d (concave), and their slopes: -> (g, dg/da, h, dh/da) (1/s),
+    fall f(a) = -a s(a) / tau_d (concave), and their slopes: -> (g, dg/da, f, df/da) (1/s),
     each shaped as `a`."""
     a = np.asarray(a, dtype=float)
     s = 0.5 + 1.5 * a

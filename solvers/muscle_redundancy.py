@@ -1,13 +1,13 @@
 """The muscle redundancy problem: activations that reproduce given joint moments.
 
-Problem (described apart from its solver), on K knots t_k with weights h_k (trapezoid);
+Problem (described apart from its solver), on K knots t_k with weights w_k (trapezoid);
 unknowns per knot: activations a_k (M,) and reserve controls e_k (C,) of the C
 muscle-actuated coordinates:
 
-    min  sum_k h_k ( w_a |a_k|^2 + w_r |e_k|^2 )                     goals "activations", "reserves"
+    min  sum_k w_k ( c_a |a_k|^2 + c_r |e_k|^2 )                     goals "activations", "reserves"
     s.t. moments_k:    R_k^T (a_k * F_active,k + F_passive,k) + e_k r_opt = tau_k    (every knot)
-         activation_k: h(a_{k+1}) <= (a_{k+1} - a_k) / (t_{k+1} - t_k) <= g(a_{k+1})
-                       g(a) = (1 - a) / (tau_a s(a)),  h(a) = -a s(a) / tau_d,  s(a) = 0.5 + 1.5 a
+         activation_k: f(a_{k+1}) <= (a_{k+1} - a_k) / (t_{k+1} - t_k) <= g(a_{k+1})
+                       g(a) = (1 - a) / (tau_a s(a)),  f(a) = -a s(a) / tau_d,  s(a) = 0.5 + 1.5 a
          bounds:       a_min <= a_k <= 1
 
 with R_k (M, C) the moment arms, F_active/F_passive the rigid-tendon forces
