@@ -93,8 +93,9 @@ def convert_osim(osim_path: str | Path, *, marker_set: str | Path | None = None,
                         markers=list(markers.values()),
                         gravity=_floats(model.findtext("gravity", f"0 {-GRAVITY} 0"), 3).tolist(),
                         source=f"converted by drakecap from {Path(osim_path).name}",
-                        wrap_cylinders=_wrap_cylinders(model))
-    skeleton.muscles = _muscles(model, skeleton)
+                        wrap_cylinders=[])
+    skeleton.wrap_cylinders, inactive = _wrap_cylinders(model)
+    skeleton.muscles = _muscles(model, skeleton, inactive)
     if ik_setup is not None:
         weights = _marker_weights(_parse(ik_setup, "InverseKinematicsTool"))
         for marker in skeleton.markers:
@@ -132,11 +133,12 @@ def _contact(path, skeleton: Skeleton) -> ContactModel:
 
 _PATH_POINT_TYPES = {"PathPoint"}
 _UNSUPPORTED_PATH_POINTS = {"ConditionalPathPoint", "MovingPathPoint"}
-_QUADRANTS = {"all", "x", "-x", "y", "-y", "+x", "+y"}
+_QUADRANTS = {"all", "x", "-x", "y", "-y"}      # after "+x" -> "x"
 
 
-def _wrap_cylinders(model: ET.Element) -> list[WrapCylinder]:
-    cylinders = []
+def _wrap_cylinders(model: ET.Element) -> tuple[list[WrapCylinder], set[str]]:
+    """The active wrap cylinders, and the names of the inactive ones (paths skip those)."""
+    cylinders, inactive = [], set()
     for body in [*_objects(model, "BodySet"), *model.iter("Ground")]:
         for element in _objects(body, "WrapObjectSet"):
             name = element.get("name")
@@ -144,7 +146,8 @@ def _wrap_cylinders(model: ET.Element) -> list[WrapCylinder]:
                 raise DrakecapError(f"wrap object {name} is a {element.tag}: only WrapCylinder "
                                     "is supported")
             if (element.findtext("active") or "true").strip() == "false":
-                continue                    # and the paths' PathWraps over it are dropped
+                inactive.add(name)
+                continue
             quadrant = (element.findtext("quadrant") or "all").strip().lower().replace("+", "")
             if quadrant not in _QUADRANTS:
                 raise DrakecapError(f"wrap cylinder {name}: unknown quadrant {quadrant!r}")
@@ -154,14 +157,12 @@ def _wrap_cylinders(model: ET.Element) -> list[WrapCylinder]:
                 name=name, body="ground" if body.tag == "Ground" else body.get("name"),
                 X_BW=_pose(X_BW), radius=float(element.findtext("radius")),
                 length=float(element.findtext("length") or 1.0), quadrant=quadrant))
-    return cylinders
+    return cylinders, inactive
 
 
-def _muscles(model: ET.Element, skeleton: Skeleton) -> list[Muscle]:
+def _muscles(model: ET.Element, skeleton: Skeleton, inactive: set[str]) -> list[Muscle]:
     bodies = {b.name for b in skeleton.bodies} | {"ground"}
     cylinders = {w.name for w in skeleton.wrap_cylinders}
-    inactive = {w.get("name") for w in model.iter() if w.tag.startswith("Wrap")
-                and (w.findtext("active") or "true").strip() == "false"}
     muscles = []
     for element in _objects(model, "ForceSet"):
         if not element.tag.endswith("Muscle"):
