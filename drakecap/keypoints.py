@@ -4,9 +4,10 @@ The landmark pass follows the subject's region from frame to frame as MediaPipe 
 re-detects whenever the person is lost; the detector also scans about five frames a
 second to find the people in view and choose the subject. The first landmark pass runs as
 MediaPipe's (whoever the detector finds first) and scans on the way: for one person in
-view it is the only pass. As soon as the scan sees two people (or from the start, with
---person) it stops, the scan goes on alone (the detector only, the other frames decoded
-but not converted), and one landmark pass follows the chosen person.
+view it is the only pass. Where two scanned frames running see someone other than the
+person it follows (or from the start, with --person), it stops, the scan goes on alone on
+the same decoder, and the chosen person is followed: from there, if the pass was with
+them, else by one pass from the start.
 Frames are then filtered for quality (person size, image edges, confident landmarks);
 the reasons are kept per frame.
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import threading
 from pathlib import Path
 
 import cv2
@@ -28,8 +30,8 @@ from drakecap.io.keypoints_file import LANDMARK_NAMES, REASONS, Keypoints
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.io.video import frames, video_info
 from drakecap.pose.blazepose import MIN_PRESENCE, BlazePose, RoiSmoother, roi_from_points
-from drakecap.pose.tracking import (FOLLOW_GATE, choose_track, is_following, link_tracks,
-                                     pick_detection)
+from drakecap.pose.tracking import (FOLLOW_GATE, choose_track, distinct, is_following,
+                                     link_tracks, others_in_view, pick_detection)
 from drakecap.threads import set_threads
 
 SCAN_RATE_HZ = 5.0
@@ -61,7 +63,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     """Writes OUT/keypoints.npz, OUT/camera.yaml, OUT/keypoints_report.json
     (and OUT/overlay.webm with `overlay`); returns the keypoints. `model`: a BlazePose to
     reuse across videos (building one takes about a second); `threads`: see drakecap.threads."""
-    set_threads(threads)
+    threads = set_threads(threads)
     check_output_folder(out_dir)
     info = video_info(video)
     camera = camera_for_video(info.width, info.height, calibration, device,
@@ -69,14 +71,26 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     model = model or BlazePose()
 
     every = max(1, round(info.fps / SCAN_RATE_HZ))
-    # Where someone is to be chosen, the pass as MediaPipe's would likely follow the wrong one
-    # and run again in full (the demo: 6 s for its 230 frames); the scan alone costs its
-    # decoding and a detection every `every` frames (1.7 s).
-    landmarks, scan = (None, []) if person is not None else _landmark_pass(
-        video, info, model, None, every, progress, "pose (and people scan)", stop_at_two=True)
-    stopped = landmarks is not None and "stopped_at" in landmarks
-    if landmarks is None or stopped:
-        scan += _scan(video, info, model, every, progress, after=scan[-1][0] if scan else -1)
+    # Where someone else is in view, the pass as MediaPipe's may be following the wrong one
+    # (the example video: the man on the box, whom the detector hardly sees, for all of it).
+    # On one thread, the detector runs in the decoding thread while the landmark network runs
+    # here (with more, two networks at once would oversubscribe the cores); alone, the scan
+    # detects here, beside the decoding.
+    in_decoder = threading.Event()
+    if person is None and threads == 1:
+        in_decoder.set()
+    source = _frames(video, model, every, in_decoder=in_decoder)
+    try:
+        landmarks, scan = (None, []) if person is not None else _landmark_pass(
+            source, info, model, None, progress, "pose (and people scan)", scan_every=every,
+            stop_at_others=True)
+        stopped = landmarks is not None and "stopped_at" in landmarks
+        if landmarks is None or stopped:
+            in_decoder.clear()
+            scan += _scan(source, info, model, every, progress,
+                          initial=0 if landmarks is None else landmarks["stopped_at"] + 1)
+    finally:
+        source.close()
     tracks = link_tracks(scan, every)
     track, why = choose_track(tracks, len(scan), person)
     if track is None:
@@ -85,18 +99,23 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     resumed_at = None
     followed = landmarks is not None and (follow is None or _followed(landmarks, follow))
     if stopped and followed:
-        # The first pass was with the chosen person up to the second one's arrival: it goes on
+        # The first pass was with the chosen person up to the other one's arrival: it goes on
         # from there, guided, and every frame meets the landmark network once.
         resumed_at = landmarks["stopped_at"]
-        landmarks, _ = _landmark_pass(video, info, model, follow, None, progress, "pose (the chosen person)",
-                                      resume=landmarks)
+        landmarks, _ = _landmark_pass(_frames(video, model, start=resumed_at), info, model, follow, progress,
+                                      "pose (the chosen person)", resume=landmarks)
+        # As a pass guided from the start: nobody where the scan did not see the chosen person.
+        away = ((landmarks["indices"] < follow.frames[0] - every)
+                | (landmarks["indices"] > follow.frames[-1] + every))
+        landmarks["pixels"][away], landmarks["world"][away], landmarks["presence"][away] = np.nan, np.nan, 0
         passes = 1
     elif followed:
         passes = 1
     else:
         # A stopped first pass is not counted: it did not cover the clip.
         passes = 0 if landmarks is None or stopped else 1
-        landmarks, _ = _landmark_pass(video, info, model, follow, None, progress, "pose (the chosen person)")
+        landmarks, _ = _landmark_pass(_frames(video, model), info, model, follow, progress,
+                                      "pose (the chosen person)")
         passes += 1
     keypoints = _keypoints(landmarks, info)
 
@@ -135,75 +154,106 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     return keypoints
 
 
-def _scan(video, info, model: BlazePose, every: int, progress, after: int = -1) -> list:
-    """The detector alone on every `every`-th frame past `after`: [(frame, time, detections)],
-    as _landmark_pass's scan."""
+def _frames(video, model: BlazePose, scan_every: int | None = None, start: int = 0,
+            in_decoder: threading.Event | None = None):
+    """`frames` decoded ahead, each with the detector's answer where the scan looks at it
+    (every `scan_every`-th frame, while `in_decoder` is set; None elsewhere), found in the
+    decoding thread: the scan then costs the landmark pass nothing on a second core."""
+    def detect(index, time, rgb):
+        if scan_every and index % scan_every == 0 and (in_decoder is None or in_decoder.is_set()):
+            return model.detect(rgb)
+        return None
+
+    return frames(video, prefetch=PREFETCH_FRAMES, start=start, prepare=detect)
+
+
+def _scan(source, info, model: BlazePose, every: int, progress, initial: int = 0) -> list:
+    """The rest of `source` (from _frames) read for the detections on every `every`-th frame
+    alone, taken from `source` where it has them, else found here (beside the decoding
+    thread): [(frame, time, distinct detections)], as _landmark_pass's scan."""
     scan = []
-    for index, time, rgb in tqdm(frames(video, every, prefetch=PREFETCH_FRAMES), total=info.frame_count,
-                                 desc="people scan", unit="frame", disable=not progress, leave=False):
-        if rgb is not None and index > after:
-            scan.append((index, time, model.detect(rgb)))
+    with tqdm(total=info.frame_count, initial=initial, desc="people scan", unit="frame",
+              disable=not progress, leave=False) as bar:
+        for index, time, rgb, detections in source:
+            bar.update()
+            detections = _scanned(model, every, index, rgb, detections)
+            if detections is not None:
+                scan.append((index, time, distinct(detections)))
     return scan
 
 
-def _landmark_pass(video, info, model: BlazePose, follow, scan_every, progress, label: str,
-                   stop_at_two: bool = False, resume: dict | None = None):
-    """One pass of the landmark tracker -> (per-frame arrays, scan).
+def _scanned(model: BlazePose, every: int | None, index: int, rgb, detections):
+    """A scanned frame's detections: the decoding thread's, else found here; None off the scan."""
+    if detections is None and every and index % every == 0:
+        detections = model.detect(rgb)
+    return detections
+
+
+def _landmark_pass(source, info, model: BlazePose, follow, progress, label: str, scan_every: int | None = None,
+                   stop_at_others: bool = False, resume: dict | None = None):
+    """One pass of the landmark tracker over `source` (from _frames) -> (per-frame arrays, scan).
 
     follow: the track to stay with (None: the detector's first person, as MediaPipe);
-    scan_every: also run the detector every so many frames and return what it found,
-    [(frame, time, detections)], reusing those detections where the tracker needs one;
-    stop_at_two: stop where the scan first sees two people -> (the arrays so far, with
-    "stopped_at", the frame, and "tracker", its state there; the scan so far);
-    resume: such a stopped pass, to go on with from its frame.
+    scan_every: also scan every so many frames (the detections `source` carries, else found
+    here) and return what it found, [(frame, time, distinct detections)]; the tracker takes
+    those detections where it needs one;
+    stop_at_others: stop where two scanned frames running see someone other than the person
+    followed -> (the arrays so far, with "stopped_at", the frame, and "tracker", its state
+    there; the scan so far), `source` left at that frame;
+    resume: such a stopped pass, to go on with (`source` starting at its frame).
     """
     times, indices, pixels, world, presence, scan = [], [], [], [], [], []
     roi, smoother, last_centre = None, RoiSmoother(), None
-    start = 0
+    start, seen_others = 0, 0
     if resume is not None:
         times, indices, pixels, world = (list(resume[k]) for k in ("times", "indices", "pixels", "world"))
         presence = list(resume["presence"])
         roi, smoother, last_centre = resume["tracker"]
         start = resume["stopped_at"]
-    for index, time, rgb in tqdm(frames(video, prefetch=PREFETCH_FRAMES, start=start), total=info.frame_count,
-                                 initial=start, desc=label, unit="frame", disable=not progress, leave=False):
-        detections = None
-        if scan_every and index % scan_every == 0:
-            detections = model.detect(rgb)
-            scan.append((index, time, detections))
-            if stop_at_two and len(detections) > 1:
-                return {**_arrays(times, indices, pixels, world, presence), "stopped_at": index,
-                        "tracker": (roi, smoother, last_centre)}, scan
-        pose = None
-        # Guided by a track, nobody is looked for where the scan saw the person out of view.
-        in_view = follow is None or follow.frames[0] - follow.every <= index <= follow.frames[-1] + follow.every
-        for _ in range(2 if in_view else 0):   # a lost or swapped person is re-detected at once
-            if roi is None:
-                if detections is None:
-                    detections = model.detect(rgb)
-                detection = pick_detection(detections, follow, index, last_centre)
-                if detection is None:
+    # A bar updated by hand: a bar wrapping `source` would close it on an early return.
+    with tqdm(total=info.frame_count, initial=start, desc=label, unit="frame", disable=not progress,
+              leave=False) as bar:
+        for index, time, rgb, detections in source:
+            bar.update()
+            detections = _scanned(model, scan_every, index, rgb, detections)
+            if detections is not None:
+                scan.append((index, time, distinct(detections)))
+                if stop_at_others:
+                    others = others_in_view(scan[-1][2], last_centre if roi is not None else None)
+                    seen_others = seen_others + 1 if others else 0
+                if seen_others >= 2:
+                    return {**_arrays(times, indices, pixels, world, presence), "stopped_at": index,
+                            "tracker": (roi, smoother, last_centre)}, scan
+            pose = None
+            # Guided by a track, nobody is looked for where the scan saw the person out of view.
+            in_view = follow is None or follow.frames[0] - follow.every <= index <= follow.frames[-1] + follow.every
+            for _ in range(2 if in_view else 0):   # a lost or swapped person is re-detected at once
+                if roi is None:
+                    if detections is None:
+                        detections = model.detect(rgb)
+                    detection = pick_detection(detections, follow, index, last_centre)
+                    if detection is None:
+                        break
+                    roi = model.roi_from_detection(detection)
+                    smoother.reset()
+                pose = model.landmarks(rgb, roi)
+                if pose.presence >= MIN_PRESENCE and is_following(pose.auxiliary[0], follow, index):
                     break
-                roi = model.roi_from_detection(detection)
+                pose, roi = None, None
                 smoother.reset()
-            pose = model.landmarks(rgb, roi)
-            if pose.presence >= MIN_PRESENCE and is_following(pose.auxiliary[0], follow, index):
-                break
-            pose, roi = None, None
-            smoother.reset()
-        times.append(time)
-        indices.append(index)
-        if pose is None:
-            pixels.append(np.full((33, 5), np.nan, np.float32))
-            world.append(np.full((33, 3), np.nan, np.float32))
-            presence.append(0.0)
-        else:
-            pixels.append(pose.landmarks)
-            world.append(pose.world)
-            presence.append(pose.presence)
-            last_centre = pose.auxiliary[0]
-            filtered = smoother(pose.auxiliary)
-            roi = roi_from_points(filtered[0], filtered[1])
+            times.append(time)
+            indices.append(index)
+            if pose is None:
+                pixels.append(np.full((33, 5), np.nan, np.float32))
+                world.append(np.full((33, 3), np.nan, np.float32))
+                presence.append(0.0)
+            else:
+                pixels.append(pose.landmarks)
+                world.append(pose.world)
+                presence.append(pose.presence)
+                last_centre = pose.auxiliary[0]
+                filtered = smoother(pose.auxiliary)
+                roi = roi_from_points(filtered[0], filtered[1])
     return _arrays(times, indices, pixels, world, presence), scan
 
 

@@ -11,8 +11,8 @@ from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import REASONS, Keypoints
 from drakecap.io.video import frames, video_info
 from drakecap.keypoints import frame_quality, run_keypoints
-from drakecap.pose.blazepose import Detection
-from drakecap.pose.tracking import choose_track, link_tracks, pick_detection
+from drakecap.pose.blazepose import BlazePose, Detection, Pose
+from drakecap.pose.tracking import choose_track, distinct, link_tracks, others_in_view, pick_detection
 from helpers import needs_blazepose, needs_shared
 
 
@@ -65,19 +65,94 @@ def test_frames_decoded_ahead_are_the_same_frames_and_the_thread_ends(tmp_path):
         list(frames(tmp_path / "bad.mp4", prefetch=2))
 
 
-def test_a_pass_with_the_chosen_person_goes_on_where_a_second_one_appears(tmp_path):
-    """cam02 of the 4-camera clip: the scan sees a second detection late (frame 84); the first
-    pass was with the man all along, so it goes on from there instead of starting again."""
+class _Blobs:
+    """BlazePose's stand-in over clips of white blocks on black: the detector finds each block
+    (a person whose region is 200 px), the landmark model the block nearest its region. The
+    stage's own logic (scan, stop, choice, resumed or guided pass) runs on it unchanged."""
+
+    roi_from_detection = staticmethod(BlazePose.roi_from_detection)
+
+    @staticmethod
+    def _blocks(rgb):
+        count, _, _, centres = cv2.connectedComponentsWithStats((rgb[..., 0] > 128).astype(np.uint8))
+        return centres[1:]
+
+    def detect(self, rgb):
+        return [_detection(x, y, size=200.0) for x, y in self._blocks(rgb)]
+
+    def landmarks(self, rgb, roi):
+        blocks = self._blocks(rgb)
+        near = [b for b in blocks if np.hypot(b[0] - roi.x, b[1] - roi.y) < roi.size / 2]
+        if not near:
+            return Pose(np.zeros((33, 5), np.float32), np.zeros((33, 3), np.float32), 0.0, np.zeros((2, 2)))
+        x, y = min(near, key=lambda b: np.hypot(b[0] - roi.x, b[1] - roi.y))
+        landmarks = np.column_stack([x + np.linspace(-20, 20, 33), y + np.linspace(-100, 100, 33),
+                                     np.zeros(33), np.ones(33), np.ones(33)]).astype(np.float32)
+        landmarks[23:25, :2] = x, y
+        return Pose(landmarks, np.zeros((33, 3), np.float32), 1.0, np.array([[x, y], [x, y - 80.0]]))
+
+
+def _blocks_clip(path, people, frames=90):
+    """A 30 fps clip of `people`: functions frame -> (x, y) in pixels, or None where away."""
+    images = []
+    for t in range(frames):
+        image = np.zeros((480, 640, 3), np.uint8)
+        for where in people:
+            if where(t) is not None:
+                x, y = (int(v) for v in where(t))
+                image[y - 30:y + 30, x - 10:x + 10] = 255
+        images.append(image)
+    return _write_video(path, images)
+
+
+def test_distinct_people_and_others_in_view():
+    one, twice, other = _detection(300, 700), _detection(310, 690, size=440), _detection(1200, 700)
+    assert distinct([one, twice, other]) == [one, other]
+    assert others_in_view([one, other], followed=np.array([305.0, 700.0])) == 1
+    assert others_in_view([one], followed=np.array([305.0, 700.0])) == 0
+    assert others_in_view([one, other], followed=None) == 1
+
+
+def test_a_bystander_followed_first_is_dropped_for_the_walker(tmp_path):
+    """The detector finds the bystander first, so the pass as MediaPipe's follows them; where
+    the walker is seen twice running it stops, and one pass follows the walker, who moves
+    most, wherever the scan saw them."""
+    walker = lambda t: (600 - 5 * (t - 30), 300) if t >= 30 else None  # noqa: E731
+    clip = _blocks_clip(tmp_path / "clip.mp4", [lambda t: (60, 120), walker])
+    keypoints = run_keypoints(clip, tmp_path / "out", progress=False, model=_Blobs())
+    report = json.loads((tmp_path / "out" / "keypoints_report.json").read_text())
+    assert report["landmark_passes"] == 1 and report["first_pass_resumed_at_frame"] is None
+    assert len(report["person"]["candidates"]) == 2 and "moved most" in report["person"]["why"]
+    hips = keypoints.pixels[:, 23, :2]
+    assert np.isnan(hips[:24]).all()
+    np.testing.assert_allclose(hips[30:, 0], [600 - 5 * (t - 30) for t in range(30, 90)], atol=1.5)
+
+
+def test_a_pass_with_the_chosen_person_goes_on_where_someone_else_appears(tmp_path):
+    """The walker from the start, a bystander from frame 40: the pass stops where the scan
+    sees them twice running (frame 48), and goes on from there, as a pass guided from the
+    start (--person) would have followed the walker."""
+    walker = lambda t: (600 - 5 * t, 300)  # noqa: E731
+    bystander = lambda t: (60, 120) if t >= 40 else None  # noqa: E731
+    clip = _blocks_clip(tmp_path / "clip.mp4", [walker, bystander])
+    keypoints = run_keypoints(clip, tmp_path / "a", progress=False, model=_Blobs())
+    report = json.loads((tmp_path / "a" / "keypoints_report.json").read_text())
+    assert report["landmark_passes"] == 1 and report["first_pass_resumed_at_frame"] == 48
+    guided = run_keypoints(clip, tmp_path / "b", progress=False, model=_Blobs(), person=(600, 300))
+    assert np.array_equal(keypoints.pixels, guided.pixels, equal_nan=True)
+    np.testing.assert_allclose(keypoints.pixels[:, 23, 0], 600 - 5 * np.arange(90), atol=1.5)
+
+
+def test_one_person_the_detector_answers_twice_for_is_one_person(tmp_path):
+    """cam02 of the 4-camera clip: at frame 84 the detector gives a second box on the same man;
+    it is no second person, and the first pass is the only one."""
     video = needs_shared("video", "pose2sim_single_person", "videos", "cam02.mp4")
     needs_blazepose()
     keypoints = run_keypoints(video, tmp_path / "out", progress=False)
     report = json.loads((tmp_path / "out" / "keypoints_report.json").read_text())
-    assert report["landmark_passes"] == 1 and report["first_pass_resumed_at_frame"] is not None
-    assert len(report["person"]["candidates"]) == 2
+    assert report["landmark_passes"] == 1 and report["first_pass_resumed_at_frame"] is None
+    assert len(report["person"]["candidates"]) == 1
     assert np.array_equal(keypoints.frame_index, np.arange(100)) and keypoints.usable.mean() > 0.9
-    chosen = report["person"]["chosen"]
-    hips = keypoints.pixels[:, 23:25, :2].mean(axis=1)
-    assert np.linalg.norm(hips[0] - chosen["start_xy_px"]) < 0.2 * keypoints.info["height"]
 
 
 @pytest.mark.parametrize("content,message", [

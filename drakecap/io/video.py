@@ -13,7 +13,7 @@ import queue
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -70,15 +70,20 @@ def video_info(path) -> VideoInfo:
     return info
 
 
-def frames(path, every: int = 1, prefetch: int = 0, start: int = 0) -> Iterator[tuple[int, float, np.ndarray | None]]:
+def frames(path, every: int = 1, prefetch: int = 0, start: int = 0,
+           prepare: Callable | None = None) -> Iterator[tuple[int, float, np.ndarray | None]]:
     """(index, time in s, RGB frame) for every frame from `start` on; the frame is None where
     index % every != 0 (those are decoded but not converted, which is most of the cost of
     skipping them; frames before `start` are decoded and not yielded). `prefetch` > 0: decode
     in a thread of its own, up to that many frames ahead (OpenCV's decoder releases the GIL,
-    so decoding overlaps the caller's work on another core)."""
+    so decoding overlaps the caller's work on another core); `prepare`, with `prefetch`: a
+    function of (index, time, frame) run in that thread too, its answer yielded as a fourth
+    item (work on a frame that does not depend on the caller's, done ahead)."""
     if prefetch > 0:
-        yield from _prefetched(path, every, prefetch, start)
+        yield from _prefetched(path, every, prefetch, start, prepare)
         return
+    if prepare is not None:
+        raise ValueError("prepare runs in the decoding thread: give prefetch > 0")
     capture, info = open_video(path)
     index = 0
     previous_time = -np.inf
@@ -103,7 +108,7 @@ def frames(path, every: int = 1, prefetch: int = 0, start: int = 0) -> Iterator[
         raise DrakecapError(f"{info.path}: the video has no frames that can be decoded")
 
 
-def _prefetched(path, every: int, depth: int, start: int):
+def _prefetched(path, every: int, depth: int, start: int, prepare: Callable | None):
     """`frames` decoded by a thread into a queue of `depth`; the thread stops when the reader
     stops reading (a generator closed early) and its errors are raised in the reader."""
     done = object()
@@ -113,6 +118,8 @@ def _prefetched(path, every: int, depth: int, start: int):
     def produce():
         try:
             for item in frames(path, every, start=start):
+                if prepare is not None:
+                    item = (*item, prepare(*item))
                 while not stop.is_set():
                     try:
                         ahead.put(item, timeout=0.1)

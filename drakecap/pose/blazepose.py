@@ -175,22 +175,27 @@ def refine_on_heatmap(points: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
     """RefineLandmarksFromHeatmapCalculator: each landmark (normalised to the crop) moves to
     the sigmoid-weighted centroid of a 9x9 window of its heatmap channel, where confident.
 
-    points: (39, 2) in [0, 1]; heatmap: (64, 64, 39) logits.
+    points: (39, 2) in [0, 1]; heatmap: (64, 64, 39) logits. All landmarks at once: windows
+    clipped at the heatmap's edges by masking.
     """
-    rows, cols, _ = heatmap.shape
-    refined = points.copy()
+    rows, cols, count = heatmap.shape
     half = (HEATMAP_KERNEL - 1) // 2
-    for k, (x, y) in enumerate(points):
-        col, row = int(x * cols), int(y * rows)        # C++ truncation toward zero
-        if not (0 <= col < cols and 0 <= row < rows):
-            continue
-        r0, r1 = max(0, row - half), min(rows, row + half + 1)
-        c0, c1 = max(0, col - half), min(cols, col + half + 1)
-        confidence = _sigmoid(heatmap[r0:r1, c0:c1, k])
-        total = confidence.sum()
-        if confidence.max() >= 0.5 and total > 0:
-            refined[k] = ((confidence.sum(0) @ np.arange(c0, c1)) / cols / total,
-                          (confidence.sum(1) @ np.arange(r0, r1)) / rows / total)
+    col = np.trunc(points[:, 0] * cols).astype(int)        # C++ truncation toward zero
+    row = np.trunc(points[:, 1] * rows).astype(int)
+    offsets = np.arange(-half, half + 1)
+    r, c = row[:, None] + offsets, col[:, None] + offsets  # (39, 9) each
+    values = heatmap[np.clip(r, 0, rows - 1)[:, :, None], np.clip(c, 0, cols - 1)[:, None, :],
+                     np.arange(count)[:, None, None]]
+    inside = ((r >= 0) & (r < rows))[:, :, None] & ((c >= 0) & (c < cols))[:, None, :]
+    confidence = _sigmoid(values) * inside                 # (39, 9, 9): row, column
+    total = confidence.sum(axis=(1, 2))
+    confident = ((col >= 0) & (col < cols) & (row >= 0) & (row < rows)
+                 & (confidence.max(axis=(1, 2)) >= 0.5) & (total > 0))
+    refined = points.copy()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x = (confidence.sum(axis=1) * c).sum(axis=1) / cols / total
+        y = (confidence.sum(axis=2) * r).sum(axis=1) / rows / total
+    refined[confident] = np.column_stack([x, y])[confident]
     return refined
 
 
@@ -243,10 +248,13 @@ class BlazePose:
     def __init__(self, device: str | None = None):
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.anchors = anchors()
-        detector = TFLiteNet(load_graph("pose_detection")).eval().to(self.device)
+        # Channels-last weights: the input arrives as NHWC, and the convolutions then run without
+        # reordering their operands (a few % of the landmark network on one thread, the same answers).
+        detector = TFLiteNet(load_graph("pose_detection")).eval().to(self.device, memory_format=torch.channels_last)
         # The segmentation head is the largest part of the landmark graph and unused here.
         landmarker = TFLiteNet(load_graph("pose_landmark_full"),
-                               outputs=["Identity", "Identity_1", "Identity_3", "Identity_4"]).eval().to(self.device)
+                               outputs=["Identity", "Identity_1", "Identity_3", "Identity_4"]
+                               ).eval().to(self.device, memory_format=torch.channels_last)
         detector_input = torch.zeros(1, DETECTOR_SIZE, DETECTOR_SIZE, 3, device=self.device)
         landmark_input = torch.zeros(1, LANDMARK_SIZE, LANDMARK_SIZE, 3, device=self.device)
         with torch.inference_mode():

@@ -19,12 +19,14 @@ from torch import nn
 # TFLite's NHWC axis -> our NCHW axis, for operators that name an axis of an image.
 _NHWC_TO_NCHW_AXIS = {0: 0, 1: 2, 2: 3, 3: 1}
 
+# In place: each applies to an operator's own fresh output, and a second full-size tensor
+# per operator costs as much as the activation itself.
 _ACTIVATIONS = {
     "none": lambda x: x,
-    "relu": F.relu,
-    "relu6": lambda x: F.hardtanh(x, 0.0, 6.0),
-    "relu_n1_to_1": lambda x: F.hardtanh(x, -1.0, 1.0),
-    "tanh": torch.tanh,
+    "relu": F.relu_,
+    "relu6": lambda x: F.hardtanh_(x, 0.0, 6.0),
+    "relu_n1_to_1": lambda x: F.hardtanh_(x, -1.0, 1.0),
+    "tanh": torch.tanh_,
 }
 
 
@@ -53,7 +55,7 @@ class TFLiteNet(nn.Module):
         self.output_ids = wanted
         self.input_id = graph["inputs"][0]
         self.shapes = graph["shapes"]
-        self.operators = _live_operators(graph["operators"], wanted)
+        self.operators = _fold_zero_pads(_live_operators(graph["operators"], wanted), graph["constants"], wanted)
         self.steps = []
         for index, op in enumerate(self.operators):
             self.steps.append(self._prepare(index, op, graph["constants"]))
@@ -81,7 +83,7 @@ class TFLiteNet(nn.Module):
                 top, bottom = _same_padding(height, kh, options["stride_h"], options["dilation_h"])
                 left, right = _same_padding(width, kw, options["stride_w"], options["dilation_w"])
             else:
-                top = bottom = left = right = 0
+                left, right, top, bottom = op.get("pre_pad", (0, 0, 0, 0))
             bias = constants[inputs[2]] if len(inputs) > 2 and inputs[2] >= 0 else None
             return kind, dict(
                 weight=buffer("weight", weight), bias=None if bias is None else buffer("bias", bias),
@@ -123,10 +125,13 @@ class TFLiteNet(nn.Module):
         for op, (kind, p) in zip(self.operators, self.steps):
             x = values.get(op["inputs"][0])
             if kind in ("CONV_2D", "DEPTHWISE_CONV_2D"):
-                if any(p["pad"]):
-                    x = F.pad(x, p["pad"])
+                left, right, top, bottom = p["pad"]
+                if left == right and top == bottom:
+                    padding = (top, left)
+                else:
+                    x, padding = F.pad(x, p["pad"]), 0
                 bias = None if p["bias"] is None else getattr(self, p["bias"])
-                y = F.conv2d(x, getattr(self, p["weight"]), bias, p["stride"], 0, p["dilation"], p["groups"])
+                y = F.conv2d(x, getattr(self, p["weight"]), bias, p["stride"], padding, p["dilation"], p["groups"])
                 y = _ACTIVATIONS[p["activation"]](y)
             elif kind in ("ADD", "MUL"):
                 a, b = (getattr(self, o) if isinstance(o, str) else values[o] for o in p["operands"])
@@ -160,6 +165,32 @@ class TFLiteNet(nn.Module):
 def _to_nchw(array):
     tensor = torch.as_tensor(array)
     return tensor.permute(0, 3, 1, 2) if tensor.dim() == 4 else tensor
+
+
+def _fold_zero_pads(operators: list[dict], constants: dict, outputs: list[int]) -> list[dict]:
+    """The operators with each spatial PAD that feeds only VALID convolutions made their own
+    zero padding: the padded copy of the feature map is then never written (measured: the
+    five pads of the landmark network took about a tenth of its time on one thread)."""
+    users: dict[int, list[int]] = {}
+    for k, op in enumerate(operators):
+        for t in op["inputs"]:
+            users.setdefault(t, []).append(k)
+    operators = [dict(op) for op in operators]
+    dropped = set()
+    for k, op in enumerate(operators):
+        if op["type"] != "PAD" or op["outputs"][0] in outputs:
+            continue
+        pads = constants[op["inputs"][1]]                      # (4, 2) in NHWC order
+        consumers = [operators[c] for c in users.get(op["outputs"][0], [])]
+        if (pads[0].any() or pads[3].any() or not consumers
+                or any(c["type"] not in ("CONV_2D", "DEPTHWISE_CONV_2D") or c["options"]["padding"] != "valid"
+                       or c["inputs"][0] != op["outputs"][0] or "pre_pad" in c for c in consumers)):
+            continue
+        for c in consumers:
+            c["inputs"] = [op["inputs"][0], *c["inputs"][1:]]
+            c["pre_pad"] = (int(pads[2, 0]), int(pads[2, 1]), int(pads[1, 0]), int(pads[1, 1]))
+        dropped.add(k)
+    return [op for k, op in enumerate(operators) if k not in dropped]
 
 
 def _live_operators(operators: list[dict], outputs: list[int]) -> list[dict]:

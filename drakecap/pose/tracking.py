@@ -68,6 +68,25 @@ def _size(detection: Detection) -> float:
     return float(2 * np.linalg.norm(detection.keypoints[1] - detection.keypoints[0]) * ROI_SCALE)
 
 
+def distinct(detections: list[Detection]) -> list[Detection]:
+    """The detections less those of a person already found (best first): the detector
+    sometimes answers twice for one person with boxes that its suppression keeps apart."""
+    kept: list[Detection] = []
+    for detection in detections:
+        if all(np.linalg.norm(detection.keypoints[0] - other.keypoints[0])
+               > LINK_GATE * min(_size(detection), _size(other)) for other in kept):
+            kept.append(detection)
+    return kept
+
+
+def others_in_view(detections: list[Detection], followed: np.ndarray | None) -> int:
+    """How many of a frame's distinct detections are people other than the one whose hip
+    centre is `followed` (None: nobody is followed yet, and one of them may become it)."""
+    if followed is None:
+        return max(0, len(detections) - 1)
+    return sum(np.linalg.norm(d.keypoints[0] - followed) > LINK_GATE * _size(d) for d in detections)
+
+
 def link_tracks(scan: list[tuple[int, float, list[Detection]]], every: int = 1) -> list[Track]:
     """Greedy nearest-neighbour linking of the detections of frames scanned `every` frames."""
     tracks: list[Track] = []
