@@ -76,17 +76,17 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     # On one thread, the detector runs in the decoding thread while the landmark network runs
     # here (with more, two networks at once would oversubscribe the cores); alone, the scan
     # detects here, beside the decoding.
-    in_decoder = threading.Event()
-    if person is None and threads == 1:
-        in_decoder.set()
-    source = _frames(video, model, every, in_decoder=in_decoder)
+    alone = threading.Event()
+    if person is not None:
+        alone.set()
+    source = _frames(video, model, every, detect_in_decoder=threads == 1, alone=alone)
     try:
         landmarks, scan = (None, []) if person is not None else _landmark_pass(
             source, info, model, None, progress, "pose (and people scan)", scan_every=every,
             stop_at_others=True)
         stopped = landmarks is not None and "stopped_at" in landmarks
         if landmarks is None or stopped:
-            in_decoder.clear()
+            alone.set()
             scan += _scan(source, info, model, every, progress,
                           initial=0 if landmarks is None else landmarks["stopped_at"] + 1)
     finally:
@@ -102,11 +102,10 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
         # The first pass was with the chosen person up to the other one's arrival: it goes on
         # from there, guided, and every frame meets the landmark network once.
         resumed_at = landmarks["stopped_at"]
-        landmarks, _ = _landmark_pass(_frames(video, model, start=resumed_at), info, model, follow, progress,
+        landmarks, _ = _landmark_pass(_frames(video, model, start=resumed_at, follow=follow), info, model, follow, progress,
                                       "pose (the chosen person)", resume=landmarks)
         # As a pass guided from the start: nobody where the scan did not see the chosen person.
-        away = ((landmarks["indices"] < follow.frames[0] - every)
-                | (landmarks["indices"] > follow.frames[-1] + every))
+        away = ~np.array([_in_view(follow, index) for index in landmarks["indices"]], bool)
         landmarks["pixels"][away], landmarks["world"][away], landmarks["presence"][away] = np.nan, np.nan, 0
         passes = 1
     elif followed:
@@ -114,7 +113,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     else:
         # A stopped first pass is not counted: it did not cover the clip.
         passes = 0 if landmarks is None or stopped else 1
-        landmarks, _ = _landmark_pass(_frames(video, model), info, model, follow, progress,
+        landmarks, _ = _landmark_pass(_frames(video, model, follow=follow), info, model, follow, progress,
                                       "pose (the chosen person)")
         passes += 1
     keypoints = _keypoints(landmarks, info)
@@ -135,8 +134,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     })
     # Judged where the chosen person is in view: someone who walks through part of the
     # clip is not "lost" for the rest of it.
-    in_view = ((keypoints.frame_index >= track.frames[0] - track.every)
-               & (keypoints.frame_index <= track.frames[-1] + track.every))
+    in_view = np.array([_in_view(track, index) for index in keypoints.frame_index], bool)
     usable = keypoints.usable[in_view].mean()
     keypoints.info["person"]["frames_in_view"] = int(in_view.sum())
     if usable < MIN_USABLE_SHARE:
@@ -155,16 +153,29 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
 
 
 def _frames(video, model: BlazePose, scan_every: int | None = None, start: int = 0,
-            in_decoder: threading.Event | None = None):
+            detect_in_decoder: bool = False, alone: threading.Event | None = None, follow=None):
     """`frames` decoded ahead, each with the detector's answer where the scan looks at it
-    (every `scan_every`-th frame, while `in_decoder` is set; None elsewhere), found in the
-    decoding thread: the scan then costs the landmark pass nothing on a second core."""
+    (every `scan_every`-th frame) if found in the decoding thread (`detect_in_decoder`: the
+    scan then costs the landmark pass nothing on a second core), else None. Once `alone` is
+    set (the scan going on without the pass), only the scanned frames are converted; with
+    `follow` (a track), only the frames the track says the person is in view in."""
     def detect(index, time, rgb):
-        if scan_every and index % scan_every == 0 and (in_decoder is None or in_decoder.is_set()):
+        if detect_in_decoder and rgb is not None and scan_every and index % scan_every == 0 \
+                and not (alone and alone.is_set()):
             return model.detect(rgb)
         return None
 
-    return frames(video, prefetch=PREFETCH_FRAMES, start=start, prepare=detect)
+    def wanted(index):
+        if follow is not None and not _in_view(follow, index):
+            return False
+        return not (alone and alone.is_set()) or bool(scan_every) and index % scan_every == 0
+
+    return frames(video, prefetch=PREFETCH_FRAMES, start=start, prepare=detect, wanted=wanted)
+
+
+def _in_view(track, index: int) -> bool:
+    """Whether the scan saw the person of `track` around frame `index`."""
+    return track.frames[0] - track.every <= index <= track.frames[-1] + track.every
 
 
 def _scan(source, info, model: BlazePose, every: int, progress, initial: int = 0) -> list:
@@ -226,7 +237,7 @@ def _landmark_pass(source, info, model: BlazePose, follow, progress, label: str,
                             "tracker": (roi, smoother, last_centre)}, scan
             pose = None
             # Guided by a track, nobody is looked for where the scan saw the person out of view.
-            in_view = follow is None or follow.frames[0] - follow.every <= index <= follow.frames[-1] + follow.every
+            in_view = follow is None or _in_view(follow, index)
             for _ in range(2 if in_view else 0):   # a lost or swapped person is re-detected at once
                 if roi is None:
                     if detections is None:

@@ -70,21 +70,23 @@ def video_info(path) -> VideoInfo:
     return info
 
 
-def frames(path, every: int = 1, prefetch: int = 0, start: int = 0,
-           prepare: Callable | None = None) -> Iterator[tuple[int, float, np.ndarray | None]]:
+def frames(path, every: int = 1, prefetch: int = 0, start: int = 0, prepare: Callable | None = None,
+           wanted: Callable[[int], bool] | None = None) -> Iterator[tuple[int, float, np.ndarray | None]]:
     """(index, time in s, RGB frame) for every frame from `start` on; the frame is None where
-    index % every != 0 (those are decoded but not converted, which is most of the cost of
-    skipping them; frames before `start` are decoded and not yielded). `prefetch` > 0: decode
+    index % every != 0, or where `wanted(index)` is false when given (those are decoded but not
+    converted, which is most of the cost of skipping them; frames before `start` are decoded
+    and not yielded). `prefetch` > 0: decode
     in a thread of its own, up to that many frames ahead (OpenCV's decoder releases the GIL,
     so decoding overlaps the caller's work on another core); `prepare`, with `prefetch`: a
     function of (index, time, frame) run in that thread too, its answer yielded as a fourth
     item (work on a frame that does not depend on the caller's, done ahead)."""
     if prefetch > 0:
-        yield from _prefetched(path, every, prefetch, start, prepare)
+        yield from _prefetched(path, every, prefetch, start, prepare, wanted)
         return
     if prepare is not None:
         raise ValueError("prepare runs in the decoding thread: give prefetch > 0")
     capture, info = open_video(path)
+    wanted = wanted or (lambda index: index % every == 0)
     index = 0
     previous_time = -np.inf
     try:
@@ -94,7 +96,7 @@ def frames(path, every: int = 1, prefetch: int = 0, start: int = 0,
                 time = index / info.fps                     # containers without usable stamps
             previous_time = time
             if index >= start:
-                if index % every == 0:
+                if wanted(index):
                     ok, frame = capture.retrieve()
                     if not ok:
                         raise DrakecapError(f"{info.path}: frame {index} could not be decoded")
@@ -108,7 +110,8 @@ def frames(path, every: int = 1, prefetch: int = 0, start: int = 0,
         raise DrakecapError(f"{info.path}: the video has no frames that can be decoded")
 
 
-def _prefetched(path, every: int, depth: int, start: int, prepare: Callable | None):
+def _prefetched(path, every: int, depth: int, start: int, prepare: Callable | None,
+                wanted: Callable[[int], bool] | None):
     """`frames` decoded by a thread into a queue of `depth`; the thread stops when the reader
     stops reading (a generator closed early) and its errors are raised in the reader."""
     done = object()
@@ -117,7 +120,7 @@ def _prefetched(path, every: int, depth: int, start: int, prepare: Callable | No
 
     def produce():
         try:
-            for item in frames(path, every, start=start):
+            for item in frames(path, every, start=start, wanted=wanted):
                 if prepare is not None:
                     item = (*item, prepare(*item))
                 while not stop.is_set():
