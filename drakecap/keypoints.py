@@ -306,21 +306,30 @@ def frame_quality(pixels: np.ndarray, box: np.ndarray, width: int, height: int) 
     return reason
 
 
-OVERLAY_LONG_SIDE = 960         # px: enough to see the skeleton, small enough to encode quickly
+# px: the report shows it 480 wide; VP8 encoding, most of the overlay's cost, scales with the
+# pixels (the demo: 47 ms a frame at 960, 21 at 640).
+OVERLAY_LONG_SIDE = 640
 
 
 def _write_overlay(video, info, pixels: np.ndarray, path: Path, progress: bool):
-    """WebM (VP8): the one format both OpenCV's wheels write and browsers play (report.html)."""
+    """WebM (VP8): the one format both OpenCV's wheels write and browsers play (report.html).
+    Each frame is shrunk and drawn in the decoding thread while the last one is encoded here."""
     scale = min(1.0, OVERLAY_LONG_SIDE / max(info.width, info.height))
     size = (int(round(info.width * scale / 2)) * 2, int(round(info.height * scale / 2)) * 2)
+    shrink = np.array([size[0] / info.width, size[1] / info.height, 1, 1, 1], np.float32)
+
+    def drawn(index, time, rgb):
+        small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+        return _draw(small, pixels[index] * shrink if index < len(pixels) else np.full((33, 5), np.nan))
+
     with _stderr_silenced():                # "tag VP80 is not supported": then VP8 is written anyway
         writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP80"), info.fps, size)
     if not writer.isOpened():
         raise DrakecapError(f"{path}: OpenCV cannot write a WebM video here")
     try:
-        for row, (_, _, rgb) in enumerate(tqdm(frames(video, prefetch=PREFETCH_FRAMES), total=len(pixels),
-                                               desc="overlay", unit="frame", disable=not progress, leave=False)):
-            writer.write(cv2.resize(_draw(rgb, pixels[row]), size, interpolation=cv2.INTER_AREA))
+        for _, _, _, image in tqdm(frames(video, prefetch=PREFETCH_FRAMES, prepare=drawn), total=len(pixels),
+                                   desc="overlay", unit="frame", disable=not progress, leave=False):
+            writer.write(image)
     finally:
         writer.release()
 
