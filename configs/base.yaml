@@ -22,6 +22,7 @@ muscles:                      # muscle forces from the joint moments (drakecap m
   reserve_flag: 0.05          # flag reserves above this share of the coordinate's peak joint moment
   activation_dynamics: true   # De Groote's rise and fall limits between knots; false: every knot apart (static optimisation)
   passive_forces: false       # the fibres' passive (and damping) forces; off, as OpenSim's StaticOptimization and MocoInverse's LaiUhlrich2022 examples (why: docs/method.md)
+  compliant_tendons: []       # muscles (names without the side: soleus, gasmed) whose tendon stretches with its force; the rest rigid
   weights:
     activations: 1.0          # squared activations, summed over the muscles, per s
     reserves: 1.0             # squared reserve controls, per s

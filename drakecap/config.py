@@ -82,6 +82,7 @@ class MusclesConfig:
     reserve_flag: float
     activation_dynamics: bool
     passive_forces: bool
+    compliant_tendons: list[str]
     weights: MuscleWeights
 
 
@@ -195,6 +196,11 @@ def _build(cls, data, where: str):
 def _value(hint, value, key):
     if dataclasses.is_dataclass(hint):
         return _build(hint, value, key)
+    if typing.get_origin(hint) is list:
+        if not isinstance(value, list):
+            raise DrakecapError(f"{key} must be a list")
+        (item_type,) = typing.get_args(hint)
+        return [_value(item_type, v, f"{key}[{i}]") for i, v in enumerate(value)]
     if typing.get_origin(hint) is dict:
         if not isinstance(value, dict):
             raise DrakecapError(f"{key} must be a mapping")

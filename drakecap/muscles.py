@@ -28,7 +28,8 @@ from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.models.library import load_model
-from drakecap.models.muscle_model import MAX_FIBER_LENGTH, MIN_FIBER_LENGTH, fiber_state, group_forces
+from drakecap.models.muscle_model import (MAX_FIBER_LENGTH, MIN_FIBER_LENGTH, fiber_state, group_forces,
+                                          tendon_stretch)
 from drakecap.models.muscle_paths import MusclePaths
 from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
@@ -41,6 +42,9 @@ REPORT_FILE = "muscles_report.json"
 _ACTUATED_ARM = 1e-3
 _ID_CUTOFF_HZ = 6.0
 _RANGE_SLACK_DEG, _RANGE_SLACK_M = 30.0, 0.1
+# Compliant tendons: solved again until no tendon's stretch moves by more than this (m).
+_TENDON_TOLERANCE_M, _TENDON_ITERATIONS, _TENDON_RELAXATION = 1e-4, 20, 0.5
+_STRETCH_CUTOFF_HZ = 6.0
 
 
 @dataclasses.dataclass
@@ -142,27 +146,52 @@ def run_muscles(folder: str | Path, out_dir: str | Path, *, model: str | None = 
                                                       inputs.speeds, inputs.moments)
     sp = build_plant(skeleton)
     paths = MusclePaths(sp)
+    muscle_names = [m.name for m in paths.muscles]
+    compliant = _compliant_columns(muscle_names, config.compliant_tendons)
     with tqdm(total=len(time_s), desc="muscle paths", unit="frame", disable=quiet) as bar:
         state = paths.evaluate(coordinates, progress=bar.update)
-    fibers = fiber_state(paths.muscles, state.lengths, state.lengthening_speeds(speeds))
-    if not config.passive_forces:
-        fibers.passive[:] = 0.0
+    path_speeds = state.lengthening_speeds(speeds)
     names = sp.coordinate_names
     reach = np.abs(state.moment_arms).max(axis=(0, 1))
     actuated = [i for i, n in enumerate(names) if reach[i] > _ACTUATED_ARM and not n.startswith("pelvis_")]
-    problem = RedundancyProblem(
-        time_s, state.moment_arms[:, :, actuated], fibers.active, fibers.passive, moments.forces[:, actuated],
-        RedundancyGoals(**vars(config.weights)), min_activation=config.min_activation,
-        reserve_optimal=config.reserve_optimal_Nm, activation_s=config.activation_s,
-        deactivation_s=config.deactivation_s, dynamics=config.activation_dynamics)
     if not quiet:
-        print(f"muscles: {len(paths.muscles)} muscles, {len(actuated)} coordinates, {len(time_s)} knots")
+        print(f"muscles: {len(paths.muscles)} muscles, {len(actuated)} coordinates, {len(time_s)} knots"
+              + (f", {len(compliant)} compliant tendons" if compliant else ""))
+    # A compliant tendon's stretch depends on the force it carries: solved again, from the last
+    # solution, with the stretch moved half way to the one that solution's forces give, until it
+    # settles (tendon and fibre in equilibrium; each fibre's speed from its length over the
+    # knots). Moved all the way, a stance's plantarflexors swing between iterations.
+    stretch, solution = np.zeros_like(state.lengths), None
+    tendons = {"compliant": [muscle_names[j] for j in compliant], "iterations": 0, "converged": True}
     with tqdm(desc="muscles", unit="QP", disable=quiet) as bar:
-        solution = solve_redundancy(problem, progress=bar.update)
-    muscle_names = [m.name for m in paths.muscles]
+        for iteration in range(1, _TENDON_ITERATIONS + 1):
+            fibers = fiber_state(paths.muscles, state.lengths, path_speeds, stretch,
+                                 _stretch_rate(time_s, stretch, compliant))
+            if not config.passive_forces:
+                fibers.passive[:] = 0.0
+            problem = RedundancyProblem(
+                time_s, state.moment_arms[:, :, actuated], fibers.active, fibers.passive,
+                moments.forces[:, actuated], RedundancyGoals(**vars(config.weights)),
+                min_activation=config.min_activation, reserve_optimal=config.reserve_optimal_Nm,
+                activation_s=config.activation_s, deactivation_s=config.deactivation_s,
+                dynamics=config.activation_dynamics)
+            solution = solve_redundancy(problem, progress=bar.update, warm=solution)
+            if not compliant:
+                break
+            settled = np.zeros_like(stretch)
+            settled[:, compliant] = tendon_stretch([paths.muscles[j] for j in compliant], solution.forces[:, compliant])
+            change = float(np.abs(settled - stretch).max())
+            stretch = stretch + _TENDON_RELAXATION * (settled - stretch)
+            tendons.update(iterations=iteration, last_change_mm=1e3 * change,
+                           converged=change < _TENDON_TOLERANCE_M)
+            if tendons["converged"]:
+                break
+    if compliant:
+        tendons["peak_stretch_mm"] = {muscle_names[j]: float(1e3 * stretch[:, j].max()) for j in compliant}
     actuated_names = [names[i] for i in actuated]
     report = _report(skeleton, folder, inputs.model, time_s, coordinates, moments.forces[:, actuated], actuated_names,
                      muscle_names, fibers, solution, config)
+    report["tendons"] = tendons
     report["wall_time_s"] = time.perf_counter() - begin
     result = MusclesResult(time_s, muscle_names, solution.activations, solution.forces, actuated_names,
                            solution.reserves, report)
@@ -170,6 +199,26 @@ def run_muscles(folder: str | Path, out_dir: str | Path, *, model: str | None = 
         result.save(staging)
         write_settings(staging / SETTINGS_FILE, "muscles", config)
     return result
+
+
+def _stretch_rate(time_s: np.ndarray, stretch: np.ndarray, compliant: list[int]) -> np.ndarray:
+    """(K, M) m/s: the tendons' stretching speed, from their stretch low-passed as the
+    kinematics are (knot to knot, a stretch's differences swing the fibres' speeds, and with
+    them the forces, between iterations)."""
+    rate = np.zeros_like(stretch)
+    if compliant and len(time_s) >= 8:
+        rate[:, compliant] = smooth_derivatives(time_s, stretch[:, compliant], _STRETCH_CUTOFF_HZ)[1]
+    return rate
+
+
+def _compliant_columns(muscle_names: list[str], compliant: list[str]) -> list[int]:
+    """The columns of the muscles named (without their side) in `compliant_tendons`."""
+    bases = {name.rsplit("_", 1)[0] for name in muscle_names}
+    unknown = [name for name in compliant if name not in bases]
+    if unknown:
+        raise DrakecapError(f"compliant_tendons: no muscle {unknown[0]!r} in the model "
+                            f"(its muscles, without the side: {', '.join(sorted(bases))})")
+    return [j for j, name in enumerate(muscle_names) if name.rsplit("_", 1)[0] in compliant]
 
 
 def _report(skeleton, folder, model, time_s, coordinates, moments, actuated, muscle_names, fibers, solution,
@@ -203,5 +252,7 @@ def _report(skeleton, folder, model, time_s, coordinates, moments, actuated, mus
         "reserves_share": float(np.abs(solution.reserves).sum() / max(np.abs(moments).sum(), 1e-9)),
         "peak_forces_bw": {name: float(force.max() / weight) for name, force in groups.items()},
         "mean_activation": {name: float(solution.activations[:, j].mean()) for j, name in enumerate(muscle_names)},
+        "fiber_length_range": {name: [float(fibers.length[:, j].min()), float(fibers.length[:, j].max())]
+                               for j, name in enumerate(muscle_names)},
         "flags": flags,
     }

@@ -1,4 +1,4 @@
-"""Hill-type muscle mechanics of De Groote et al. (2016), with a rigid tendon.
+"""Hill-type muscle mechanics of De Groote et al. (2016), with a rigid or a given tendon stretch.
 
 The curves are those of OpenSim's DeGrooteFregly2016Muscle (its constants, its passive curve
 offset so that it is zero at 0.2 optimal fibre lengths). With a rigid tendon the fibre's
@@ -10,7 +10,9 @@ activation a:
                                     F_passive = F_max (f_PE(l) + beta v) cos(alpha)
 
 with l, v the fibre length and speed normalised by l_opt and by v_max l_opt, beta the fibre
-damping. Units: N, m, s.
+damping. A compliant tendon is the same with the tendon's stretch taken off the path length
+(and its rate off the path's speed): `tendon_stretch` gives the stretch that carries a force,
+De Groote's tendon curve f_T = c1 exp(k_T (l_T / l_slack - c2)) - c3 inverted. Units: N, m, s.
 """
 
 from __future__ import annotations
@@ -31,6 +33,12 @@ _D1, _D2, _D3, _D4 = -0.3211346127989808, -8.149, -0.374, 0.8825327733249912
 # where the muscle model holds.
 MIN_FIBER_LENGTH, MAX_FIBER_LENGTH = 0.2, 1.8
 ACTIVATION_TIME_S, DEACTIVATION_TIME_S = 0.015, 0.060
+# The tendon curve as OpenSim's DeGrooteFregly2016Muscle has it: 4.9 % strain at the maximum
+# isometric force, and c2 = 1 and c3 = 0.2 (De Groote's paper: 0.995, 0.250), so that the force is
+# zero at the slack length.
+_C1, _C2, _C3 = 0.200, 1.0, 0.200
+TENDON_STRAIN_AT_ONE = 0.049
+_KT = np.log((1.0 + _C3) / _C1) / (1.0 + TENDON_STRAIN_AT_ONE - _C2)
 
 
 def active_force_length(length: np.ndarray, width: np.ndarray | float = 1.0) -> np.ndarray:
@@ -52,6 +60,20 @@ def force_velocity(speed: np.ndarray) -> np.ndarray:
     return _D1 * np.log(x + np.sqrt(x * x + 1.0)) + _D4
 
 
+def tendon_force_length(length: np.ndarray) -> np.ndarray:
+    """f_T of the tendon length normalised by its slack length; 1 at 1 + TENDON_STRAIN_AT_ONE."""
+    return _C1 * np.exp(_KT * (np.asarray(length) - _C2)) - _C3
+
+
+def tendon_stretch(muscles: list[Muscle], forces: np.ndarray) -> np.ndarray:
+    """(T, M) m: how far each tendon is stretched past its slack length when it carries
+    `forces` (T, M) N (negative forces read as none)."""
+    slack = np.array([m.tendon_slack_length for m in muscles])
+    f_max = np.array([m.max_isometric_force for m in muscles])
+    normalised = np.maximum(forces, 0.0) / f_max
+    return slack * (_C2 + np.log((normalised + _C3) / _C1) / _KT - 1.0)
+
+
 @dataclass
 class FiberState:
     """Per frame and muscle (T, M): normalised fibre length and speed, cos(pennation), and
@@ -64,8 +86,11 @@ class FiberState:
     passive: np.ndarray
 
 
-def fiber_state(muscles: list[Muscle], lengths: np.ndarray, speeds: np.ndarray) -> FiberState:
-    """Rigid-tendon fibre state from path lengths (T, M) m and lengthening speeds (T, M) m/s."""
+def fiber_state(muscles: list[Muscle], lengths: np.ndarray, speeds: np.ndarray,
+                stretch: np.ndarray | float = 0.0, stretch_rate: np.ndarray | float = 0.0) -> FiberState:
+    """Fibre state from path lengths (T, M) m and lengthening speeds (T, M) m/s, the tendons
+    stretched by `stretch` (T, M) m at `stretch_rate` m/s past their slack length (0: rigid)."""
+    lengths, speeds = lengths - stretch, speeds - stretch_rate
     l_opt = np.array([m.optimal_fiber_length for m in muscles])
     l_slack = np.array([m.tendon_slack_length for m in muscles])
     height = l_opt * np.sin([m.pennation_at_optimal for m in muscles])

@@ -79,7 +79,8 @@ class RedundancyProblem:
 @dataclass
 class RedundancySolution:
     """activations (K, M); forces (K, M) N along the tendon; reserves (K, C) Nm; qps: the
-    QPs solved; converged: the last met the tolerance; wall_time_s."""
+    QPs solved; converged: the last met the tolerance; wall_time_s; rate_rows (2, K-1, M):
+    the rate bounds the last QP held (rise, fall), for a warm start."""
 
     activations: np.ndarray
     forces: np.ndarray
@@ -87,18 +88,22 @@ class RedundancySolution:
     qps: int
     converged: bool
     wall_time_s: float
+    rate_rows: np.ndarray
 
 
 def solve_redundancy(problem: RedundancyProblem, max_qps: int = 20, tolerance: float = 1e-3,
-                     progress=None) -> RedundancySolution:
+                     progress=None, warm: RedundancySolution | None = None) -> RedundancySolution:
     """Solves `problem`. The iterations end where no rate bound is broken by more than
     `tolerance` (in activation, over one knot interval) and the cost changed by less than
-    1e-4 of itself. `progress(1)` is called after each QP."""
+    1e-4 of itself. `progress(1)` is called after each QP. `warm`: the solution of a nearby
+    problem (the same knots and muscles), whose bounds and activations start this one."""
     begin = time.perf_counter()
     K, M, _ = problem.moment_arms.shape
     rows = np.zeros((2, max(K - 1, 0), M), bool)         # rate bounds in the QP: rise, fall
     solver = ClarabelSolver()
     activations, cost, tangents = np.full((K, M), problem.min_activation), np.inf, False
+    if warm is not None:
+        rows, activations, tangents = warm.rate_rows.copy(), warm.activations, warm.converged
     converged = not problem.dynamics
     for qps in range(1, (max_qps if problem.dynamics else 1) + 1):
         bounds = _linear_bounds(problem, activations, tangents)
@@ -131,7 +136,7 @@ def solve_redundancy(problem: RedundancyProblem, max_qps: int = 20, tolerance: f
     activations = np.clip(activations, problem.min_activation, 1.0)
     reserves = result.GetSolution(e).reshape(K, -1) * problem.reserve_optimal
     forces = activations * problem.active + problem.passive
-    return RedundancySolution(activations, forces, reserves, qps, converged, time.perf_counter() - begin)
+    return RedundancySolution(activations, forces, reserves, qps, converged, time.perf_counter() - begin, rows)
 
 
 def _linear_bounds(problem: RedundancyProblem, a0: np.ndarray, tangents: bool):

@@ -12,9 +12,10 @@ from drakecap.errors import DrakecapError
 from drakecap.io.kinematics_file import write_kinematics
 from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
 from drakecap.models.muscle_model import (
-    active_force_length, fiber_state, force_velocity, passive_force_length)
+    active_force_length, fiber_state, force_velocity, passive_force_length, tendon_force_length, tendon_stretch)
 from drakecap.models.muscle_paths import MANDATORY_WRAP, NO_WRAP, MusclePaths, wrap_line
 from drakecap.models.osim import convert_osim
+from drakecap.models.skeleton import Muscle, PathPoint
 from drakecap.models.plant import build_plant
 from drakecap.muscles import MusclesResult, run_muscles
 from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
@@ -257,3 +258,80 @@ def test_paths_and_curves_match_opensim(generic):
                                atol=1e-12)
     v = np.linspace(-0.9, 0.9, 13)
     np.testing.assert_allclose(force_velocity(v), [dgf.calcForceVelocityMultiplier(s) for s in v], atol=1e-12)
+
+
+def test_the_tendon_curve_and_its_inverse_are_opensims():
+    osim = pytest.importorskip("opensim")
+    dgf = osim.DeGrooteFregly2016Muscle()
+    x = np.linspace(1.0, 1.06, 13)
+    np.testing.assert_allclose(tendon_force_length(x), [dgf.calcTendonForceMultiplier(v) for v in x], atol=1e-12)
+    muscle = Muscle("m", 1000.0, 0.05, 0.25, 0.2, [])
+    force = np.array([[0.0, 100.0, 1000.0, 2500.0]])
+    np.testing.assert_allclose(tendon_force_length(1.0 + tendon_stretch([muscle] * 4, force) / 0.25),
+                               [[0.0, 0.1, 1.0, 2.5]], atol=1e-12)
+    assert tendon_stretch([muscle], np.array([[1000.0]]))[0, 0] == pytest.approx(0.049 * 0.25, rel=1e-9)
+
+
+def test_a_compliant_tendon_settles_where_opensim_equilibrates_its_muscle():
+    """One DeGrooteFregly2016Muscle with a compliant tendon, static, at fixed activations and
+    lengths: the force where tendon_stretch and fiber_state agree is OpenSim's tendon force."""
+    osim = pytest.importorskip("opensim")
+    model = osim.Model()
+    body = osim.Body("block", 1.0, osim.Vec3(0), osim.Inertia(0.01))
+    model.addBody(body)
+    joint = osim.SliderJoint("slide", model.getGround(), body)
+    model.addJoint(joint)
+    dgf = osim.DeGrooteFregly2016Muscle()
+    dgf.setName("m")
+    for setter, value in (("set_max_isometric_force", 1000.0), ("set_optimal_fiber_length", 0.05),
+                          ("set_tendon_slack_length", 0.25), ("set_pennation_angle_at_optimal", 0.2)):
+        getattr(dgf, setter)(value)
+    dgf.set_ignore_tendon_compliance(False)
+    dgf.addNewPathPoint("origin", model.getGround(), osim.Vec3(0))
+    dgf.addNewPathPoint("insertion", body, osim.Vec3(0))
+    model.addForce(dgf)
+    state = model.initSystem()
+    muscle = Muscle("m", 1000.0, 0.05, 0.25, 0.2, [PathPoint("ground", [0.0, 0.0, 0.0])])
+    for length in (0.29, 0.30, 0.31):
+        for activation in (0.2, 0.6, 1.0):
+            joint.getCoordinate().setValue(state, length)
+            dgf.setActivation(state, activation)
+            model.equilibrateMuscles(state)
+            model.realizeDynamics(state)
+            theirs = dgf.getTendonForce(state)
+            force = np.zeros((1, 1))
+            for _ in range(200):
+                fibers = fiber_state([muscle], np.array([[length]]), np.zeros((1, 1)), tendon_stretch([muscle], force))
+                force = 0.5 * force + 0.5 * (activation * fibers.active + fibers.passive)
+            assert force[0, 0] == pytest.approx(theirs, rel=1e-4, abs=1e-3), (length, activation)
+
+
+def test_compliant_tendons_settle_and_unknown_names_are_one_line(tmp_path):
+    """The one-muscle arm with its tendon compliant: the stretch reported is the one its forces
+    give, and the fibre is shorter than with a rigid tendon; a muscle the model lacks is refused."""
+    skeleton = _arm(tmp_path)
+    skeleton.save(tmp_path / "model")
+    time_s = np.linspace(0.0, 0.5, 51)
+    theta = 0.2 + 0.3 * np.sin(2 * np.pi * time_s)
+    write_kinematics(tmp_path / "kinematics.mot", skeleton, time_s, theta[:, None])
+    r = A * B * np.cos(theta) / _length(theta)
+    (tmp_path / "id").mkdir()
+    Kinetics(skeleton, time_s, (0.6 * 1000.0 * r)[:, None]).save(tmp_path / "id" / MOMENTS_FILE, skeleton.height)
+    (tmp_path / "id" / "id_report.json").write_text(json.dumps(
+        {"inputs": {"kinematics": str(tmp_path / "kinematics.mot"), "model": str(tmp_path / "model"),
+                    "cutoff_hz": None}}))
+    rigid = run_muscles(tmp_path / "id", tmp_path / "rigid", quiet=True)
+    config = tmp_path / "compliant.yaml"
+    config.write_text("muscles:\n  compliant_tendons: [flexor]\n")
+    compliant = run_muscles(tmp_path / "id", tmp_path / "compliant", config_path=config, quiet=True)
+    tendons = compliant.report["tendons"]
+    assert tendons["compliant"] == ["flexor"] and tendons["converged"] and tendons["iterations"] > 1
+    stretch = tendon_stretch(skeleton.muscles, compliant.forces)
+    assert tendons["peak_stretch_mm"]["flexor"] == pytest.approx(1e3 * stretch.max(), abs=0.15)
+    assert 1e3 * stretch.max() > 1.0
+    shorter = np.subtract(rigid.report["fiber_length_range"]["flexor"], compliant.report["fiber_length_range"]["flexor"])
+    assert (shorter > 0.01).all()
+    config.write_text("muscles:\n  compliant_tendons: [soleus]\n")
+    with pytest.raises(DrakecapError, match="compliant_tendons: no muscle 'soleus'"):
+        run_muscles(tmp_path / "id", tmp_path / "bad", config_path=config, quiet=True)
+    assert not (tmp_path / "bad").exists()
