@@ -10,9 +10,9 @@ in place of SMPL:
 - stage 2, pose, root translation and camera (shape held): reprojection, camera
   deviation from stage 1, foot-contact velocity, foot slide, flat floor, smoothness,
   and three priors of ours: lumbopelvic rhythm, feet level across their width while
-  flat on the floor (BlazePose's heel, toe and ankle hardly show a foot's roll), and the
-  hips' and ankles' rotations near the initial fit to the 3D landmarks (what the 2D
-  keypoints see least of: a thigh's twist, a foot's roll).
+  flat on the floor (BlazePose's heel, toe and ankle hardly show a foot's roll), and a
+  pose prior: the hips' and ankles' rotations near the initial fit to the 3D landmarks and
+  the trunk's twist and side bend near upright (what the 2D keypoints see least of).
 Each term is divided by its value at the start of its stage (or a floor, where that is
 near zero); each stage is solved over the whole sequence at once by Gauss-Newton
 (solvers/least_squares.py) with the skeleton's analytic Jacobian, or by L-BFGS
@@ -57,6 +57,8 @@ STATIC_FRAMES = 10
 FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "camera": 0.05 ** 2,
           "foot_velocity": 0.05 ** 2, "foot_slide": 0.01 ** 2, "flat_floor": 0.01 ** 2, "pose_prior": 0.13 ** 2,
           "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2, "foot_roll": 0.05 ** 2}
+# The lumbar rotations the pose prior holds upright: about x (forward: side bend) and z (up: twist).
+LUMBAR_UPRIGHT_AXES = [0, 2]
 # A stage stops early when an iteration lowers its objective by less than this share.
 TOLERANCE = 1e-6
 
@@ -356,8 +358,7 @@ def _pose_problem(body, state, obs) -> _Problem:
     uv, confidence, K = _observed(obs)
     probability = torch.tensor(state["contact"])
     camera1 = (state["camera_rotvec"].clone(), state["p_CW"].clone())
-    rotations1 = state["rotations"].clone()
-    prior = _prior_mask(body)
+    rotations1, prior = _prior_reference(body, state["rotations"])
     # Across each foot: fifth metatarsal and big toe (r, l), square to heel-toe (FOOT_POINTS).
     lateral, medial = ([body.point_names.index(n) for n in names]
                        for names in (("r_5meta", "L_5meta"), ("r_bigtoe", "L_bigtoe")))
@@ -463,14 +464,22 @@ def _camera_unknowns(state) -> tuple[str, ...]:
     return () if state["camera_known"] else ("camera_rotvec", "p_CW")
 
 
-def _prior_mask(body) -> torch.Tensor:
-    """(J-1, 3) 1 on the rotations of the hips and ankles: what the 2D keypoints see least
-    of (a thigh's twist, a foot's roll) is in them."""
+def _prior_reference(body, rotations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The pose prior's reference (T, J-1, 3) and mask (J-1, 3), from the fit to the 3D
+    landmarks' `rotations`. What the 2D keypoints see least of: a thigh's twist and a foot's
+    roll, held near that fit (the hips' and ankles' rotations); the trunk's twist and side
+    bend, held near upright (the lumbar joint's rotations about the vertical and the forward
+    axis), since the 3D landmarks' depth, which the fit takes them from, is their least sure
+    part (measured: the 4-camera clip's lumbar rotation 18-31 deg off per camera)."""
     mask = torch.zeros(body.n_joints - 1, 3, dtype=torch.float64)
     names = body.joint_names[1:]
     for joint in ("hip_r", "hip_l", "ankle_r", "ankle_l"):
         mask[names.index(joint)] = 1.0
-    return mask
+    lumbar = names.index("lumbar")
+    reference = rotations.clone()
+    reference[:, lumbar, LUMBAR_UPRIGHT_AXES] = 0.0
+    mask[lumbar, LUMBAR_UPRIGHT_AXES] = 1.0
+    return reference, mask
 
 
 class _Layout:

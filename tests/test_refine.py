@@ -311,12 +311,15 @@ def test_the_stages_derivatives_are_those_of_their_terms(scene, calibrated):
             torch.testing.assert_close(J_g, block.J_g, atol=1e-9, rtol=1e-7)
 
 
-def test_the_pose_prior_holds_the_hips_and_ankles_near_the_3d_fit(scene):
-    """Weighted, it keeps the hips' and ankles' rotations near the fit to the 3D landmarks;
-    the knees, which it leaves alone, move as freely as without it."""
+def test_the_pose_prior_holds_the_hips_and_ankles_near_the_3d_fit_and_the_trunk_upright(scene):
+    """Weighted, it keeps the hips' and ankles' rotations near the fit to the 3D landmarks and
+    the lumbar joint's twist and side bend (started 10 deg off) near upright; the knees, which
+    it leaves alone, move as freely as without it."""
     from drakecap import refine
 
     body, state, obs, settings, _ = _stage_problems(scene)
+    lumbar = body.joint_names.index("lumbar") - 1
+    state["rotations"][:, lumbar, refine.LUMBAR_UPRIGHT_AXES] += np.radians(10.0)
     start = state["rotations"].clone()
     held = [body.joint_names.index(n) - 1 for n in ("hip_r", "hip_l", "ankle_r", "ankle_l")]
     knees = [body.joint_names.index(n) - 1 for n in ("knee_r", "knee_l")]
@@ -326,10 +329,13 @@ def test_the_pose_prior_holds_the_hips_and_ankles_near_the_3d_fit(scene):
         problem = refine._pose_problem(body, trial, obs)
         X, _, _ = refine._minimise(problem, dict(settings.stage2.__dict__, pose_prior=weight), settings,
                                    "test", False)
-        change = (problem.frames.unpack(X)[2] - start).abs()
-        moved[weight] = (float(change[:, held].mean()), float(change[:, knees, 1].mean()))
+        rotations = problem.frames.unpack(X)[2]
+        change = (rotations - start).abs()
+        moved[weight] = (float(change[:, held].mean()), float(change[:, knees, 1].mean()),
+                         float(rotations[:, lumbar, refine.LUMBAR_UPRIGHT_AXES].abs().mean()))
     assert moved[1000.0][0] < 0.2 * moved[0.0][0]
     assert moved[1000.0][1] > 0.5 * moved[0.0][1]
+    assert moved[1000.0][2] < 0.2 * np.radians(10.0) < moved[0.0][2]
 
 
 def test_a_calibrations_floor_and_camera_are_used_and_ignored_on_request(scene, tmp_path):
