@@ -21,14 +21,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import lab_validation_arguments  # noqa: E402
-from muscles_vs_opensim import CUTOFF_HZ, MASS, _loads_xml, _window  # noqa: E402
+from muscles_vs_opensim import prepare_trial  # noqa: E402
 
-from drakecap.filters import smooth_derivatives  # noqa: E402
-from drakecap.io.kinematics_file import read_kinematics, write_kinematics  # noqa: E402
-from drakecap.io.opensim_files import read_storage  # noqa: E402
-from drakecap.kinematics import run_ik  # noqa: E402
-from drakecap.kinetics import run_id  # noqa: E402
-from drakecap.models.skeleton import Skeleton  # noqa: E402
 from drakecap.muscles import run_muscles  # noqa: E402
 
 PLANTARFLEXORS = ("soleus", "gasmed", "gaslat")
@@ -41,17 +35,7 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="tendons_bench_"))
     for trial in args.trials:
         out = work / trial
-        run_ik(markers_path=subject / f"MarkerData/{trial}.trc", static_path=subject / "MarkerData/static1.trc",
-               mass=MASS, out_dir=out / "ik", quiet=True)
-        skeleton = Skeleton.load(out / "ik/model")
-        kinematics = read_storage(out / "ik/kinematics.mot")
-        t0, t1 = _window(trial, kinematics.time, kinematics.column("pelvis_ty"))
-        _loads_xml(out / "loads.xml", subject / f"ID/{trial}_grf.mot")
-        time_s, values = read_kinematics(out / "ik/kinematics.mot", skeleton)
-        write_kinematics(out / "filtered.mot", skeleton, time_s, smooth_derivatives(time_s, values, CUTOFF_HZ)[0])
-        run_id(kinematics_path=out / "filtered.mot", model=str(out / "ik/model"),
-               grf_path=subject / f"ID/{trial}_grf.mot", external_forces_path=out / "loads.xml",
-               out_dir=out / "id", cutoff_hz=None, start=t0, end=t1, quiet=True)
+        _, t0, t1 = prepare_trial(subject, trial, out)
         print(f"\n== {trial}: {t0:.2f}-{t1:.2f} s")
         print(f"{'tendons':9s} {'passive':7s} {'soleus BW r/l':>14s} {'gastroc BW r/l':>15s} "
               f"{'soleus_r l/l_opt':>17s} {'gasmed_r l/l_opt':>17s} {'stretch mm sol/gm':>18s} "

@@ -182,6 +182,26 @@ def _as_opensim_computes_it(out: Path, data: Path, theirs, weight: float) -> lis
     return rows
 
 
+def prepare_trial(subject: Path, trial: str, out: Path) -> tuple[Skeleton, float, float]:
+    """IK of the trial's markers (OUT/ik), its kinematics filtered once (OUT/filtered.mot), the
+    force plates (OUT/loads.xml) and `drakecap id` over the trial's window (OUT/id) -> the
+    scaled model and the window (s)."""
+    run_ik(markers_path=subject / f"MarkerData/{trial}.trc", static_path=subject / "MarkerData/static1.trc",
+           mass=MASS, out_dir=out / "ik", quiet=True)
+    skeleton = Skeleton.load(out / "ik/model")
+    kinematics = read_storage(out / "ik/kinematics.mot")
+    t0, t1 = _window(trial, kinematics.time, kinematics.column("pelvis_ty"))
+    _loads_xml(out / "loads.xml", subject / f"ID/{trial}_grf.mot")
+    # Both filter the kinematics the same way once (6 Hz, ours), and neither again: the
+    # moments then differ only by the two inverse dynamics (0.1 Nm, id_vs_opensim.py).
+    time_s, values = read_kinematics(out / "ik/kinematics.mot", skeleton)
+    write_kinematics(out / "filtered.mot", skeleton, time_s, smooth_derivatives(time_s, values, CUTOFF_HZ)[0])
+    run_id(kinematics_path=out / "filtered.mot", model=str(out / "ik/model"),
+           grf_path=subject / f"ID/{trial}_grf.mot", external_forces_path=out / "loads.xml", out_dir=out / "id",
+           cutoff_hz=None, start=t0, end=t1, quiet=True)
+    return skeleton, t0, t1
+
+
 def main() -> int:
     args, subject = lab_validation_arguments(__doc__.splitlines()[0], opensim=True)
     if subject is None:
@@ -191,21 +211,8 @@ def main() -> int:
     all_r, all_peak, as_opensim = [], [], []
     for trial in trials:
         out = work / trial
-        run_ik(markers_path=subject / f"MarkerData/{trial}.trc", static_path=subject / "MarkerData/static1.trc",
-               mass=MASS, out_dir=out / "ik", quiet=True)
-        skeleton = Skeleton.load(out / "ik/model")
-        kinematics = read_storage(out / "ik/kinematics.mot")
-        t0, t1 = _window(trial, kinematics.time, kinematics.column("pelvis_ty"))
+        skeleton, t0, t1 = prepare_trial(subject, trial, out)
         loads = out / "loads.xml"
-        _loads_xml(loads, subject / f"ID/{trial}_grf.mot")
-        # Both filter the kinematics the same way once (6 Hz, ours), and neither again: the
-        # moments then differ only by the two inverse dynamics (0.1 Nm, id_vs_opensim.py).
-        time_s, values = read_kinematics(out / "ik/kinematics.mot", skeleton)
-        filtered, _, _ = smooth_derivatives(time_s, values, CUTOFF_HZ)
-        write_kinematics(out / "filtered.mot", skeleton, time_s, filtered)
-        run_id(kinematics_path=out / "filtered.mot", model=str(out / "ik/model"),
-               grf_path=subject / f"ID/{trial}_grf.mot", external_forces_path=loads, out_dir=out / "id",
-               cutoff_hz=None, start=t0, end=t1, quiet=True)
         # StaticOptimization leaves the fibres' passive forces out (it overrides each muscle's
         # force with activation x active force) and solves every frame apart: the same problem
         # is drakecap's with passive_forces and activation_dynamics off. Then drakecap's

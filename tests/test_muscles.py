@@ -95,19 +95,26 @@ def test_one_muscle_arm_meets_a_moment_with_the_activation_its_force_needs(tmp_p
     np.testing.assert_allclose(r * solution.forces[:, 0] + solution.reserves[:, 0], moment, rtol=1e-8)
 
 
-def test_a_moment_beyond_the_muscles_is_met_by_the_reserves_and_flagged(tmp_path):
+def _arm_id_folder(tmp_path, tension):
+    """The one-muscle arm swinging for 0.5 s, as `drakecap id` would leave it (OUT/id), with the
+    moment that `tension(time, moment arm)` N pulls with -> (skeleton, time, moment arm)."""
     skeleton = _arm(tmp_path)
     skeleton.save(tmp_path / "model")
     time_s = np.linspace(0.0, 0.5, 51)
     theta = 0.2 + 0.3 * np.sin(2 * np.pi * time_s)
     write_kinematics(tmp_path / "kinematics.mot", skeleton, time_s, theta[:, None])
     r = A * B * np.cos(theta) / _length(theta)
-    moment = np.where(time_s > 0.25, 1.5 * 1000.0 * r, 0.5 * 1000.0 * r)     # 1.5 x F_max after 0.25 s
     (tmp_path / "id").mkdir()
-    Kinetics(skeleton, time_s, moment[:, None]).save(tmp_path / "id" / MOMENTS_FILE, skeleton.height)
+    Kinetics(skeleton, time_s, (tension(time_s) * r)[:, None]).save(tmp_path / "id" / MOMENTS_FILE, skeleton.height)
     (tmp_path / "id" / "id_report.json").write_text(json.dumps(
         {"inputs": {"kinematics": str(tmp_path / "kinematics.mot"), "model": str(tmp_path / "model"),
                     "cutoff_hz": None}}))
+    return skeleton, time_s, r
+
+
+def test_a_moment_beyond_the_muscles_is_met_by_the_reserves_and_flagged(tmp_path):
+    # 1.5 x F_max after 0.25 s
+    _, time_s, r = _arm_id_folder(tmp_path, lambda t: np.where(t > 0.25, 1.5 * 1000.0, 0.5 * 1000.0))
     result = run_muscles(tmp_path / "id", tmp_path / "muscles", quiet=True)
     report = result.report
     loaded = MusclesResult.load(tmp_path / "muscles")
@@ -309,17 +316,7 @@ def test_a_compliant_tendon_settles_where_opensim_equilibrates_its_muscle():
 def test_compliant_tendons_settle_and_unknown_names_are_one_line(tmp_path):
     """The one-muscle arm with its tendon compliant: the stretch reported is the one its forces
     give, and the fibre is shorter than with a rigid tendon; a muscle the model lacks is refused."""
-    skeleton = _arm(tmp_path)
-    skeleton.save(tmp_path / "model")
-    time_s = np.linspace(0.0, 0.5, 51)
-    theta = 0.2 + 0.3 * np.sin(2 * np.pi * time_s)
-    write_kinematics(tmp_path / "kinematics.mot", skeleton, time_s, theta[:, None])
-    r = A * B * np.cos(theta) / _length(theta)
-    (tmp_path / "id").mkdir()
-    Kinetics(skeleton, time_s, (0.6 * 1000.0 * r)[:, None]).save(tmp_path / "id" / MOMENTS_FILE, skeleton.height)
-    (tmp_path / "id" / "id_report.json").write_text(json.dumps(
-        {"inputs": {"kinematics": str(tmp_path / "kinematics.mot"), "model": str(tmp_path / "model"),
-                    "cutoff_hz": None}}))
+    skeleton, _, _ = _arm_id_folder(tmp_path, lambda t: np.full_like(t, 0.6 * 1000.0))
     rigid = run_muscles(tmp_path / "id", tmp_path / "rigid", quiet=True)
     config = tmp_path / "compliant.yaml"
     config.write_text("muscles:\n  compliant_tendons: [flexor]\n")
