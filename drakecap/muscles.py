@@ -207,7 +207,10 @@ def _stretch_rate(time_s: np.ndarray, stretch: np.ndarray, compliant: list[int])
     them the forces, between iterations)."""
     rate = np.zeros_like(stretch)
     if compliant and len(time_s) >= 8:
-        rate[:, compliant] = smooth_derivatives(time_s, stretch[:, compliant], _STRETCH_CUTOFF_HZ)[1]
+        # Knots sparser than twice the cut-off have nothing above it to take off.
+        nyquist = 0.5 / float(np.median(np.diff(time_s)))
+        cutoff = _STRETCH_CUTOFF_HZ if _STRETCH_CUTOFF_HZ < 0.9 * nyquist else None
+        rate[:, compliant] = smooth_derivatives(time_s, stretch[:, compliant], cutoff)[1]
     return rate
 
 
