@@ -470,7 +470,7 @@ def _prior_reference(body, rotations: torch.Tensor) -> tuple[torch.Tensor, torch
     roll, held near that fit (the hips' and ankles' rotations); the trunk's twist and side
     bend, held near upright (the lumbar joint's rotations about the vertical and the forward
     axis), since the 3D landmarks' depth, which the fit takes them from, is their least sure
-    part (measured: the 4-camera clip's lumbar rotation 18-31 deg off per camera)."""
+    part (measured: the 4-camera clip's lumbar rotation 16-31 deg off per camera)."""
     mask = torch.zeros(body.n_joints - 1, 3, dtype=torch.float64)
     names = body.joint_names[1:]
     for joint in ("hip_r", "hip_l", "ankle_r", "ankle_l"):
