@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
+from scipy.optimize import minimize
 from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 
@@ -160,26 +161,31 @@ def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, obs: Observat
     # and weighted down they only slow the fit, which stops with the limb near the straight
     # rest pose (seen: STS1's far knee 4-9 deg too straight, the pelvis 1-2 cm off).
     weight = torch.tensor(np.clip(np.where(obs.confidence > 0, KEYPOINT_WEIGHTS, 0.0), 0.05, 1.0))[..., None]
-    root_rotation = torch.tensor(torso_frames(obs.world), requires_grad=True)
-    rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64, requires_grad=True)
-    centre = torch.zeros(T, 3, dtype=torch.float64, requires_grad=True)
+    n = body.n_joints - 1
+    start = np.concatenate([torso_frames(obs.world), np.zeros((T, 3 + 3 * n))], axis=1).ravel()
     # L-BFGS from the rest pose, stopped early: what it leaves near the rest pose is what the
     # landmarks hardly fix (a thigh's twist). Run to convergence (Gauss-Newton), the fit
     # follows the landmarks' noise there, and the refinement starts further off (walking1
-    # CV+IK 6.0 -> 8.2 deg, benchmarks/synthetic_monocular.py).
-    optimizer = torch.optim.LBFGS([root_rotation, rotations, centre], max_iter=iterations,
-                                  line_search_fn="strong_wolfe")
+    # CV+IK 6.0 -> 8.2 deg, benchmarks/synthetic_monocular.py). SciPy's L-BFGS rather than
+    # Torch's: a Torch optimiser's first use imports torch._dynamo (1.4 s, a short clip's
+    # whole refinement).
 
-    def closure():
-        optimizer.zero_grad()
+    def unpack(x):
+        x = x.reshape(T, -1)
+        return x[:, :3], x[:, 3:6], x[:, 6:].reshape(T, n, 3)
+
+    def loss(x):
+        x = torch.tensor(x, requires_grad=True)
+        root_rotation, centre, rotations = unpack(x)
         _, points = body(shape, root_rotation, centre, rotations)
-        loss = (weight * (points[:, body.keypoint_index] - target) ** 2).sum() / T
-        loss = loss + 1e-4 * (rotations ** 2).sum() / T + 10.0 * (lumbopelvic(body, rotations) ** 2).sum()
-        loss.backward()
-        return loss
+        value = (weight * (points[:, body.keypoint_index] - target) ** 2).sum() / T
+        value = value + 1e-4 * (rotations ** 2).sum() / T + 10.0 * (lumbopelvic(body, rotations) ** 2).sum()
+        value.backward()
+        return float(value.detach()), x.grad.numpy()
 
-    optimizer.step(closure)
-    root_rotation, rotations = root_rotation.detach(), rotations.detach()
+    solution = minimize(loss, start, jac=True, method="L-BFGS-B",
+                        options={"maxiter": iterations, "maxfun": iterations * 5 // 4, "maxcor": 100})
+    root_rotation, _, rotations = (torch.tensor(v) for v in unpack(solution.x))
     with torch.no_grad():
         _, points = body(shape, root_rotation, torch.zeros(T, 3, dtype=torch.float64), rotations)
     return {"root_rotation": root_rotation.numpy(), "rotations": rotations.numpy(),
