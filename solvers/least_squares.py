@@ -29,7 +29,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
 import torch
+from scipy.linalg.lapack import dpotrf, dpotrs
 from torch.func import jvp, vmap
 
 # residuals(X (T, n), g (G,)) -> {name: (r, span)}; r (T - span + 1, ...) for span >= 1, any shape for 0.
@@ -186,7 +188,9 @@ class _ForwardMode:
 def _normal_equations(problem, linearize, X, g):
     """J^T J and J^T r of the weighted residuals: diagonal frame blocks D (T, n, n), the
     blocks above them U (T-1, n, n), frames-globals C (T, n, G), globals-globals E (G, G);
-    gradients b_X (T, n), b_g (G,); and the cost."""
+    gradients b_X (T, n), b_g (G,); and the cost. Each product is added into its place
+    by a batched multiply-add: on 800 frames a product's own (T, 2n, 2n) result, written
+    into fresh memory and then scattered, took longer than the arithmetic."""
     T, n = X.shape
     G = g.numel()
     D = X.new_zeros(T, n, n)
@@ -201,46 +205,52 @@ def _normal_equations(problem, linearize, X, g):
         if not w:
             continue
         r, span, cols = block.r.reshape(block.r.shape[0], -1), block.span, block.columns
-        J_g = block.J_g.reshape(r.shape + (-1,))
+        J_g = block.J_g.reshape(r.shape + (len(cols),))
         cost += w * float((r ** 2).sum())
-        E[cols[:, None], cols] += w * torch.einsum("amg,amh->gh", J_g, J_g)
-        b_g[cols] += w * torch.einsum("amg,am->g", J_g, r)
+        flat = J_g.reshape(r.numel(), len(cols))
+        E[cols[:, None], cols] += w * flat.T @ flat
+        b_g[cols] += w * flat.T @ r.reshape(-1)
         if not span:
             continue
-        J_X = block.J_X.reshape(r.shape + (span, n))
         anchors = r.shape[0]
-        JJ = w * torch.einsum("amdi,amej->adeij", J_X, J_X)
-        Jg = w * torch.einsum("amdi,amg->adig", J_X, J_g)
-        Jr = w * torch.einsum("amdi,am->adi", J_X, r)
+        # (A, n, m) per frame of the span: the frames' derivatives, transposed.
+        J_T = [block.J_X.reshape(r.shape + (span, n))[:, :, d].transpose(1, 2) for d in range(span)]
         for d in range(span):
-            D[d:d + anchors] += JJ[:, d, d]
-            C[d:d + anchors, :, cols] += Jg[:, d]
-            b_X[d:d + anchors] += Jr[:, d]
+            D[d:d + anchors].baddbmm_(J_T[d], J_T[d].transpose(1, 2), alpha=w)
+            b_X[d:d + anchors] += w * (J_T[d] @ r[..., None])[..., 0]
+            if len(cols):
+                C[d:d + anchors, :, cols] += w * J_T[d] @ J_g
         if span == 2:
-            U[:anchors] += JJ[:, 0, 1]
+            U[:anchors].baddbmm_(J_T[0], J_T[1].transpose(1, 2), alpha=w)
     return cost, D, U, C, E, b_X, b_g
 
 
 def _block_tridiagonal_solve(D, U, B):
     """Solves the symmetric positive definite block-tridiagonal system with diagonal
     blocks D (T, n, n) and the blocks above them U (T-1, n, n), for right-hand sides
-    B (T, n, k), by block Cholesky (forward elimination, back substitution)."""
+    B (T, n, k), by block Cholesky (forward elimination, back substitution). Frame by
+    frame in LAPACK on NumPy's arrays: Torch's per-call cost made the loop take 1.2-1.4x
+    as long at the refinement's sizes (n = 40, 80-800 frames)."""
+    D, U, B = D.numpy(), U.numpy(), B.numpy()
     T = D.shape[0]
     factors, Y, W = [], [], []
     for t in range(T):
         if t == 0:
             S, y = D[0], B[0]
         else:
-            W.append(torch.cholesky_solve(U[t - 1], factors[t - 1]))       # S_{t-1}^-1 U_{t-1}
+            W.append(dpotrs(factors[t - 1], U[t - 1], lower=1)[0])           # S_{t-1}^-1 U_{t-1}
             S = D[t] - U[t - 1].T @ W[-1]
             y = B[t] - W[-1].T @ Y[t - 1]
-        factors.append(torch.linalg.cholesky(S))
+        factor, info = dpotrf(S, lower=1, clean=0)
+        if info:
+            raise np.linalg.LinAlgError(f"frame {t}'s block is not positive definite")
+        factors.append(factor)
         Y.append(y)
     x = [None] * T
-    x[-1] = torch.cholesky_solve(Y[-1], factors[-1])
+    x[-1] = dpotrs(factors[-1], Y[-1], lower=1)[0]
     for t in range(T - 2, -1, -1):
-        x[t] = torch.cholesky_solve(Y[t] - U[t] @ x[t + 1], factors[t])
-    return torch.stack(x)
+        x[t] = dpotrs(factors[t], Y[t] - U[t] @ x[t + 1], lower=1)[0]
+    return torch.from_numpy(np.stack(x))
 
 
 def _step(D, U, C, E, b_X, b_g, damping: float):
@@ -256,8 +266,21 @@ def _step(D, U, C, E, b_X, b_g, damping: float):
     C = C * (~held_X)[..., None] * (~held_g)
     E = (E + torch.diag(damping * diag_g)) * (~held_g)[:, None] * (~held_g) + torch.diag(held_g.to(E.dtype))
     b_X, b_g = b_X * ~held_X, b_g * ~held_g
-    if T == 0:
-        return b_X, -torch.linalg.solve(E, b_g)
+    # Unknowns held in every frame leave the frames' system (a sixth of the refinement's:
+    # its hinges' unused axes); their steps are zero.
+    kept = ~held_X.all(0) if T else torch.zeros(n, dtype=torch.bool)
+    if not kept.any():
+        return b_X.new_zeros(T, n), -torch.linalg.solve(E, b_g)
+    if kept.all():
+        return _schur_step(D, U, C, E, b_X, b_g)
+    dX = b_X.new_zeros(T, n)
+    dX[:, kept], dg = _schur_step(D[:, kept][:, :, kept], U[:, kept][:, :, kept], C[:, kept], E, b_X[:, kept], b_g)
+    return dX, dg
+
+
+def _schur_step(D, U, C, E, b_X, b_g):
+    """The damped system's solution, the globals eliminated through their Schur complement."""
+    G = C.shape[-1]
     solved = _block_tridiagonal_solve(D, U, torch.cat([b_X[..., None], C], -1))     # (T, n, 1 + G)
     z, Z = solved[..., 0], solved[..., 1:]
     if G == 0:
