@@ -351,6 +351,10 @@ def table(results: dict, conditions: list[str], trials: list[str]) -> None:
           f"rotation, {100 * (1 - cm / cm0):.0f}% in pelvis translation; worst: {worst[1]} {worst[0]} "
           f"{results[worst[0], worst[1], True]['dof_deg']:.1f} deg (paper: 4.8 deg, 3.4 cm refined; 9.3 deg, "
           f"11.0 cm CV+IK)")
+    per_10s = {t: [results[c, t, True]["refine_s"] * 10 * RATE / results[c, t, True]["frames"] for c in conditions]
+               for t in trials}
+    print("refine time per 10 s of 60 fps video: "
+          + ", ".join(f"{t} {min(v):.1f}-{max(v):.1f} s" for t, v in per_10s.items()))
 
 
 def triangulate(views: list[tuple[np.ndarray, Camera]]) -> np.ndarray:
