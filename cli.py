@@ -97,8 +97,12 @@ def _refine(args) -> None:
                         threads=args.threads, extrinsics=not args.ignore_extrinsics).report
     error = report["final"]["reprojection_px"]
     what = "refined" if report["refined"] else "initial estimate (--no-refine)"
+    swapped = report["sides_swapped_frames"]
+    swaps = (f"; left and right put back in {swapped['upper_body']} frames (upper body) and "
+             f"{swapped['legs']} (legs), where the detector had turned the person round"
+             if any(swapped.values()) else "")
     print(f"{what}: {report['frames']} frames, reprojection error {error['mean']:.1f} px mean "
-          f"(initial {report['initial']['reprojection_px']['mean']:.1f}), {report['wall_time_s']:.1f} s; "
+          f"(initial {report['initial']['reprojection_px']['mean']:.1f}), {report['wall_time_s']:.1f} s{swaps}; "
           f"results in {args.out}")
 
 

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from common import DEFAULT_DATA
+from drakecap.body.fit import side_swaps, unswap
 from drakecap.body.model import BodyModel
 from drakecap.camera import Camera
 from drakecap.io.keypoints_file import LANDMARK_NAMES, Keypoints
@@ -397,8 +398,10 @@ def multicamera(folder: Path):
         for name in ("cam01", "cam02", "cam03", "cam04"):
             video = folder / "videos" / f"{name}.mp4"
             keypoints = run_keypoints(video, tmp / name, calibration=calibration, progress=False, model=model)
-            views.append((keypoints.pixels, read_calibration(calibration, name).scaled_to(keypoints.width,
-                                                                                          keypoints.height)))
+            # BlazePose's left/right swaps undone, as the refinement undoes them in each view alone.
+            swaps = side_swaps(keypoints.world, keypoints.usable)
+            views.append((unswap(keypoints.pixels, swaps), read_calibration(calibration, name).scaled_to(
+                keypoints.width, keypoints.height)))
         truth = triangulate(views[1:])
         # Stature from the nose's height above the floor (z = 0 in the lab) where the subject
         # stands tallest: the nose at 0.935 of stature (Drillis & Contini).

@@ -28,6 +28,7 @@ muscles:                      # muscle forces from the joint moments (drakecap m
     reserves: 1.0             # squared reserve controls, per s
 refine:                       # the pose refinement (drakecap refine); each term is divided by its first value
   filter_hz: 8                # low-pass of the 2D keypoints (Hz)
+  unswap_sides: true          # put back left and right landmarks where BlazePose turned the person round (fit.side_swaps)
   solver: gauss-newton        # gauss-newton or lbfgs (solvers/least_squares.py)
   iterations: 20              # most solver iterations per stage
   stage1:                     # body shape and camera extrinsics, pose held

@@ -92,9 +92,11 @@ REFINE_SOLVERS = ("gauss-newton", "lbfgs")
 @dataclass
 class RefineConfig:
     """`solver`: "gauss-newton" or "lbfgs" (solvers/least_squares.py); `iterations`: its
-    most iterations per stage."""
+    most iterations per stage; `unswap_sides`: undo the network's left/right swaps
+    (drakecap/body/fit.py side_swaps)."""
 
     filter_hz: float
+    unswap_sides: bool
     stage1: ShapeWeights
     stage2: PoseWeights
     solver: str

@@ -151,11 +151,14 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
 
     start = time.perf_counter()
     body = BodyModel()
-    obs = fit.observations(keypoints, camera, settings.filter_hz)
+    swaps = fit.side_swaps(keypoints.world, keypoints.usable) if settings.unswap_sides else None
+    obs = fit.observations(keypoints, camera, settings.filter_hz, swaps)
     state = _initial_estimate(body, obs, height, settings, camera if extrinsics else None)
     report = {"activity": activity if config_path is None else str(config_path), "height_m": height,
               "frames": len(obs.times), "usable_frames": int(keypoints.usable.sum()),
-              "floor_from": state.pop("floor_from"), "stages": {}}
+              "floor_from": state.pop("floor_from"), "stages": {},
+              "sides_swapped_frames": {part: int(swaps[:, g].sum()) if swaps is not None else 0
+                                       for g, part in enumerate(("upper_body", "legs"))}}
     report["initial"] = _figures(body, state, obs)
     if refine:
         report["stages"]["shape_and_camera"] = _stage1(body, state, obs, height, settings.stage1,

@@ -358,3 +358,50 @@ def test_a_calibrations_floor_and_camera_are_used_and_ignored_on_request(scene, 
     refined, report = out["ignored"]
     assert "calibration" not in report["floor_from"]
     assert np.abs(refined["R_CW"] - calibrated.R_CW).max() > 1e-3
+
+
+def _swapped(keypoints: Keypoints, rows: slice) -> Keypoints:
+    """The keypoints with every left and right landmark exchanged in `rows`, as BlazePose
+    labels a person it takes for one facing the other way."""
+    swaps = np.zeros((len(keypoints.times), 2), bool)
+    swaps[rows] = True
+    return dataclasses.replace(keypoints, pixels=fit.unswap(keypoints.pixels, swaps),
+                               world=fit.unswap(keypoints.world, swaps))
+
+
+def test_a_stretch_of_swapped_sides_is_put_back(scene, tmp_path):
+    folder, _, joints = scene
+    keypoints = Keypoints.load(folder / "keypoints.npz")
+    swapped = _swapped(keypoints, slice(30, 50))
+    found = fit.side_swaps(swapped.world, swapped.usable)
+    expected = np.zeros(len(found), bool)
+    expected[30:50] = True
+    np.testing.assert_array_equal(found, np.column_stack([expected, expected]))
+    assert not fit.side_swaps(keypoints.world, keypoints.usable).any()
+    swapped.save(tmp_path / "swapped.npz")
+    (tmp_path / "off.yaml").write_text("refine:\n  unswap_sides: false\n")
+    errors = {}
+    for name, config in (("on", None), ("off", tmp_path / "off.yaml")):
+        report = run_refine(tmp_path / "swapped.npz", folder / "camera.yaml", 1.75, tmp_path / name,
+                            activity="walking", config_path=config, progress=False).report
+        refined = np.load(tmp_path / name / "refined.npz")
+        T, J = joints.shape[:2]
+        errors[name] = _aligned_error(refined["joints"].reshape(-1, 3),
+                                      joints.reshape(-1, 3)).reshape(T, J)[30:50].mean()
+        assert report["sides_swapped_frames"] == ({"upper_body": 20, "legs": 20} if config is None
+                                                  else {"upper_body": 0, "legs": 0})
+    assert errors["on"] < 0.05 < errors["off"]
+
+
+def test_a_person_turning_round_keeps_their_sides():
+    """A half turn in 0.5 s (a quick one; 30 frames at 60 Hz) is a turn, not a swap."""
+    body = BodyModel()
+    T = 90
+    shape = torch.full((len(GROUPS),), np.log(1.75 / body.template_height), dtype=torch.float64)
+    yaw = np.pi * np.clip((np.arange(T) - 30) / 30, 0, 1)
+    root = torch.tensor(np.column_stack([np.zeros(T), np.zeros(T), yaw]))
+    pelvis = torch.tensor([[0.0, 0.2, 0.93]]).double().expand(T, 3)
+    with torch.no_grad():
+        _, points = body(shape, root, pelvis, torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64))
+    keypoints, _ = _phone(body, points.numpy(), np.random.default_rng(1))
+    assert not fit.side_swaps(keypoints.world, keypoints.usable).any()

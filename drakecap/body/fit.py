@@ -37,6 +37,14 @@ KEYPOINT_WEIGHTS = np.array([0.3 if n in ("nose", "left_ear", "right_ear")
                              else 0.05 if i <= 10
                              else 0.2 if n.split("_", 1)[1] in ("pinky", "index", "thumb", "foot_index")
                              else 1.0 for i, n in enumerate(N)])
+# Left and right landmarks (indices, in pairs): the upper body, the legs.
+SIDE_GROUPS = tuple(
+    ([N.index(f"left_{p}") for p in parts] + extra[:1], [N.index(f"right_{p}") for p in parts] + extra[1:])
+    for parts, extra in ((("eye_inner", "eye", "eye_outer", "ear", "shoulder", "elbow", "wrist", "pinky", "index",
+                           "thumb"), [N.index("mouth_left"), N.index("mouth_right")]),
+                         (("hip", "knee", "ankle", "heel", "foot_index"), [])))
+SWAP_PENALTY = 1.0          # a change of side labelling, against 1 - cos of the heading's turn between frames
+SWAP_MIN_ACROSS = 0.5       # shoulders or hips this share of their median width apart, at least, to give a heading
 CONTACT_HEIGHT = 0.10       # m above the frame's lowest heel/toe (over rest heights): may be down
 FLIGHT_HEIGHT = 0.20        # m above its rest height: off the floor
 CONTACT_IMAGE_SPEED = 0.7   # body sizes per second in the image: and this slow
@@ -70,9 +78,73 @@ class Observations:
     rate: float
 
 
-def observations(keypoints, camera, filter_hz: float) -> Observations:
-    """The keypoints made ready: undistorted, gaps bridged, low-pass filtered, confidences."""
+def side_swaps(world: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """(T, 2) bool: the frames where BlazePose has named the upper body's (SIDE_GROUPS[0]) or
+    the legs' (SIDE_GROUPS[1]) left and right landmarks after the other side. world (T, K,
+    3) its metric landmarks, usable (T,).
+
+    The network now and then takes a person for one facing the other way, for a stretch
+    of frames (cam02 of the 4-camera clip, a man facing the camera: 31 of its 100 frames,
+    the legs' landmarks 250-300 px from where they were a frame before). A group's heading
+    (its shoulders' or hips' left-to-right vector across the body's up, the up being the
+    same whichever side is which) then turns round from one frame to the next, where a
+    person turns round in half a second or more. Per group, each frame's labelling (as
+    given, or swapped: the heading reversed) is the one that keeps the heading steadiest,
+    with SWAP_PENALTY for each change of labelling: a dynamic programme over the frames
+    whose shoulders or hips are at least SWAP_MIN_ACROSS of their median width apart in
+    the landmarks (a short one's heading is the network's guess: cam02's hips shrank to
+    2 cm while it turned the man round); the other frames take the nearest such frame's.
+    The labelling that holds in most frames is taken as right."""
+    T = len(world)
+    swapped = np.zeros((T, len(SIDE_GROUPS)), bool)
+    hips = [N.index("left_hip"), N.index("right_hip")]
+    shoulders = [N.index("left_shoulder"), N.index("right_shoulder")]
+    up = world[:, shoulders].mean(1) - world[:, hips].mean(1)
+    for g, pair in enumerate((shoulders, hips)):
+        across = world[:, pair[0]] - world[:, pair[1]]
+        width = np.linalg.norm(across, axis=-1)
+        seen = usable & np.isfinite(width)
+        if seen.sum() < 2:
+            continue
+        frames = np.flatnonzero(seen & (width >= SWAP_MIN_ACROSS * np.median(width[seen])))
+        heading = np.cross(across[frames], up[frames])
+        heading /= np.maximum(np.linalg.norm(heading, axis=-1, keepdims=True), 1e-9)
+        turn = (heading[1:] * heading[:-1]).sum(-1)                  # cos of the turn between frames
+        # cost[s]: the least total turning up to this frame with it labelled s (0 given, 1 swapped).
+        cost, back = np.zeros(2), np.zeros((len(frames), 2), int)
+        for i in range(1, len(frames)):
+            same, crossed = 1 - turn[i - 1], 1 + turn[i - 1] + SWAP_PENALTY
+            total = cost[:, None] + np.array([[same, crossed], [crossed, same]])
+            back[i] = total.argmin(0)
+            cost = total.min(0)
+        state = np.zeros(len(frames), int)
+        state[-1] = cost.argmin()
+        for i in range(len(frames) - 1, 0, -1):
+            state[i - 1] = back[i, state[i]]
+        majority = int(state.sum() > len(frames) / 2)
+        nearest = np.abs(np.arange(T)[:, None] - frames[None]).argmin(1)
+        swapped[:, g] = seen & (state[nearest] != majority)
+    return swapped
+
+
+def unswap(values: np.ndarray, swapped: np.ndarray) -> np.ndarray:
+    """values (T, K, ...) with each group's left and right landmarks exchanged where `swapped`
+    (T, 2) says so."""
+    values = values.copy()
+    for g, (left, right) in enumerate(SIDE_GROUPS):
+        rows = swapped[:, g]
+        values[np.ix_(rows, left + right)] = values[np.ix_(rows, right + left)]
+    return values
+
+
+def observations(keypoints, camera, filter_hz: float, swaps: np.ndarray | None = None) -> Observations:
+    """The keypoints made ready: each side's landmarks put back where `swaps` (T, 2, from
+    side_swaps) says the network swapped them, undistorted, gaps bridged, low-pass
+    filtered, confidences."""
     pixels = keypoints.pixels.astype(np.float64)
+    world = keypoints.world.astype(np.float64)
+    if swaps is not None:
+        pixels, world = unswap(pixels, swaps), unswap(world, swaps)
     T = len(pixels)
     seen = keypoints.usable[:, None] & np.isfinite(pixels[:, :, 0])
     uv = pixels[:, :, :2].copy()
@@ -86,7 +158,6 @@ def observations(keypoints, camera, filter_hz: float) -> Observations:
         for axis in (0, 1):
             uv[:, k, axis] = np.interp(frames, frames[ok], uv[ok, k, axis]) if ok.any() else 0.0
     confidence = np.where(seen, np.nan_to_num(pixels[:, :, 3]), 0.0) * KEYPOINT_WEIGHTS
-    world = keypoints.world.astype(np.float64)
     world_ok = keypoints.usable & np.isfinite(world[:, 0, 0])
     for k in range(world.shape[1]):
         for axis in range(3):
