@@ -378,6 +378,11 @@ def test_a_stretch_of_swapped_sides_is_put_back(scene, tmp_path):
     expected[30:50] = True
     np.testing.assert_array_equal(found, np.column_stack([expected, expected]))
     assert not fit.side_swaps(keypoints.world, keypoints.usable).any()
+    # Hips squeezed together at the stretch's end give no heading: the legs go with the shoulders.
+    squeezed = swapped.world.copy()
+    hips = [23, 24]
+    squeezed[45:50, hips] = squeezed[45:50, hips].mean(1, keepdims=True)
+    np.testing.assert_array_equal(fit.side_swaps(squeezed, swapped.usable), np.column_stack([expected, expected]))
     swapped.save(tmp_path / "swapped.npz")
     (tmp_path / "off.yaml").write_text("refine:\n  unswap_sides: false\n")
     errors = {}

@@ -93,20 +93,23 @@ def side_swaps(world: np.ndarray, usable: np.ndarray) -> np.ndarray:
     with SWAP_PENALTY for each change of labelling: a dynamic programme over the frames
     whose shoulders or hips are at least SWAP_MIN_ACROSS of their median width apart in
     the landmarks (a short one's heading is the network's guess: cam02's hips shrank to
-    2 cm while it turned the man round); the other frames take the nearest such frame's.
-    The labelling that holds in most frames is taken as right."""
+    2 cm while it turned the man round); the other frames take the nearest such frame's,
+    the legs the upper body's where the shoulders are wide enough. The labelling that holds
+    in most frames is taken as right."""
     T = len(world)
     swapped = np.zeros((T, len(SIDE_GROUPS)), bool)
     hips = [N.index("left_hip"), N.index("right_hip")]
     shoulders = [N.index("left_shoulder"), N.index("right_shoulder")]
     up = world[:, shoulders].mean(1) - world[:, hips].mean(1)
+    wide = np.zeros((T, len(SIDE_GROUPS)), bool)
     for g, pair in enumerate((shoulders, hips)):
         across = world[:, pair[0]] - world[:, pair[1]]
         width = np.linalg.norm(across, axis=-1)
         seen = usable & np.isfinite(width)
         if seen.sum() < 2:
             continue
-        frames = np.flatnonzero(seen & (width >= SWAP_MIN_ACROSS * np.median(width[seen])))
+        wide[:, g] = seen & (width >= SWAP_MIN_ACROSS * np.median(width[seen]))
+        frames = np.flatnonzero(wide[:, g])
         heading = np.cross(across[frames], up[frames])
         heading /= np.maximum(np.linalg.norm(heading, axis=-1, keepdims=True), 1e-9)
         turn = (heading[1:] * heading[:-1]).sum(-1)                  # cos of the turn between frames
@@ -124,6 +127,10 @@ def side_swaps(world: np.ndarray, usable: np.ndarray) -> np.ndarray:
         majority = int(state.sum() > len(frames) / 2)
         nearest = np.abs(np.arange(T)[:, None] - frames[None]).argmin(1)
         swapped[:, g] = seen & (state[nearest] != majority)
+    # The network turns the whole person round: where the hips are too narrow to tell and
+    # the shoulders are not, the legs go with the upper body.
+    follow = usable & wide[:, 0] & ~wide[:, 1]
+    swapped[follow, 1] = swapped[follow, 0]
     return swapped
 
 
