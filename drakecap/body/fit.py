@@ -84,7 +84,7 @@ def side_swaps(world: np.ndarray, usable: np.ndarray) -> np.ndarray:
     3) its metric landmarks, usable (T,).
 
     The network now and then takes a person for one facing the other way, for a stretch
-    of frames (cam02 of the 4-camera clip, a man facing the camera: 31 of its 100 frames,
+    of frames (cam02 of the 4-camera clip, a man facing the camera: 33 of its 100 frames,
     the legs' landmarks 250-300 px from where they were a frame before). A group's heading
     (its shoulders' or hips' left-to-right vector across the body's up, the up being the
     same whichever side is which) then turns round from one frame to the next, where a
