@@ -80,6 +80,11 @@ def quality_flags(out: Path, dynamics: bool, mass: float) -> list[dict]:
         flags.append({"flag": "person unusable in many of the frames they are in view",
                       "usable_share": round(share, 3), "frames_in_view": in_view or refine["frames"],
                       "limit": MIN_USABLE_SHARE})
+    # Put back by the refinement, which takes the labelling of most frames as right: worth a
+    # look at the overlay, where the detector's own labels are drawn.
+    swapped = refine.get("sides_swapped_frames", {})
+    if any(swapped.values()):
+        flags.append({"flag": "detector turned the person round: left and right put back", "frames": swapped})
     contacts = np.loadtxt(out / "refine" / "contacts.csv", delimiter=",", skiprows=1)
     if contacts[:, 5:].sum() == 0:
         flags.append({"flag": "no foot contact found: feet unseen or always moving"})

@@ -129,7 +129,8 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     for stage in ("refine", "ik", "dynamics"):
         (tmp_path / stage).mkdir()
     write_json(tmp_path / "refine" / "refine_report.json",
-               {"final": {"reprojection_px": {"mean": 22.0}}, "usable_frames": 50, "frames": 100})
+               {"final": {"reprojection_px": {"mean": 22.0}}, "usable_frames": 50, "frames": 100,
+                "sides_swapped_frames": {"upper_body": 0, "legs": 12}})
     (tmp_path / "refine" / "contacts.csv").write_text("h\n" + "0,0,0,0,0,0,0,0,0\n" * 3)
     write_json(tmp_path / "ik" / "ik_report.json", {"marker_rms_m": {"mean": 0.05}})
     write_json(tmp_path / "dynamics" / "dynamics_report.json",
@@ -142,6 +143,7 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     write_storage(tmp_path / "dynamics" / "grf.mot", TimeSeries(t, labels, values, name="GRF"))
     flags = {f["flag"] for f in quality_flags(tmp_path, True, 60.0)}
     assert flags == {"large reprojection error", "person unusable in many of the frames they are in view",
+                     "detector turned the person round: left and right put back",
                      "no foot contact found: feet unseen or always moving", "IK marker error large",
                      "pelvis residual force large", "implausible ground reaction force",
                      "simulated body in flight"}
