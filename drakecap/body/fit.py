@@ -125,7 +125,12 @@ def side_swaps(world: np.ndarray, usable: np.ndarray) -> np.ndarray:
         for i in range(len(frames) - 1, 0, -1):
             state[i - 1] = back[i, state[i]]
         majority = int(state.sum() > len(frames) / 2)
-        nearest = np.abs(np.arange(T)[:, None] - frames[None]).argmin(1)
+        # Each frame's nearest wide frame, by bisection (a T x frames table of distances
+        # would be gigabytes for a long video).
+        t = np.arange(T)
+        after = np.searchsorted(frames, t).clip(0, len(frames) - 1)
+        before = (after - 1).clip(0)
+        nearest = np.where(np.abs(t - frames[before]) <= np.abs(frames[after] - t), before, after)
         swapped[:, g] = seen & (state[nearest] != majority)
     # The network turns the whole person round: where the hips are too narrow to tell and
     # the shoulders are not, the legs go with the upper body.
