@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import json
 import os
 import re
@@ -37,7 +38,7 @@ import yaml
 from drakecap import __version__, threads as thread_settings
 from drakecap.config import ACTIVITIES, STAGES
 from drakecap.errors import DrakecapError
-from drakecap.io.outputs import check_output_folder, write_json
+from drakecap.io.outputs import check_output_folder, write_json, write_text
 from drakecap.pipeline import STAMP, file_hash, pending_stage
 from drakecap.solvers.scaling import check_subject
 
@@ -446,13 +447,12 @@ def _cores() -> int:
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
     columns = list(dict.fromkeys(key for row in rows for key in row)) or ["id", "status"]
-    partial = path.with_suffix(".part")
-    with open(partial, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=columns)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
-    partial.replace(path)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=columns)
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+    write_text(path, text.getvalue())
 
 
 class _Bar:

@@ -42,7 +42,7 @@ from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import Keypoints
 from drakecap.io.npz import read_npz
 from drakecap.io.opensim_files import R_GW, MarkerData, write_trc
-from drakecap.io.outputs import check_output_folder, staged_output, write_json
+from drakecap.io.outputs import check_output_folder, staged_output, write_json, write_text
 from drakecap.solvers.least_squares import LeastSquares, Linearized, solve
 from drakecap.threads import set_threads
 
@@ -588,6 +588,4 @@ def _write_contacts(path, result: Refined, bouts):
     header = "time," + ",".join(f"{n}_probability" for n in names) + "," + ",".join(f"{n}_contact" for n in names)
     rows = [f"{t:.6f}," + ",".join(f"{p:.4f}" for p in probs) + "," + ",".join(str(f) for f in flag)
             for t, probs, flag in zip(result.times, result.contact, flags)]
-    partial = Path(path).with_suffix(".part")
-    partial.write_text("\n".join([header, *rows]) + "\n")
-    partial.replace(path)
+    write_text(path, "\n".join([header, *rows]) + "\n")

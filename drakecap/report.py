@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from drakecap.constants import GRAVITY  # noqa: E402
 from drakecap.io.opensim_files import TimeSeries, read_storage  # noqa: E402
+from drakecap.io.outputs import write_text  # noqa: E402
 from drakecap.models.muscle_model import MUSCLE_GROUPS, group_forces  # noqa: E402
 
 ANGLES = ("hip_flexion", "knee_angle", "ankle_angle")
@@ -156,10 +157,7 @@ def _write_page(path: Path, title: str, sections: list[str]) -> Path:
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>"
             "body{font-family:sans-serif;max-width:1100px;margin:auto}td,th{padding:2px 8px;text-align:left}"
             ".flag{color:#b00}.note{color:#555}</style></head><body>" + "\n".join(sections) + "</body></html>\n")
-    partial = path.with_suffix(".part")
-    partial.write_text(page)
-    partial.replace(path)
-    return path
+    return write_text(path, page)
 
 
 def _png(figure) -> str:

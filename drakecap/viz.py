@@ -24,7 +24,7 @@ from pydrake.systems.framework import DiagramBuilder
 from drakecap.errors import DrakecapError
 from drakecap.io.kinematics_file import read_kinematics
 from drakecap.io.opensim_files import R_GW, read_storage, read_trc
-from drakecap.io.outputs import check_output_file
+from drakecap.io.outputs import check_output_file, write_text
 from drakecap.models.muscle_paths import MusclePaths
 from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
@@ -201,14 +201,7 @@ def export_html(folder, path) -> Path:
     logging.getLogger("drake").setLevel(logging.WARNING)
     meshcat = Meshcat(MeshcatParams(host="127.0.0.1", port=None))
     build_scene(folder, meshcat)
-    path = Path(path)
-    partial = path.with_suffix(".part")
-    try:
-        partial.write_text(meshcat.StaticHtml())
-        partial.replace(path)
-    finally:
-        partial.unlink(missing_ok=True)
-    return path
+    return write_text(path, meshcat.StaticHtml())
 
 
 def _check_port(port: int) -> None:

@@ -118,6 +118,20 @@ def test_an_interrupted_run_keeps_finished_stages_and_no_partial_files(tmp_path)
     assert leftovers == [] and not (out / "ik").exists() and not (out / "summary.json").exists()
 
 
+def test_a_write_cut_off_leaves_the_old_file_whole(tmp_path):
+    """A stage's stamp (or any result file) cut off mid-write, as by a killed process, must not
+    be left truncated for a re-run to read: it is written whole or not at all."""
+    from drakecap.io.outputs import write_json, write_text
+
+    stamp = tmp_path / "stage.json"
+    write_json(stamp, {"signature": "a"})
+    # Encoding fails only at the end, after the first megabyte has gone to the file.
+    with pytest.raises(UnicodeEncodeError):
+        write_text(stamp, "x" * (1 << 20) + "\ud800")
+    assert json.loads(stamp.read_text()) == {"signature": "a"}
+    assert [p.name for p in tmp_path.iterdir()] == ["stage.json"]
+
+
 def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     """A folder whose results are poor in every way the summary checks."""
     import numpy as np

@@ -8,13 +8,13 @@ and radians for rotational columns of a .mot/.sto written in degrees.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from drakecap.errors import DrakecapError
+from drakecap.io.outputs import write_text
 
 # OpenSim's ground G from Drake's world W (x forward, y left, z up): G is x forward, y up,
 # z right. p_G = R_GW p_W; the plant's R_WG (models/plant.py) is its transpose.
@@ -138,7 +138,7 @@ def write_trc(path: str | Path, markers: MarkerData, units: str = "m") -> None:
     for k in range(num_frames):
         cells = ["" if math.isnan(v) else f"{v:.6f}" for v in flat[k]]
         lines.append(f"{k + 1}\t{markers.time[k]:.6f}\t" + "\t".join(cells))
-    _write_atomic(path, "\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
 
 
 def read_storage(path: str | Path, rotational: set[str] | None = None) -> TimeSeries:
@@ -200,7 +200,7 @@ def write_storage(path: str | Path, series: TimeSeries,
     lines += ["endheader", "\t".join(["time", *series.labels])]
     for t, row in zip(series.time, data):
         lines.append("\t".join([f"{t:.6f}", *(f"{v:.8g}" for v in row)]))
-    _write_atomic(path, "\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
 
 
 def _read_lines(path: str | Path) -> list[str]:
@@ -211,11 +211,3 @@ def _read_lines(path: str | Path) -> list[str]:
         return path.read_text(errors="strict").splitlines()
     except UnicodeDecodeError:
         raise DrakecapError(f"{path}: not a text file") from None
-
-
-def _write_atomic(path: str | Path, text: str) -> None:
-    """Writes via a temporary file so that a failure leaves no partial file."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)

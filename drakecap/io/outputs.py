@@ -72,8 +72,22 @@ def staged_output(out_dir: str | Path):
     staging.rmdir()
 
 
+def write_text(path: str | Path, text: str) -> Path:
+    """Writes `text` to `path` whole or not at all: a process killed while writing leaves at
+    most PATH.part (which a batch's clean-up removes), never a truncated PATH that a re-run
+    would read, such as a stage's stamp."""
+    path = Path(path)
+    partial = path.with_name(path.name + ".part")
+    try:
+        partial.write_text(text)
+        partial.replace(path)
+    finally:
+        partial.unlink(missing_ok=True)
+    return path
+
+
 def write_json(path: str | Path, data: dict) -> None:
-    Path(path).write_text(json.dumps(data, indent=2, allow_nan=False, default=_plain) + "\n")
+    write_text(path, json.dumps(data, indent=2, allow_nan=False, default=_plain) + "\n")
 
 
 def _plain(value):
