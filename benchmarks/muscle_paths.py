@@ -52,7 +52,8 @@ def _opensim_model(osim_path: Path, skeleton: Skeleton):
         scale.setScaleFactors(osim.Vec3(*factors))
         scale.setApply(True)
         scales.cloneAndAppend(scale)
-    model.scale(state, scales, True, -1.0)
+    # Mass too: the moments a peer computes from this model depend on it.
+    model.scale(state, scales, True, float(skeleton.mass))
     state = model.initSystem()
     return model, state
 

@@ -3,8 +3,8 @@
     python benchmarks/muscles_vs_opensim.py [--data ../shared/data] [--trials STS1 squats1 walking1]
 
 Both start from the same IK (drakecap ik of the markers, LaiUhlrich2022 scaled on static1;
-OpenSim's model scaled by the same factors), filtered once at 6 Hz, and the same force plates (plate 1 on calcn_r,
-plate 2 on calcn_l). drakecap: `drakecap id` then `drakecap muscles` (rigid-tendon De Groote
+OpenSim's model scaled by the same factors and to the same mass), filtered once at 6 Hz, and
+the same force plates (plate 1 on calcn_r, plate 2 on calcn_l). drakecap: `drakecap id` then `drakecap muscles` (rigid-tendon De Groote
 muscles, activation dynamics). OpenSim: StaticOptimization (sum of squared activations, every
 frame apart, inextensible tendons) of the model with its muscles made DeGrooteFregly2016Muscles
 by OpenSim's own replaceMuscles (the curves drakecap uses), and, for comparison, with the
@@ -12,7 +12,8 @@ model's own Millard2012 muscles, whose LaiUhlrich2022 curves are wider; the same
 (1 Nm per unit control on every muscle-actuated coordinate) and free actuators on the pelvis,
 trunk and arms, which our problem leaves out. The windows: STS1's first rise (the pelvis
 from 20 % to 95 % of its rise), squats1's first squat (standing to standing) and the whole
-walking1 (1.3 s: the left stance whole). Printed per muscle group and side: the correlation
+walking1 (1.3 s: the left stance whole). Printed: how far the net moments StaticOptimization
+met are from drakecap id's (the two problems' inputs); per muscle group and side, the correlation
 of force over time, the peaks, their difference; the reserves' share; the wall times; and
 drakecap's static problem with OpenSim's two departures put in (its gastrocnemius lengths, its
 active force without cos(pennation)), which leaves the two implementations' own difference.
@@ -34,7 +35,7 @@ from muscle_paths import _opensim_model  # noqa: E402
 from drakecap.filters import smooth_derivatives  # noqa: E402
 from drakecap.io.kinematics_file import read_kinematics, write_kinematics  # noqa: E402
 from drakecap.io.moments_file import MOMENTS_FILE, Kinetics  # noqa: E402
-from drakecap.io.opensim_files import read_storage  # noqa: E402
+from drakecap.io.opensim_files import TimeSeries, read_storage  # noqa: E402
 from drakecap.kinematics import run_ik  # noqa: E402
 from drakecap.kinetics import run_id  # noqa: E402
 from drakecap.models.skeleton import Skeleton  # noqa: E402
@@ -44,6 +45,7 @@ from drakecap.muscles import FORCES_FILE, run_muscles  # noqa: E402
 MASS = 60.0
 CUTOFF_HZ = 6.0
 PLATES = {"ForcePlate1": "calcn_r", "ForcePlate2": "calcn_l"}
+END_PAD_S = 0.1
 
 
 def _window(trial: str, time_s: np.ndarray, pelvis_y: np.ndarray) -> tuple[float, float]:
@@ -76,8 +78,13 @@ def _loads_xml(path: Path, grf: Path) -> None:
 def _opensim_so(model, state, actuated: list[str], kinematics: Path, loads: Path, work: Path,
                 t0: float, t1: float, de_groote: bool):
     """StaticOptimization of `model` with reserves: 1 Nm on `actuated`, 1e4 elsewhere; its
-    muscles replaced by DeGrooteFregly2016Muscles (as OpenSim converts them) if `de_groote`."""
+    muscles replaced by DeGrooteFregly2016Muscles (as OpenSim converts them) if `de_groote`;
+    -> its forces over t0-t1, and its wall time."""
     import opensim as osim
+
+    # Its last frame is its coordinate spline's end, where the moments it meets are 1-1.6 Nm
+    # off at the knees: it runs on past t1 where the trial allows.
+    end = min(t1 + END_PAD_S, float(read_storage(kinematics).time[-1]))
 
     tag = "dgf" if de_groote else "millard"
     if de_groote:
@@ -103,10 +110,10 @@ def _opensim_so(model, state, actuated: list[str], kinematics: Path, loads: Path
     setup = work / f"so_{tag}.xml"
     setup.write_text(f"""<?xml version="1.0"?><OpenSimDocument Version="40000"><AnalyzeTool name="so_{tag}">
 <model_file>{model_path}</model_file><replace_force_set>false</replace_force_set>
-<results_directory>{work}</results_directory><initial_time>{t0}</initial_time><final_time>{t1}</final_time>
+<results_directory>{work}</results_directory><initial_time>{t0}</initial_time><final_time>{end}</final_time>
 <solve_for_equilibrium_for_auxiliary_states>false</solve_for_equilibrium_for_auxiliary_states>
 <AnalysisSet><objects><StaticOptimization name="StaticOptimization"><on>true</on>
-<start_time>{t0}</start_time><end_time>{t1}</end_time><step_interval>1</step_interval>
+<start_time>{t0}</start_time><end_time>{end}</end_time><step_interval>1</step_interval>
 <use_model_force_set>true</use_model_force_set><activation_exponent>2</activation_exponent>
 <use_muscle_physiology>true</use_muscle_physiology><optimizer_convergence_criterion>0.0001</optimizer_convergence_criterion>
 <optimizer_max_iterations>200</optimizer_max_iterations></StaticOptimization></objects></AnalysisSet>
@@ -116,7 +123,9 @@ def _opensim_so(model, state, actuated: list[str], kinematics: Path, loads: Path
     begin = time.perf_counter()
     osim.AnalyzeTool(str(setup)).run()
     wall = time.perf_counter() - begin
-    return read_storage(work / f"so_{tag}_StaticOptimization_force.sto"), wall
+    forces = read_storage(work / f"so_{tag}_StaticOptimization_force.sto")
+    kept = forces.time <= t1 + 1e-6
+    return TimeSeries(forces.time[kept], forces.labels, forces.values[kept], forces.name), wall
 
 
 def _correlation(a: np.ndarray, b: np.ndarray) -> float:
@@ -129,7 +138,32 @@ def _total_share(peer, actuated: list[str], moments: Kinetics) -> float:
     return float(total / max(sum(np.abs(moments.column(c)).sum() for c in actuated), 1e-9))
 
 
-def _as_opensim_computes_it(out: Path, data: Path, theirs, weight: float) -> list[tuple[float, float]]:
+def _paths(out: Path):
+    """drakecap's inputs of OUT/id and its muscle paths over them."""
+    from drakecap.models.muscle_paths import MusclePaths
+    from drakecap.models.plant import build_plant
+    from drakecap.muscles import muscle_inputs
+
+    inputs = muscle_inputs(out / "id")
+    sp = build_plant(inputs.skeleton)
+    return inputs, sp, MusclePaths(sp).evaluate(inputs.coordinates)
+
+
+def _moment_check(inputs, sp, state, theirs, actuated: list[str]) -> tuple[float, str]:
+    """The net moments StaticOptimization met (its forces through drakecap's moment arms, plus
+    its reserves) against drakecap id's: the two problems' inputs agree where this is small.
+    -> the largest difference (Nm) and its coordinate."""
+    forces = np.stack([np.interp(inputs.time, theirs.time, theirs.column(m.name)) for m in inputs.skeleton.muscles], 1)
+    worst = (0.0, "")
+    for name in actuated:
+        j = sp.coordinate_names.index(name)
+        met = (forces * state.moment_arms[:, :, j]).sum(1) + np.interp(inputs.time, theirs.time,
+                                                                       theirs.column(f"{name}_reserve"))
+        worst = max(worst, (float(np.abs(met - inputs.moments.forces[:, j]).max()), name))
+    return worst
+
+
+def _as_opensim_computes_it(data: Path, inputs, sp, state, theirs, weight: float) -> list[tuple[float, float]]:
     """drakecap's static problem with OpenSim's two departures put in: its gastrocnemius lengths,
     which carry its stale wrap points (benchmarks/muscle_paths.py), and the active force it uses,
     DeGrooteFregly2016Muscle::calcInextensibleTendonActiveFiberForce, which is along the fibre (no
@@ -138,15 +172,9 @@ def _as_opensim_computes_it(out: Path, data: Path, theirs, weight: float) -> lis
     import opensim as osim
 
     from drakecap.models.muscle_model import fiber_state
-    from drakecap.models.muscle_paths import MusclePaths
-    from drakecap.models.plant import build_plant
-    from drakecap.muscles import muscle_inputs
     from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
 
-    inputs = muscle_inputs(out / "id")
     skeleton = inputs.skeleton
-    sp = build_plant(skeleton)
-    state = MusclePaths(sp).evaluate(inputs.coordinates)
     names = [m.name for m in skeleton.muscles]
     gastrocnemii = [names.index(f"{m}_{s}") for s in "rl" for m in ("gasmed", "gaslat")]
     model, osim_state = _opensim_model(data / "models/LaiUhlrich2022.osim", skeleton)
@@ -233,10 +261,13 @@ def main() -> int:
             peers[de_groote] = _opensim_so(model, state, report["actuated_coordinates"], out / "filtered.mot",
                                            loads, out, t0, t1, de_groote)
         theirs, their_wall = peers[True]
+        paths = _paths(out)
         print(f"\n== {trial}: {t0:.2f}-{t1:.2f} s, {report['knots']} knots; drakecap muscles {our_wall:.1f} s "
               f"static, {variants['dynamic'][2]:.1f} s with activation dynamics "
               f"({variants['dynamic'][0]['solver']['qps']} QPs); OpenSim StaticOptimization {their_wall:.1f} s")
         actuated = report["actuated_coordinates"]
+        print("net moments OpenSim met against drakecap id's: largest difference %.2f Nm (%s)"
+              % _moment_check(*paths, theirs, actuated))
         peak_moments = np.array([report["reserves"][c]["peak_moment_Nm"] for c in actuated])
         share = (np.array([np.abs(theirs.column(f"{c}_reserve")).max() for c in actuated])
                  / np.maximum(peak_moments, 1e-9))
@@ -264,7 +295,7 @@ def main() -> int:
                       f"{100 * difference:6.1f}% | {_correlation(peaks['dynamic'], b):6.3f} "
                       f"{peaks['dynamic'].max() / weight:8.2f} | {peaks['passive'].max() / weight:8.2f} | "
                       f"{peak_m / weight:8.2f}")
-        as_opensim += _as_opensim_computes_it(out, args.data, peers[True][0], weight)
+        as_opensim += _as_opensim_computes_it(args.data, *paths, peers[True][0], weight)
     for label, rows in (("drakecap static", list(zip(all_peak, all_r))), ("as OpenSim computes it", as_opensim)):
         peak, r = np.array(rows).T
         print(f"\n{label}: correlation median {np.nanmedian(r):.3f}, min {np.nanmin(r):.3f}; peak difference "
