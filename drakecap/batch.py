@@ -332,6 +332,8 @@ def run_task(task: Task, out: Path, options: BatchOptions, event) -> Result:
     folder = (out / task.id).resolve()
     folder.mkdir(parents=True, exist_ok=True)
     (folder / FAILED).unlink(missing_ok=True)
+    # A process killed with the worker that ran it (a lost Ray node) left no one to clean up.
+    _remove_partial(folder)
     start = time.monotonic()
     # Set before the child loads anything: its BLAS, unlike Torch, cannot be resized once loaded.
     environment = {**os.environ, **thread_settings.environment(options.threads)}
