@@ -35,6 +35,7 @@ refine:                       # the pose refinement (drakecap refine); each term
     reprojection: 1.0         # confidence-weighted pixel error
     height: 1.0               # the body's standing height against the one given
     shape: 0.01               # segment scales away from the template's proportions
+    keypoint_shift: 1.0       # keypoints away from their template places on their segments, mean square per (2 cm)^2
   stage2:                     # pose, root translation, camera; shape held
     reprojection: 50.0        # confidence-weighted pixel error
     camera: 10.0              # deviation from the stage-1 camera

@@ -48,6 +48,7 @@ class ShapeWeights:
     reprojection: float
     height: float
     shape: float
+    keypoint_shift: float
 
 
 @dataclass

@@ -6,7 +6,8 @@ in place of SMPL:
   from their median segment lengths, scaled to the known height), placed in the
   camera by the 2D keypoints (projection is linear in the translation once the
   orientation is known), the floor and gravity from the feet;
-- stage 1, shape and camera extrinsics (pose held): reprojection, height, shape;
+- stage 1, shape and camera extrinsics (pose held): reprojection, height, shape,
+  keypoint shifts on their segments;
 - stage 2, pose, root translation and camera (shape held): reprojection, camera
   deviation from stage 1, foot-contact velocity, foot slide, flat floor, smoothness,
   and three priors of ours: lumbopelvic rhythm, feet level across their width while
@@ -54,7 +55,7 @@ MAX_CALIBRATION_TILT_DEG = 30.0
 HEELS = [0, 2]                   # right_heel, left_heel in FOOT_POINTS
 STATIC_FRAMES = 10
 # Where a term starts near zero, it is divided by this instead (its units).
-FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "camera": 0.05 ** 2,
+FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "keypoint_shift": 0.02 ** 2, "camera": 0.05 ** 2,
           "foot_velocity": 0.05 ** 2, "foot_slide": 0.01 ** 2, "flat_floor": 0.01 ** 2, "pose_prior": 0.13 ** 2,
           "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2, "foot_roll": 0.05 ** 2}
 # The lumbar rotations the pose prior holds upright: about x (forward: side bend) and z (up: twist).
@@ -293,7 +294,8 @@ class _Problem:
 def _stage1(body, state, obs, height, weights, settings, progress) -> dict:
     problem = _shape_problem(body, state, obs, height)
     _, g, report = _minimise(problem, {"reprojection": weights.reprojection, "height": weights.height,
-                                       "shape": weights.shape}, settings, "refine: shape and camera", progress)
+                                       "shape": weights.shape, "keypoint_shift": weights.keypoint_shift},
+                             settings, "refine: shape and camera", progress)
     state.update(problem.globals.unpack(g))
     return report
 
@@ -306,11 +308,14 @@ def _shape_problem(body, state, obs, height) -> _Problem:
     g0 = layout.pack(state)
 
     def shape(v):
-        # Proportions near the template's, keypoints near the template's places on their
-        # segments (m^2, the two on comparable scales: 0.1 of log-scale ~ 3 cm).
         scale = v["log_scale"]
-        return torch.cat([(scale - scale.mean()) / len(scale) ** 0.5,
-                          v["keypoint_shift"].reshape(-1) / 0.3 / len(v["keypoint_shift"]) ** 0.5])
+        return (scale - scale.mean()) / len(scale) ** 0.5
+
+    def keypoint_shift(v):
+        # m, the mean square over the keypoints. Stage 1 holds the pose, so a shift that
+        # is free also takes up the held pose's error (BlazePose's knees 4-6 cm off a real
+        # video's), which stage 2 then cannot see.
+        return v["keypoint_shift"].reshape(-1) / len(v["keypoint_shift"]) ** 0.5
 
     def posed(v):
         return body(v["log_scale"], state["root_rotation"], state["root_position"], state["rotations"],
@@ -321,12 +326,14 @@ def _shape_problem(body, state, obs, height) -> _Problem:
         camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
         return {"reprojection": (fit.reprojection(posed(v), camera, uv, confidence), 0),
                 "height": ((body.height(v["log_scale"]) - height)[None], 0),
-                "shape": (shape(v), 0)}
+                "shape": (shape(v), 0), "keypoint_shift": (keypoint_shift(v), 0)}
 
     columns = layout.columns()
     shape_columns = layout.columns_of(("log_scale", "keypoint_shift"))
     camera_columns = layout.columns_of(camera_names)
-    J_shape = jacobian(lambda x: shape(layout.unpack(torch.cat([x, g0[len(x):]]))), g0[:len(shape_columns)])
+    # Both are linear: their Jacobians are constant.
+    J_shape = jacobian(lambda x: shape({"log_scale": x}), g0[columns["log_scale"]])
+    J_shift = jacobian(lambda x: keypoint_shift({"keypoint_shift": x.reshape(-1, 3)}), g0[columns["keypoint_shift"]])
 
     def linearize(_, g):
         v = {**state, **layout.unpack(g)}
@@ -341,7 +348,9 @@ def _shape_problem(body, state, obs, height) -> _Problem:
                                            .reshape(1, -1, len(g))),
                 "height": Linearized((body.height(v["log_scale"]) - height).reshape(1, 1), 0, None,
                                      columns["log_scale"], jacobian(body.height, v["log_scale"]).reshape(1, 1, -1)),
-                "shape": Linearized(shape(v)[None], 0, None, shape_columns, J_shape[None])}
+                "shape": Linearized(shape(v)[None], 0, None, columns["log_scale"], J_shape[None]),
+                "keypoint_shift": Linearized(keypoint_shift(v)[None], 0, None, columns["keypoint_shift"],
+                                             J_shift.reshape(1, -1, len(columns["keypoint_shift"])))}
 
     return _Problem(terms, linearize, torch.zeros(0, 0, dtype=torch.float64), g0, layout)
 

@@ -12,7 +12,7 @@ from drakecap.app.cli import main
 from drakecap.body import fit
 from drakecap.body.model import GROUPS, BodyModel
 from drakecap.camera import Camera
-from drakecap.io.keypoints_file import Keypoints
+from drakecap.io.keypoints_file import LANDMARK_NAMES, Keypoints
 from drakecap.io.opensim_files import read_trc
 from drakecap.refine import RefineResult, run_refine
 
@@ -309,6 +309,38 @@ def test_the_stages_derivatives_are_those_of_their_terms(scene, calibrated):
             J_g = torch.zeros_like(block.J_g)
             J_g[..., mine.columns] = mine.J_g.reshape(block.J_g.shape[:-1] + (-1,))
             torch.testing.assert_close(J_g, block.J_g, atol=1e-9, rtol=1e-7)
+
+
+def test_keypoint_shifts_do_not_take_up_the_held_poses_error(scene):
+    """Stage 1 holds the pose. With the knees held 20 deg off, free keypoint shifts move the
+    legs' keypoints to where the wrong pose reprojects best; the keypoint_shift term keeps
+    them near the template's places, and weighted as shipped still learns most of a constant
+    3 cm offset of the knee keypoints (a detector's own definition of the knee)."""
+    from drakecap import refine
+
+    body, state, obs, settings, _ = _stage_problems(scene)
+    knees = [body.joint_names.index(n) - 1 for n in ("knee_r", "knee_l")]
+    legs = [i for i, n in enumerate(LANDMARK_NAMES) if any(k in n for k in ("knee", "ankle", "heel", "foot"))]
+
+    def shifts(trial_state, observations, weight):
+        trial = {k: (v.clone() if isinstance(v, torch.Tensor) else v) for k, v in trial_state.items()}
+        problem = refine._shape_problem(body, trial, observations, 1.75)
+        _, g, _ = refine._minimise(problem, dict(settings.stage1.__dict__, keypoint_shift=weight), settings,
+                                   "test", False)
+        return problem.globals.unpack(g)["keypoint_shift"]
+
+    wrong = {**state, "rotations": state["rotations"].clone()}
+    wrong["rotations"][:, knees, 1] += np.radians(20.0)
+    free, held = (float(shifts(wrong, obs, w)[legs].norm(dim=1).mean()) for w in (0.0, 100.0))
+    assert held < 0.005 and free > 0.03
+    # The knees' keypoints 3 cm along the image's x in every frame (the camera is 4 m away).
+    offset = obs.uv.copy()
+    kneepoints = [LANDMARK_NAMES.index(n) for n in ("left_knee", "right_knee")]
+    offset[:, kneepoints, 0] += 0.03 * obs.K[0, 0] / 4.0
+    learned = shifts(state, dataclasses.replace(obs, uv=offset), settings.stage1.keypoint_shift)
+    other = [i for i in range(33) if i not in kneepoints]
+    knee_shift = learned[kneepoints].norm(dim=1)
+    assert float(knee_shift.min()) > 0.015 and float(knee_shift.mean()) > 5 * float(learned[other].norm(dim=1).mean())
 
 
 def test_the_pose_prior_holds_the_hips_and_ankles_near_the_3d_fit_and_the_trunk_upright(scene):
