@@ -4,8 +4,8 @@
 
 Both start from the same IK (drakecap ik of the markers, LaiUhlrich2022 scaled on static1;
 OpenSim's model scaled by the same factors and to the same mass), filtered once at 6 Hz, and
-the same force plates (plate 1 on calcn_r, plate 2 on calcn_l). drakecap: `drakecap id` then `drakecap muscles` (rigid-tendon De Groote
-muscles, activation dynamics). OpenSim: StaticOptimization (sum of squared activations, every
+the same force plates (plate 1 on calcn_r, plate 2 on calcn_l). drakecap: `drakecap id` then
+`drakecap muscles` (rigid-tendon De Groote muscles, activation dynamics). OpenSim: StaticOptimization (sum of squared activations, every
 frame apart, inextensible tendons) of the model with its muscles made DeGrooteFregly2016Muscles
 by OpenSim's own replaceMuscles (the curves drakecap uses), and, for comparison, with the
 model's own Millard2012 muscles, whose LaiUhlrich2022 curves are wider; the same reserves

@@ -313,8 +313,8 @@ def _shape_problem(body, state, obs, height) -> _Problem:
 
     def keypoint_shift(v):
         # m, the mean square over the keypoints. Stage 1 holds the pose, so a shift that
-        # is free also takes up the held pose's error (BlazePose's knees 4-6 cm off a real
-        # video's), which stage 2 then cannot see.
+        # is free also takes up the held pose's error (4-6 cm at the knees and hips of a
+        # real video), which stage 2 then cannot see.
         return v["keypoint_shift"].reshape(-1) / len(v["keypoint_shift"]) ** 0.5
 
     def posed(v):
