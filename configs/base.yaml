@@ -45,4 +45,4 @@ refine:                       # the pose refinement (drakecap refine); each term
     foot_roll: 10.0           # a flat foot tilted across its width (fifth metatarsal against big toe)
     smoothness: 10.0          # joint linear speed
     lumbopelvic: 1.0          # lumbar flexion away from 0.18 x the hips' flexion
-    pose_prior: 10.0          # hips' and ankles' rotations away from the fit to the 3D landmarks, the lumbar joint's twist and side bend away from upright, per (7.5 deg)^2
+    pose_prior: 10.0          # hips' flexion and adduction and ankles' rotations away from the fit to the 3D landmarks, the thighs' twist and the lumbar joint's twist and side bend away from neutral, per (7.5 deg)^2

@@ -12,8 +12,9 @@ in place of SMPL:
   deviation from stage 1, foot-contact velocity, foot slide, flat floor, smoothness,
   and three priors of ours: lumbopelvic rhythm, feet level across their width while
   flat on the floor (BlazePose's heel, toe and ankle hardly show a foot's roll), and a
-  pose prior: the hips' and ankles' rotations near the initial fit to the 3D landmarks and
-  the trunk's twist and side bend near upright (what the 2D keypoints see least of).
+  pose prior on what the 2D keypoints see least of: the hips' flexion and adduction and
+  the ankles' rotations near the initial fit to the 3D landmarks, the thighs' twist and the
+  trunk's twist and side bend near neutral.
 Each term is divided by its value at the start of its stage (or a floor, where that is
 near zero); each stage is solved over the whole sequence at once by Gauss-Newton
 (solvers/least_squares.py) with the skeleton's analytic Jacobian, or by L-BFGS
@@ -58,8 +59,14 @@ STATIC_FRAMES = 10
 FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "keypoint_shift": 0.02 ** 2, "camera": 0.05 ** 2,
           "foot_velocity": 0.05 ** 2, "foot_slide": 0.01 ** 2, "flat_floor": 0.01 ** 2, "pose_prior": 0.13 ** 2,
           "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2, "foot_roll": 0.05 ** 2}
-# The lumbar rotations the pose prior holds upright: about x (forward: side bend) and z (up: twist).
-LUMBAR_UPRIGHT_AXES = [0, 2]
+# The pose prior: what the 2D keypoints see least of, as each joint's axes (x forward, y left,
+# z up at rest). Held near the fit to the 3D landmarks: a hip's flexion and adduction, the
+# ankle's three. Held near neutral (0), since the fit takes them from the landmarks' depth,
+# their least sure part: a thigh's twist (the fit's was further off than neutral on the
+# 4-camera clip and on the synthetic trials: docs/validation.md) and the trunk's twist and
+# side bend (the fit's 16-31 deg off per camera on the clip).
+PRIOR_FIT = {"hip_r": [0, 1], "hip_l": [0, 1], "ankle_r": [0, 1, 2], "ankle_l": [0, 1, 2]}
+PRIOR_NEUTRAL = {"hip_r": [2], "hip_l": [2], "lumbar": [0, 2]}
 # A stage stops early when an iteration lowers its objective by less than this share.
 TOLERANCE = 1e-6
 
@@ -477,20 +484,16 @@ def _camera_unknowns(state) -> tuple[str, ...]:
 
 
 def _prior_reference(body, rotations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The pose prior's reference (T, J-1, 3) and mask (J-1, 3), from the fit to the 3D
-    landmarks' `rotations`. What the 2D keypoints see least of: a thigh's twist and a foot's
-    roll, held near that fit (the hips' and ankles' rotations); the trunk's twist and side
-    bend, held near upright (the lumbar joint's rotations about the vertical and the forward
-    axis), since the 3D landmarks' depth, which the fit takes them from, is their least sure
-    part (measured: the 4-camera clip's lumbar rotation 16-31 deg off per camera)."""
+    """The pose prior's reference (T, J-1, 3) and mask (J-1, 3): PRIOR_FIT's rotations at
+    the fit to the 3D landmarks (`rotations`), PRIOR_NEUTRAL's at 0."""
     mask = torch.zeros(body.n_joints - 1, 3, dtype=torch.float64)
-    names = body.joint_names[1:]
-    for joint in ("hip_r", "hip_l", "ankle_r", "ankle_l"):
-        mask[names.index(joint)] = 1.0
-    lumbar = names.index("lumbar")
     reference = rotations.clone()
-    reference[:, lumbar, LUMBAR_UPRIGHT_AXES] = 0.0
-    mask[lumbar, LUMBAR_UPRIGHT_AXES] = 1.0
+    names = body.joint_names[1:]
+    for joint, axes in PRIOR_FIT.items():
+        mask[names.index(joint), axes] = 1.0
+    for joint, axes in PRIOR_NEUTRAL.items():
+        mask[names.index(joint), axes] = 1.0
+        reference[:, names.index(joint), axes] = 0.0
     return reference, mask
 
 

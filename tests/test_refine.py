@@ -343,18 +343,21 @@ def test_keypoint_shifts_do_not_take_up_the_held_poses_error(scene):
     assert float(knee_shift.min()) > 0.015 and float(knee_shift.mean()) > 5 * float(learned[other].norm(dim=1).mean())
 
 
-def test_the_pose_prior_holds_the_hips_and_ankles_near_the_3d_fit_and_the_trunk_upright(scene):
-    """Weighted, it keeps the hips' and ankles' rotations near the fit to the 3D landmarks and
-    the lumbar joint's twist and side bend (started 10 deg off) near upright; the knees, which
-    it leaves alone, move as freely as without it."""
+def test_the_pose_prior_holds_what_2d_sees_least_near_the_3d_fit_or_neutral(scene):
+    """Weighted, it keeps the hips' flexion and adduction and the ankles' rotations near the
+    fit to the 3D landmarks, and the thighs' twist and the lumbar joint's twist and side bend
+    (each started 10 deg off) near neutral; the knees, which it leaves alone, move as freely
+    as without it."""
     from drakecap import refine
 
     body, state, obs, settings, _ = _stage_problems(scene)
-    lumbar = body.joint_names.index("lumbar") - 1
-    state["rotations"][:, lumbar, refine.LUMBAR_UPRIGHT_AXES] += np.radians(10.0)
+    index = {name: body.joint_names.index(name) - 1 for name in body.joint_names[1:]}
+    neutral = [(index[joint], axis) for joint, axes in refine.PRIOR_NEUTRAL.items() for axis in axes]
+    to_fit = [(index[joint], axis) for joint, axes in refine.PRIOR_FIT.items() for axis in axes]
+    rows, columns = (list(v) for v in zip(*neutral))
+    state["rotations"][:, rows, columns] = np.radians(10.0)
     start = state["rotations"].clone()
-    held = [body.joint_names.index(n) - 1 for n in ("hip_r", "hip_l", "ankle_r", "ankle_l")]
-    knees = [body.joint_names.index(n) - 1 for n in ("knee_r", "knee_l")]
+    knees = [index[n] for n in ("knee_r", "knee_l")]
     moved = {}
     for weight in (0.0, 1000.0):
         trial = {k: (v.clone() if isinstance(v, torch.Tensor) else v) for k, v in state.items()}
@@ -363,8 +366,9 @@ def test_the_pose_prior_holds_the_hips_and_ankles_near_the_3d_fit_and_the_trunk_
                                    "test", False)
         rotations = problem.frames.unpack(X)[2]
         change = (rotations - start).abs()
-        moved[weight] = (float(change[:, held].mean()), float(change[:, knees, 1].mean()),
-                         float(rotations[:, lumbar, refine.LUMBAR_UPRIGHT_AXES].abs().mean()))
+        moved[weight] = (float(np.mean([change[:, j, a].mean() for j, a in to_fit])),
+                         float(change[:, knees, 1].mean()),
+                         float(rotations[:, rows, columns].abs().mean()))
     assert moved[1000.0][0] < 0.2 * moved[0.0][0]
     assert moved[1000.0][1] > 0.5 * moved[0.0][1]
     assert moved[1000.0][2] < 0.2 * np.radians(10.0) < moved[0.0][2]
