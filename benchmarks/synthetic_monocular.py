@@ -433,9 +433,11 @@ def camera_by_camera(tmp: Path, views: list[tuple[np.ndarray, Camera]], height: 
     """Each camera alone, as `process --to ik` runs it (its calibration's floor and vertical),
     against IK of the markers that the same refinement makes from a triangulation of the
     other three cameras (exact 3D, its projection into this camera as the 2D); and the
-    spread between the cameras' own results. Joint angles: DOFS less the pelvis's rotation."""
+    spread between the cameras' own results. Joint angles: DOFS less the pelvis's rotation.
+    The four references' spread between themselves (each from another three cameras) is
+    printed beside it: how sure the reference itself is."""
     names = [d for d in DOFS if d != "pelvis_rotation"]
-    mine, errors = [], []
+    mine, references, errors = [], [], []
     for c, (pixels, camera) in enumerate(views):
         name = f"cam{c + 1:02d}"
         ours = _refine_and_ik(tmp / name / "keypoints.npz", tmp / name / "camera.yaml", height, tmp / f"{name}_alone")
@@ -449,16 +451,21 @@ def camera_by_camera(tmp: Path, views: list[tuple[np.ndarray, Camera]], height: 
                    * 180 / np.pi for d in names}
         errors.append(np.mean(list(per_dof.values())))
         mine.append(np.stack([column(ours, d) for d in names], 1))
+        references.append(np.stack([column(truth, d) for d in names], 1))
         worst = sorted(per_dof.items(), key=lambda kv: -kv[1])[:3]
         print(f"pose2sim {name} alone against IK of the triangulation of the other three: {errors[-1]:.1f} deg "
               f"over {len(names)} DOFs; largest " + ", ".join(f"{k} {v:.0f}" for k, v in worst))
-    n = min(len(m) for m in mine)
-    pairs = [np.abs(mine[a][:n] - mine[b][:n]).mean() for a in range(len(mine)) for b in range(a + 1, len(mine))]
-    spread = np.mean([np.abs(mine[a][:n] - mine[b][:n]).mean(0) for a in range(len(mine))
-                      for b in range(a + 1, len(mine))], axis=0)
+    n = min(len(m) for m in mine + references)
+
+    def pairwise(series):                                   # (DOFs,) mean over the pairs
+        return np.mean([np.abs(series[a][:n] - series[b][:n]).mean(0) for a in range(len(series))
+                        for b in range(a + 1, len(series))], axis=0)
+
+    spread = pairwise(mine)
     print(f"pose2sim: each camera against the others' triangulation {np.mean(errors):.1f} deg mean "
-          f"({', '.join(f'{e:.1f}' for e in errors)}); between cameras {np.mean(pairs):.1f} deg pairwise MAE; "
-          "largest " + ", ".join(f"{names[i]} {spread[i]:.1f}" for i in np.argsort(-spread)[:4]))
+          f"({', '.join(f'{e:.1f}' for e in errors)}); between cameras {spread.mean():.1f} deg pairwise MAE; "
+          "largest " + ", ".join(f"{names[i]} {spread[i]:.1f}" for i in np.argsort(-spread)[:4])
+          + f"; the four references between themselves {pairwise(references).mean():.1f} deg pairwise MAE")
 
 
 def _refine_and_ik(keypoints: Path, camera: Path, height: float, out: Path):
