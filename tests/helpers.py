@@ -53,3 +53,46 @@ def needs_blazepose():
 
     if not is_set_up():
         pytest.skip(f"BlazePose weights not in {cache_dir()}: run `drakecap setup`")
+
+
+def tag_rotation(path, degrees: int) -> None:
+    """Gives an .mp4 the display rotation a phone writes for a clip held sideways: players
+    (and OpenCV) show its frames turned `degrees` clockwise. Patches the track header's
+    display matrix in place (ISO/IEC 14496-12 tkhd: a, b, u, c, d, v, x, y, w in 16.16 and
+    2.30 fixed point), as no test may need FFmpeg's command line."""
+    import struct
+
+    data = bytearray(Path(path).read_bytes())
+    box = data.find(b"tkhd")
+    assert box > 0, f"{path}: no track header"
+    # version/flags, then times and ids (20 or 32 bytes), reserved, layer, group, volume, reserved
+    matrix = box + 8 + (32 if data[box + 4] == 1 else 20) + 16
+    c, s = {0: (1, 0), 90: (0, 1), 180: (-1, 0), 270: (0, -1)}[degrees]
+    one = 1 << 16
+    data[matrix:matrix + 36] = struct.pack(">9i", c * one, s * one, 0, -s * one, c * one, 0, 0, 0, 1 << 30)
+    Path(path).write_bytes(bytes(data))
+
+
+def walker_clip(path, upright: bool = True):
+    """45 frames of the example video's walker, cut to a portrait strip (558 x 994), as .mp4:
+    stored upright, or sideways with a 90 deg rotation tag as phones store portrait clips.
+    Skips unless `drakecap setup` fetched the example video."""
+    import cv2
+
+    from drakecap.examples import example_video
+    from drakecap.io.video import frames
+
+    if not example_video().is_file():
+        pytest.skip(f"the example video is not in {example_video().parent}: run `drakecap setup`")
+    strips = [bgr for index, _, rgb in frames(example_video()) if 50 <= index < 95
+              for bgr in [np.ascontiguousarray(rgb[:, 1000:1558, ::-1])]]
+    if not upright:
+        strips = [np.ascontiguousarray(np.rot90(strip)) for strip in strips]
+    height, width = strips[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (width, height))
+    for strip in strips:
+        writer.write(strip)
+    writer.release()
+    if not upright:
+        tag_rotation(path, 90)
+    return Path(path)

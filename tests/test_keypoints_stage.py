@@ -13,7 +13,7 @@ from drakecap.io.video import frames, video_info
 from drakecap.keypoints import frame_quality, run_keypoints
 from drakecap.pose.blazepose import BlazePose, Detection, Pose
 from drakecap.pose.tracking import choose_track, distinct, link_tracks, others_in_view, pick_detection
-from helpers import needs_blazepose, needs_shared
+from helpers import needs_blazepose, needs_shared, tag_rotation, walker_clip
 
 
 def _write_video(path, images, fps=30.0):
@@ -41,6 +41,34 @@ def test_video_reading_gives_size_rate_and_times(tmp_path):
     decoded = list(frames(path, every=5))
     assert [i for i, _, rgb in decoded if rgb is not None] == [0, 5, 10]
     np.testing.assert_allclose([t for _, t, _ in decoded], np.arange(12) / 24.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("degrees", [0, 90, 180, 270])
+def test_a_rotation_tag_turns_the_frames_and_their_size(tmp_path, degrees):
+    """A phone's portrait clip is landscape frames with a rotation tag: the frames and the size
+    come out as the user saw them, whatever the OpenCV version reports as the size."""
+    image = np.zeros((120, 160, 3), np.uint8)
+    image[:40, :60] = 255                               # a corner that shows which way it turned
+    path = _write_video(tmp_path / "clip.mp4", [image] * 6)
+    tag_rotation(path, degrees)
+    upright = np.rot90(image, -degrees // 90)
+    info = video_info(path)
+    assert (info.height, info.width, info.rotation) == (*upright.shape[:2], degrees)
+    for _, _, rgb in frames(path):
+        assert rgb.shape == upright.shape and np.abs(rgb.astype(int) - upright).mean() < 5
+
+
+def test_a_portrait_phone_clip_gives_the_keypoints_of_its_upright_frames(tmp_path):
+    """The walker of the example video, cut to a portrait strip: stored sideways with a 90 deg
+    tag, as phones do, it gives the landmarks of the same strip stored upright."""
+    needs_blazepose()
+    a = run_keypoints(walker_clip(tmp_path / "upright.mp4"), tmp_path / "a", progress=False)
+    b = run_keypoints(walker_clip(tmp_path / "phone.mp4", upright=False), tmp_path / "b", progress=False)
+    assert b.usable.sum() >= 0.9 * a.usable.sum() > 30
+    both = a.usable & b.usable
+    error = np.linalg.norm(a.pixels[both][..., :2] - b.pixels[both][..., :2], axis=-1)
+    assert np.median(error) < 2.0, np.median(error)
+    assert json.loads((tmp_path / "b" / "keypoints_report.json").read_text())["rotation_applied_deg"] == 90
 
 
 def test_frames_decoded_ahead_are_the_same_frames_and_the_thread_ends(tmp_path):

@@ -2,7 +2,7 @@
 
 Phones store portrait clips as landscape frames plus a rotation tag; OpenCV's FFmpeg
 backend applies that tag, so frames come out as the user saw them, and `rotation`
-records what was applied. Variable-frame-rate files (most phone clips) get each
+records what was applied (the size is read from a decoded frame, which has it applied). Variable-frame-rate files (most phone clips) get each
 frame's own time stamp rather than index / fps.
 """
 
@@ -57,10 +57,21 @@ def open_video(path) -> tuple[cv2.VideoCapture, VideoInfo]:
         rotation=int(capture.get(cv2.CAP_PROP_ORIENTATION_META)),
         codec="".join(chr((fourcc >> 8 * i) & 0xFF) for i in range(4)).strip("\0"),
     )
-    if info.rotation in (90, 270) and capture.get(cv2.CAP_PROP_ORIENTATION_AUTO):
-        info.width, info.height = info.height, info.width
-    if info.width <= 0 or info.height <= 0 or not np.isfinite(info.fps) or info.fps <= 0:
+    if not np.isfinite(info.fps) or info.fps <= 0:
         raise DrakecapError(f"{path}: no video stream (size {info.width}x{info.height}, {info.fps} fps)")
+    # The size as delivered comes from a decoded frame: whether the reported size has the
+    # rotation applied differs between OpenCV versions (4.14 applies it, older ones did not).
+    probe = cv2.VideoCapture(str(path))
+    ok, frame = probe.read()
+    second = ok and probe.grab()
+    probe.release()
+    if not ok:
+        capture.release()
+        raise DrakecapError(f"{path}: the video has no frames that can be decoded")
+    if not second:
+        capture.release()
+        raise DrakecapError(f"{path}: a single image, not a video")
+    info.height, info.width = frame.shape[:2]
     return capture, info
 
 
