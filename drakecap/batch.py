@@ -453,8 +453,17 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     writer = csv.DictWriter(text, fieldnames=columns)
     writer.writeheader()
     for row in rows:
-        writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+        writer.writerow({k: _cell(v) for k, v in row.items()})
     write_text(path, text.getvalue())
+
+
+def _cell(value) -> str:
+    """A CSV cell: floats to 4 significant digits (the outcomes are not known better), None empty."""
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return value
 
 
 class _Bar:

@@ -11,6 +11,7 @@ the quality flags; OUT/viz.html is the Meshcat replay and OUT/report.html shows 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import platform
@@ -23,10 +24,11 @@ from drakecap import __version__
 from drakecap.activity import detect_activity, dynamics_windows
 from drakecap.config import ACTIVITIES, STAGES, load_config, settings_dict
 from drakecap.errors import DrakecapError
-from drakecap.io.outputs import check_output_folder, write_json
+from drakecap.io.outputs import check_output_folder, folder_lock, write_json
+from drakecap.io.video import video_info
 from drakecap.io.moments_file import MOMENTS_FILE
 from drakecap.models.skeleton import SKELETON_FILE
-from drakecap.quality import muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
+from drakecap.quality import current_stages, flag, muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
 from drakecap.solvers.scaling import check_subject
 
 STAMP = "stage.json"
@@ -52,14 +54,17 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
 
     if activity is not None and activity not in ACTIVITIES:
         raise DrakecapError(f"unknown activity {activity!r} (choose from {', '.join(ACTIVITIES)})")
-    video, out = Path(video), Path(out_dir)
-    if not video.is_file():
-        raise DrakecapError(f"{video}: no such file")
     check_subject(mass, height)
-    check_output_folder(out)
+    check_output_folder(out_dir)
+    video, out = Path(video), Path(out_dir)
     if window is not None and not 0 <= window[0] < window[1]:
         raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s: it must start at 0 s or later and end after it starts")
     stages = _selected(first, last, dynamics, muscles)
+    # Before any stage: a folder, a file that is not a video, a still image, a window past the end.
+    info = video_info(video)
+    if window is not None and info.frame_count > 0 and window[1] > (info.frame_count + 1) / info.fps:
+        raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s ends after the video "
+                            f"({info.frame_count / info.fps:.2f} s long)")
     # A stage after --to is not reached; one before --from is read from its stamp.
     reached = {name: name in STAGES[:STAGES.index(stages[-1]) + 1] for name in ("dynamics", "muscles")}
     stopped_before = [name for name, wanted in (("dynamics", dynamics), ("muscles", dynamics and muscles))
@@ -69,11 +74,11 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     created = not out.exists()
     if not dry_run:
         out.mkdir(parents=True, exist_ok=True)
-        # The summary and reports of an earlier run go first: a run that fails must not leave
-        # them standing beside the stages it removed.
-        for name in ("summary.json", "report.html", "viz.html"):
-            (out / name).unlink(missing_ok=True)
+    # Held while this process writes: a second one into the same folder is refused.
+    lock = contextlib.ExitStack()
     try:
+        if not dry_run:
+            lock.enter_context(folder_lock(out))
         summary = {"inputs": {"video": str(video.resolve()), "height_m": height, "mass_kg": mass,
                               "calibration": str(calibration) if calibration else None, "device": device,
                               "activity": activity},
@@ -98,17 +103,16 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 return
             if dry_run:
                 raise WouldRun(name)
-            stamp.unlink(missing_ok=True)
-            # What an earlier run left is out of date: gone before the stage runs, so that a
-            # failure leaves nothing stale to be taken for this run's results.
-            if folder.exists():
-                shutil.rmtree(folder)
             start = time.perf_counter()
-            run(folder)
+            replace_stage(out, name, run, retire_pages)
             record = {"signature": signature, "inputs": inputs, "wall_time_s": round(time.perf_counter() - start, 2)}
             write_json(stamp, record)
             summary["stages"][name] = record
             log(f"{name}: done in {record['wall_time_s']:.1f} s")
+
+        def retire_pages():
+            for page in PAGES:
+                (out / page).unlink(missing_ok=True)
 
         stage("keypoints", {"video": file_hash(video), "calibration": file_hash(calibration),
                             "device": device, "person": person},
@@ -149,9 +153,6 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                             raise
                         log(f"dynamics: repetition {k} ({start:g}-{end:g} s) failed; see "
                             f"{folder / f'repetition_{k}'}")
-                for stale in folder.glob("repetition_*"):               # from a run with more of them
-                    if int(stale.name.split("_")[1]) > len(windows):
-                        shutil.rmtree(stale)
 
             try:
                 stage("dynamics", {"kinematics": file_hash(ik / "kinematics.mot"), "activity": chosen,
@@ -193,26 +194,62 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
             if not (out / "summary.json").is_file():
                 raise WouldRun("summary")
             return json.loads((out / "summary.json").read_text())
-        summary["flags"] = quality_flags(out, dynamics, mass)
+        summary["flags"] = quality_flags(out, current_stages(summary), mass)
         if failure is not None:
             failed = "muscles" if "error" in summary["stages"].get("muscles", {}) else "dynamics"
-            summary["flags"].append({"flag": f"{failed} failed", "error": str(failure)})
+            summary["flags"].append(flag(f"{failed} failed", error=str(failure)))
         summary["outcomes"] = outcomes(out, dynamics and failure is None)
         if muscles and failure is None:
             summary["muscles"] = muscle_outcomes(out / "muscles")
-            summary["flags"] += muscle_flags(out / "muscles")
+            summary["flags"] += muscle_flags(out / "muscles", chosen)
         write_json(out / "summary.json", summary)
-        export_html(out, out / "viz.html")
+        if "ik" in current_stages(summary):
+            export_html(out, out / "viz.html", current_stages(summary))
         write_report(out, summary)
         log(f"report: {out / 'report.html'}")
         if failure is not None:
             raise DrakecapError(f"{failure} (kinematics are in {out / 'ik'}; see {out / 'summary.json'})")
         return summary
     except BaseException:
+        lock.close()
         # Nothing done (a video with nobody in it, say): no empty folder is left behind.
         if created and out.is_dir() and not any(out.iterdir()):
             out.rmdir()
         raise
+    finally:
+        lock.close()
+
+
+PAGES = ("summary.json", "report.html", "viz.html")
+
+
+def replace_stage(out: Path, name: str, run, retire_pages) -> None:
+    """Runs `run(folder)` into a staging folder, then puts it in place of OUT/<name>/.
+
+    The earlier run's folder (and its stamp) stands until this one is whole, and the earlier
+    summary and pages with it until the first stage is replaced (`retire_pages`): Ctrl-C
+    leaves the folder as the last finished run left it, pages included. A stage that fails
+    (DrakecapError) takes its earlier results and the pages with it: this run's summary will
+    say it failed, and must not stand beside results it did not compute."""
+    folder, staging = out / name, out / f".staging-{name}"
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir()
+    try:
+        run(staging)
+    except DrakecapError:
+        shutil.rmtree(staging, ignore_errors=True)
+        retire_pages()
+        if folder.exists():
+            shutil.rmtree(folder)
+        raise
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    retire_pages()
+    if folder.exists():
+        shutil.rmtree(folder)
+    staging.rename(folder)
 
 
 class WouldRun(Exception):

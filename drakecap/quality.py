@@ -21,6 +21,60 @@ MAX_RESIDUAL_N = 1.0
 MEAN_GRF_BODY_WEIGHTS = (0.8, 1.2)
 FOOT_LOADED_N = 20.0            # N of vertical force: a foot on the floor
 MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, in these activities: a fault
+MIN_UNSEEN_S = 0.2              # a stretch of frames without the person this long is said
+# In swing a leg's joints move only the leg below them. Walking's swing peaks (Winter's gait
+# data, fast walking included): hip flexion about 0.5 Nm/kg, hip adduction 0.2-0.3, knee 0.3;
+# the bounds leave about half as much again above those.
+MAX_SWING_MOMENT_NM_PER_KG = {"hip_flexion": 0.8, "hip_adduction": 0.5, "knee_angle": 0.5}
+# Walking's first and second KAM peaks lie about 1.5-4.5 %BW*ht, in healthy and
+# osteoarthritic knees alike (the OpenCap studies' force-plate values among them).
+KAM_RANGE_PCT_BW_HT = (0.0, 5.0)
+# A leg muscle group's peak force, BW: the soleus carries 2-3 BW at push-off in walking, the
+# vasti 3-4 BW in a deep squat or a rise from a low chair; other activities take the largest.
+MAX_MUSCLE_GROUP_BW = {"walking": 3.0, "squats": 4.5, "sts": 4.5}
+MAX_MUSCLE_GROUP_BW_OTHER = 4.5
+
+# What each flag means for a reader of the report, who has not read the docs.
+MEANINGS = {
+    "large reprojection error": "the refined body does not lie on the person's 2D landmarks: the "
+    "camera's intrinsics, the height given or the landmarks themselves are off",
+    "person unusable in many of the frames they are in view": "too few frames show the whole body well "
+    "(cut off, too small, occluded): the kinematics between them are interpolated",
+    "person not seen in part of the clip": "no landmarks in these stretches: the joint angles there are "
+    "held or interpolated, not measured (shaded on the report's plots)",
+    "detector turned the person round: left and right put back": "BlazePose named the limbs after the "
+    "wrong side in these frames and the refinement swapped them back: check the overlay video",
+    "no foot contact found: feet unseen or always moving": "no frame has a foot at rest on the floor, so "
+    "the floor's height and the contact phases are guesses",
+    "IK marker error large": "the scaled model cannot follow the virtual markers closely: body "
+    "proportions or the refined motion are implausible",
+    "dynamics solver did not converge": "the tracking simulation stopped before it found a motion that "
+    "obeys the equations of motion: its forces are not results",
+    "pelvis residual force large": "the simulation needed a non-physical force on the pelvis: the "
+    "forces and moments do not balance the motion",
+    "implausible ground reaction force": "over a gait cycle or repetition the feet must carry the body "
+    "weight on average; this mean is outside that range",
+    "simulated body in flight": "both feet are off the ground for longer than walking, squats or rising "
+    "allow: the contact or the vertical motion is off",
+    "joint moment in swing implausible": "a joint of a leg in swing moves only the leg below it, which "
+    "takes small moments; large ones come from a noisy or implausible swing in the kinematics",
+    "knee adduction moment outside the physiological range": "walking's KAM peaks lie about 1.5-4.5 "
+    "%BW*ht; outside this range the frontal plane of the kinematics (knee centre, foot placement) "
+    "is the likelier cause than the knee",
+    "muscle force implausible": "a muscle group's peak force is beyond what published estimates reach in "
+    "this activity; it follows implausible joint moments",
+    "muscles need reserves": "the muscles alone cannot produce these joint moments: reserve torques "
+    "made up more than the limit's share of the peak moment, and those muscles' forces are too low",
+    "muscle solve did not converge": "the muscle redundancy problem stopped early: the muscle forces "
+    "are not results",
+    "dynamics failed": "the tracking simulation stopped with an error: no kinetics",
+    "muscles failed": "the muscle solve stopped with an error: no muscle forces",
+}
+
+
+def flag(name: str, **values) -> dict:
+    """A quality flag: its name, what was found (values, limits), and what it means."""
+    return {"flag": name, **values, "meaning": MEANINGS[name]}
 
 
 def repetition_outcomes(dynamics: Path, windows: list[list[float]], muscles: Path | None = None) -> list[dict]:
@@ -52,70 +106,142 @@ def muscle_outcomes(folder: Path) -> dict:
     return {"peak_forces_bw": data["peak_forces_bw"], "reserves_share": data["reserves_share"]}
 
 
-def muscle_flags(folder: Path) -> list[dict]:
-    """The muscles report's reserve flags, and a flag for a solve that did not converge."""
+def muscle_flags(folder: Path, activity: str) -> list[dict]:
+    """The muscles report's reserve flags, group forces past the activity's bound, and a flag
+    for a solve that did not converge."""
     report = folder / "muscles_report.json"
     if not report.is_file():
         return []
     data = json.loads(report.read_text())
-    reserves = {flag["coordinate"]: round(flag["share"], 3) for flag in data["flags"] if flag["flag"] == "reserves"}
-    flags = [{"flag": "muscles need reserves", "share_of_peak_moment": reserves}] if reserves else []
+    reserves = {f["coordinate"]: round(f["share"], 3) for f in data["flags"] if f["flag"] == "reserves"}
+    flags = [flag("muscles need reserves", share_of_peak_moment=reserves, limit=data["reserve_flag"])] \
+        if reserves else []
+    bound = MAX_MUSCLE_GROUP_BW.get(activity, MAX_MUSCLE_GROUP_BW_OTHER)
+    strong = {group: round(peak, 2) for group, peak in data["peak_forces_bw"].items() if peak > bound}
+    if strong:
+        flags.append(flag("muscle force implausible", peak_bw=strong, limit_bw=bound))
     if not data["solver"].get("converged", True):
-        flags.append({"flag": "muscle solve did not converge", "qps": data["solver"]["qps"]})
+        flags.append(flag("muscle solve did not converge", qps=data["solver"]["qps"]))
     return flags
 
 
-def quality_flags(out: Path, dynamics: bool, mass: float) -> list[dict]:
+def unseen_spans(keypoints: Path, shortest_s: float = MIN_UNSEEN_S) -> list[list[float]]:
+    """[start, end] s of the stretches of at least `shortest_s` where the keypoints file has
+    no usable person (nobody in view, or not usable), on the video's clock."""
+    from drakecap.io.keypoints_file import Keypoints
+
+    kp = Keypoints.load(keypoints)
+    step = float(np.median(np.diff(kp.times))) if len(kp.times) > 1 else 0.0
+    spans = []
+    for run in np.split(np.flatnonzero(~kp.usable), np.flatnonzero(np.diff(np.flatnonzero(~kp.usable)) > 1) + 1):
+        if len(run) and kp.times[run[-1]] - kp.times[run[0]] + step >= shortest_s:
+            spans.append([float(kp.times[run[0]]), float(kp.times[run[-1]] + step)])
+    return spans
+
+
+def current_stages(summary: dict) -> set[str]:
+    """The stages whose folders hold this run's results (run, or up to date): a stage after
+    --to keeps what an earlier run left, which this run's flags and pages must not show."""
+    return {name for name, record in summary.get("stages", {}).items() if "signature" in record}
+
+
+def quality_flags(out: Path, current: set[str], mass: float) -> list[dict]:
+    """The flags of the stages in `current` (see current_stages)."""
     flags = []
+    if "refine" not in current:
+        return flags
     refine = json.loads((out / "refine" / "refine_report.json").read_text())
     error = refine["final"]["reprojection_px"]["mean"]
     if error > MAX_REPROJECTION_PX:
-        flags.append({"flag": "large reprojection error", "value_px": error, "limit_px": MAX_REPROJECTION_PX})
+        flags.append(flag("large reprojection error", value_px=error, limit_px=MAX_REPROJECTION_PX))
     # Over the frames the person is in view: someone who walks through part of the clip is
     # not lost for the rest of it.
     keypoints = out / "keypoints" / "keypoints_report.json"
     in_view = json.loads(keypoints.read_text())["person"].get("frames_in_view") if keypoints.is_file() else None
     share = refine["usable_frames"] / max(in_view or refine["frames"], 1)
     if share < MIN_USABLE_SHARE:
-        flags.append({"flag": "person unusable in many of the frames they are in view",
-                      "usable_share": round(share, 3), "frames_in_view": in_view or refine["frames"],
-                      "limit": MIN_USABLE_SHARE})
+        flags.append(flag("person unusable in many of the frames they are in view", usable_share=round(share, 3),
+                          frames_in_view=in_view or refine["frames"], limit=MIN_USABLE_SHARE))
+    if (out / "keypoints" / "keypoints.npz").is_file():
+        spans = unseen_spans(out / "keypoints" / "keypoints.npz")
+        if spans:
+            flags.append(flag("person not seen in part of the clip", spans_s=[[round(a, 2), round(b, 2)]
+                                                                             for a, b in spans],
+                              limit_s=MIN_UNSEEN_S))
     # Put back by the refinement, which takes the labelling of most frames as right: worth a
     # look at the overlay, where the detector's own labels are drawn.
     swapped = refine.get("sides_swapped_frames", {})
     if any(swapped.values()):
-        flags.append({"flag": "detector turned the person round: left and right put back", "frames": swapped})
+        flags.append(flag("detector turned the person round: left and right put back", frames=swapped))
     contacts = np.loadtxt(out / "refine" / "contacts.csv", delimiter=",", skiprows=1)
     if contacts[:, 5:].sum() == 0:
-        flags.append({"flag": "no foot contact found: feet unseen or always moving"})
+        flags.append(flag("no foot contact found: feet unseen or always moving"))
+    if "ik" not in current:
+        return flags
     ik = json.loads((out / "ik" / "ik_report.json").read_text())
     rms = ik["marker_rms_m"]["mean"]
     if rms > MAX_MARKER_RMS_M:
-        flags.append({"flag": "IK marker error large", "value_m": rms, "limit_m": MAX_MARKER_RMS_M})
+        flags.append(flag("IK marker error large", value_m=rms, limit_m=MAX_MARKER_RMS_M))
     report = out / "dynamics" / "dynamics_report.json"
-    if dynamics and report.exists():
-        dyn = json.loads(report.read_text())
-        if not dyn["solver"]["converged"]:
-            flags.append({"flag": "dynamics solver did not converge",
-                          "iterations": dyn["solver"]["iterations"]})
-        residual = dyn["pelvis_residual_max"]["force_N"]
-        if residual > MAX_RESIDUAL_N:
-            flags.append({"flag": "pelvis residual force large", "value_N": residual, "limit_N": MAX_RESIDUAL_N})
-        grf = out / "dynamics" / "grf.mot"
-        if grf.exists():
-            series = read_storage(grf)
-            weight = mass * GRAVITY
-            mean = float(np.mean(series.column("ground_force_r_vy") + series.column("ground_force_l_vy"))) / weight
-            low, high = MEAN_GRF_BODY_WEIGHTS
-            if not low <= mean <= high:
-                flags.append({"flag": "implausible ground reaction force", "mean_vertical_body_weights":
-                              round(mean, 3), "expected": [low, high]})
-            airborne = _longest_run((series.column("ground_force_r_vy") < FOOT_LOADED_N)
-                                    & (series.column("ground_force_l_vy") < FOOT_LOADED_N), series.time)
-            if airborne > MAX_FLIGHT_S:
-                flags.append({"flag": "simulated body in flight", "longest_s": round(airborne, 3),
-                              "limit_s": MAX_FLIGHT_S})
+    if "dynamics" in current and report.exists():
+        flags += _dynamics_flags(out / "dynamics", json.loads(report.read_text()), mass)
     return flags
+
+
+def _dynamics_flags(folder: Path, dyn: dict, mass: float) -> list[dict]:
+    flags = []
+    if not dyn["solver"]["converged"]:
+        flags.append(flag("dynamics solver did not converge", iterations=dyn["solver"]["iterations"]))
+    residual = dyn["pelvis_residual_max"]["force_N"]
+    if residual > MAX_RESIDUAL_N:
+        flags.append(flag("pelvis residual force large", value_N=residual, limit_N=MAX_RESIDUAL_N))
+    kam = {f"{side} {peak.split('_')[0]}": round(value, 2)
+           for side, peaks in dyn.get("outcomes", {}).get("knee_adduction_moment_pct_bw_ht", {}).items()
+           for peak, value in (peaks or {}).items()
+           if peak.endswith("_peak") and value is not None
+           and not KAM_RANGE_PCT_BW_HT[0] <= value <= KAM_RANGE_PCT_BW_HT[1]}
+    if kam:
+        flags.append(flag("knee adduction moment outside the physiological range", peaks_pct_bw_ht=kam,
+                          expected=list(KAM_RANGE_PCT_BW_HT)))
+    grf = folder / "grf.mot"
+    if not grf.exists():
+        return flags
+    series = read_storage(grf)
+    weight = mass * GRAVITY
+    mean = float(np.mean(series.column("ground_force_r_vy") + series.column("ground_force_l_vy"))) / weight
+    low, high = MEAN_GRF_BODY_WEIGHTS
+    if not low <= mean <= high:
+        flags.append(flag("implausible ground reaction force", mean_vertical_body_weights=round(mean, 3),
+                          expected=[low, high]))
+    airborne = _longest_run((series.column("ground_force_r_vy") < FOOT_LOADED_N)
+                            & (series.column("ground_force_l_vy") < FOOT_LOADED_N), series.time)
+    if airborne > MAX_FLIGHT_S:
+        flags.append(flag("simulated body in flight", longest_s=round(airborne, 3), limit_s=MAX_FLIGHT_S))
+    moments = folder / "joint_moments.sto"
+    if moments.exists():
+        swing = swing_moments(series, read_storage(moments), mass)
+        large = {joint: value for joint, value in swing.items()
+                 if value > MAX_SWING_MOMENT_NM_PER_KG[joint[:-2]]}
+        if large:
+            flags.append(flag("joint moment in swing implausible", peak_nm_per_kg=large,
+                              limit_nm_per_kg={joint: MAX_SWING_MOMENT_NM_PER_KG[joint[:-2]] for joint in large}))
+    return flags
+
+
+def swing_moments(grf, moments, mass: float) -> dict:
+    """The largest |moment| (Nm/kg) of each MAX_SWING_MOMENT_NM_PER_KG coordinate of each leg
+    while that foot is off the floor ({} where no foot swings), from grf.mot and
+    joint_moments.sto."""
+    peaks = {}
+    for side in ("r", "l"):
+        off = np.interp(moments.time, grf.time, grf.column(f"ground_force_{side}_vy")) < FOOT_LOADED_N
+        if _longest_run(off, moments.time) < MAX_FLIGHT_S:
+            continue
+        for joint in MAX_SWING_MOMENT_NM_PER_KG:
+            column = f"{joint}_{side}_moment"
+            if column in moments.labels:
+                peaks[f"{joint}_{side}"] = round(float(np.abs(moments.column(column)[off]).max()) / mass, 2)
+    return peaks
 
 
 def _longest_run(mask: np.ndarray, time_s: np.ndarray) -> float:

@@ -12,7 +12,9 @@ from __future__ import annotations
 import base64
 import html
 import io
+import textwrap
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -25,9 +27,30 @@ from drakecap.constants import GRAVITY  # noqa: E402
 from drakecap.io.opensim_files import TimeSeries, read_storage  # noqa: E402
 from drakecap.io.outputs import write_text  # noqa: E402
 from drakecap.models.muscle_model import MUSCLE_GROUPS, group_forces  # noqa: E402
+from drakecap.quality import current_stages, unseen_spans  # noqa: E402
 
-ANGLES = ("hip_flexion", "knee_angle", "ankle_angle")
-MOMENTS = ("hip_flexion_{s}_moment", "knee_angle_{s}_moment", "ankle_angle_{s}_moment")
+@dataclass(frozen=True)
+class Panel:
+    """One plot of a quantity for both legs: `column` names its .mot/.sto column with {s} for
+    the side; `sign` turns it to the convention its `title` states."""
+
+    title: str
+    column: str
+    sign: float = 1.0
+
+
+# Angles as the model's coordinates have them (OpenSim's signs).
+ANGLES = (Panel("hip flexion (+) / extension (-)", "hip_flexion_{s}"),
+          Panel("knee flexion (+)", "knee_angle_{s}"),
+          Panel("ankle dorsiflexion (+) / plantarflexion (-)", "ankle_angle_{s}"))
+# Net internal moments, extensors positive as gait laboratories plot them (Winter): the
+# model's coordinates flex the hip and knee and dorsiflex the ankle, so all three turn round.
+MOMENTS = (Panel("hip extension (+) / flexion (-) moment", "hip_flexion_{s}_moment", -1.0),
+           Panel("knee extension (+) / flexion (-) moment", "knee_angle_{s}_moment", -1.0),
+           Panel("ankle plantarflexion (+) / dorsiflexion (-) moment", "ankle_angle_{s}_moment", -1.0))
+VERTICAL_GRF = (Panel("vertical ground reaction force", "ground_force_{s}_vy"),)
+PLOT_DPI = 100
+PAGE_WIDTH_IN = 10.4             # the page's 1100 px less its margins, at PLOT_DPI: nothing cut at 1280 px
 
 
 def write_report(out_dir, summary: dict) -> Path:
@@ -37,9 +60,11 @@ def write_report(out_dir, summary: dict) -> Path:
                 _table("Activity", {summary["activity"]["name"]: summary["activity"]["evidence"]})]
     flags = summary.get("flags", [])
     sections.append("<h2>Quality flags</h2>" + (
-        "<table>" + "".join(f"<tr><th class='flag'>{html.escape(f['flag'])}</th><td>"
-                            f"{html.escape(_plain({k: v for k, v in f.items() if k != 'flag'}))}</td></tr>"
-                            for f in flags) + "</table>" if flags else "<p>none</p>"))
+        "<table><tr><th>flag</th><th>found</th><th>what it means</th></tr>" + "".join(
+            f"<tr><th class='flag'>{html.escape(f['flag'])}</th><td>"
+            f"{html.escape(_plain({k: v for k, v in f.items() if k not in ('flag', 'meaning')}))}</td>"
+            f"<td class='note'>{html.escape(f.get('meaning', ''))}</td></tr>" for f in flags)
+        + "</table>" if flags else "<p>none</p>"))
     if summary.get("outcomes"):
         sections.append(_table("Outcomes", _rows(summary["outcomes"])))
     if summary.get("repetitions"):
@@ -48,28 +73,38 @@ def write_report(out_dir, summary: dict) -> Path:
             for row in summary["repetitions"]}))
     sections.append(_table("Stages (s)", {k: v.get("wall_time_s", v.get("skipped", v.get("error", "")))
                                           for k, v in summary["stages"].items()}))
-    window = summary.get("dynamics_window_s") if (out / "dynamics" / "grf.mot").is_file() else None
+    # Only this run's stages: a run stopped by --to leaves an earlier run's later ones in place.
+    current = current_stages(summary)
+    simulated = "dynamics" in current and (out / "dynamics" / "grf.mot").is_file()
+    window = summary.get("dynamics_window_s") if simulated else None
+    # Where the person was not seen, the kinematics are held or interpolated, not measured:
+    # shaded and left out of every plot.
+    keypoints = out / "keypoints" / "keypoints.npz"
+    unseen = unseen_spans(keypoints) if "keypoints" in current and keypoints.is_file() else []
     kinematics = out / "ik" / "kinematics.mot"
-    if kinematics.is_file():
-        # The whole clip's IK, the simulated window shaded; .mot angles are in degrees, as
-        # OpenSim writes them: read as they are.
+    if "ik" in current and kinematics.is_file():
+        # The whole clip's IK; .mot angles are in degrees, as OpenSim writes them.
         title = "Joint angles (deg), the whole clip" + (", the simulated window shaded" if window else "")
-        sections.append(_figure(title, read_storage(kinematics), ANGLES, window=window))
+        sections.append(_figure(title, read_storage(kinematics), ANGLES, "deg", window=window, unseen=unseen))
     grf = out / "dynamics" / "grf.mot"
-    if grf.is_file():
-        series = read_storage(grf)
+    if simulated:
         weight = summary["inputs"]["mass_kg"] * GRAVITY
-        sections.append(_figure("Vertical ground reaction force (% body weight)", series,
-                                ("ground_force_{s}_vy",), scale=100.0 / weight))
+        sections.append(_figure("Vertical ground reaction force (% body weight), the simulated window",
+                                read_storage(grf), VERTICAL_GRF, "% body weight", scale=100.0 / weight,
+                                unseen=unseen))
     moments = out / "dynamics" / "joint_moments.sto"
-    if moments.is_file():
-        sections.append(_figure("Joint moments (Nm)", read_storage(moments), MOMENTS))
+    if "dynamics" in current and moments.is_file():
+        # In %BW*ht, as the clinical outcomes are (Nm / (body weight x height) x 100).
+        mass, height = summary["inputs"]["mass_kg"], summary["inputs"].get("height_m")
+        unit, scale = ("%BW*ht", 100.0 / (mass * GRAVITY * height)) if height else ("Nm", 1.0)
+        sections.append(_figure(f"Joint moments ({unit}), internal, extensors positive", read_storage(moments),
+                                MOMENTS, unit, scale=scale, unseen=unseen))
     sections += _muscle_sections(out / "muscles", summary)
     linked = []
-    if (out / "keypoints" / "overlay.webm").is_file():
+    if "keypoints" in current and (out / "keypoints" / "overlay.webm").is_file():
         sections.append("<h2>Video</h2><video controls width='480' src='keypoints/overlay.webm'></video>")
         linked.append("keypoints/overlay.webm")
-    if (out / "viz.html").is_file():
+    if "ik" in current and (out / "viz.html").is_file():
         sections.append("<h2>3D replay</h2><iframe src='viz.html' width='100%' height='600'></iframe>")
         linked.append("viz.html")
     if linked:
@@ -85,23 +120,34 @@ def _muscle_sections(folder: Path, summary: dict) -> list[str]:
     if not (forces.is_file() and activations.is_file() and summary.get("muscles")):
         return []
     muscles = summary["muscles"]
-    sections = [_table("Muscles (the first window)", {
-        **{f"{_label(name)} peak (BW)": value for name, value in muscles["peak_forces_bw"].items()},
-        "reserves (share of the joint moments)": muscles["reserves_share"]})]
+    peaks = muscles["peak_forces_bw"]
+    rows = "".join(f"<tr><th>{html.escape(group.replace('_', ' '))}</th>"
+                   + "".join(f"<td>{_plain(peaks.get(f'{group}_{side}'))}</td>" for side in "rl") + "</tr>"
+                   for group in MUSCLE_GROUPS)
+    sections = ["<h2>Muscles (the first window)</h2><table><tr><th>peak force (body weights)</th>"
+                f"<th>right</th><th>left</th></tr>{rows}<tr><th>reserves (share of the joint moments)</th>"
+                f"<td colspan='2'>{_plain(muscles['reserves_share'])}</td></tr></table>"]
     series = read_storage(forces)
     groups = group_forces(series.labels, series.values)
     weight = summary["inputs"]["mass_kg"] * GRAVITY
-    sections.append(_figure("Muscle group forces (body weights)",
+    sections.append(_figure("Muscle group forces (body weights), the simulated window",
                             TimeSeries(series.time, list(groups), np.column_stack(list(groups.values()))),
-                            list(MUSCLE_GROUPS), scale=1.0 / weight))
+                            tuple(Panel(group.replace("_", " "), f"{group}_{{s}}") for group in MUSCLE_GROUPS),
+                            "body weights", scale=1.0 / weight))
+    # Each side a panel, the muscles named once: 40 rows a panel stay readable.
     series = read_storage(activations)
-    figure, axis = plt.subplots(figsize=(10, 0.12 * len(series.labels) + 1.2))
-    image = axis.imshow(series.values.T, aspect="auto", cmap="magma", vmin=0.0, vmax=1.0, interpolation="nearest",
-                        extent=(series.time[0], series.time[-1], len(series.labels) - 0.5, -0.5))
-    axis.set_yticks(range(len(series.labels)), series.labels, fontsize=6)
-    axis.set_xlabel("time (s)")
-    figure.colorbar(image, ax=axis, label="activation", fraction=0.03)
-    figure.tight_layout()
+    names = sorted({label[:-2] for label in series.labels if label[-2:] in ("_r", "_l")})
+    sides = {side: [series.labels.index(f"{name}_{side}") for name in names] for side in "rl"}
+    figure, axes = plt.subplots(1, 2, figsize=(PAGE_WIDTH_IN, 0.16 * len(names) + 1.4), sharey=True,
+                                layout="constrained")
+    for axis, (side, columns) in zip(axes, sides.items()):
+        image = axis.imshow(series.values[:, columns].T, aspect="auto", cmap="magma", vmin=0.0, vmax=1.0,
+                            interpolation="nearest",
+                            extent=(series.time[0], series.time[-1], len(columns) - 0.5, -0.5))
+        axis.set_title({"r": "right leg", "l": "left leg"}[side], fontsize=10)
+        axis.set_xlabel("time (s)")
+    axes[0].set_yticks(range(len(names)), names, fontsize=7)
+    figure.colorbar(image, ax=list(axes), label="activation (0-1)", fraction=0.03)
     sections.append("<h2>Muscle activations</h2>" + _png(figure))
     return sections
 
@@ -110,7 +156,9 @@ def write_batch_report(out_dir, rows: list[dict]) -> Path:
     """OUT/batch_report.html: the cohort table (a row per video, linked to its report), and
     each outcome's distribution over the videos that have it (a strip plot, one point per video)."""
     out = Path(out_dir)
-    columns = list(dict.fromkeys(key for row in rows for key in row))
+    # A column no video has a value for (kinetics in a kinematics-only study) is left out.
+    columns = [column for column in dict.fromkeys(key for row in rows for key in row)
+               if any(row.get(column) not in (None, "") for row in rows)]
     counts = Counter(row["status"] for row in rows)
     sections = [f"<h1>drakecap batch: {len(rows)} videos</h1>",
                 "<p>" + html.escape(", ".join(f"{n} {status}" for status, n in counts.items())) + "</p>"]
@@ -130,7 +178,7 @@ def write_batch_report(out_dir, rows: list[dict]) -> Path:
             cls = " class='flag'" if column == "status" and value not in ("done", "up to date") else ""
             cells.append(f"<td{cls}>{text}</td>")
         body += "<tr>" + "".join(cells) + "</tr>"
-    sections.append(f"<h2>Videos</h2><div style='overflow-x:auto'><table><tr>{head}</tr>{body}</table></div>")
+    sections.append(f"<h2>Videos</h2><div class='wide'><table><tr>{head}</tr>{body}</table></div>")
     return _write_page(out / "batch_report.html", "drakecap batch report", sections)
 
 
@@ -138,7 +186,7 @@ def _strips(title: str, rows: list[dict], columns: list[str]) -> str:
     """A strip plot per column: its values over the rows, jittered sideways, the median marked."""
     per_row = 4
     lines = (len(columns) + per_row - 1) // per_row
-    figure, axes = plt.subplots(lines, per_row, figsize=(3.2 * per_row, 2.6 * lines), squeeze=False)
+    figure, axes = plt.subplots(lines, per_row, figsize=(PAGE_WIDTH_IN, 2.6 * lines), squeeze=False)
     jitter = np.random.default_rng(0)
     for axis, column in zip(axes.flat, columns):
         values = np.array([row[column] for row in rows if isinstance(row.get(column), float)])
@@ -155,14 +203,17 @@ def _strips(title: str, rows: list[dict], columns: list[str]) -> str:
 
 def _write_page(path: Path, title: str, sections: list[str]) -> Path:
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>"
-            "body{font-family:sans-serif;max-width:1100px;margin:auto}td,th{padding:2px 8px;text-align:left}"
-            ".flag{color:#b00}.note{color:#555}</style></head><body>" + "\n".join(sections) + "</body></html>\n")
+            "body{font-family:sans-serif;max-width:1100px;margin:auto;padding:0 12px}"
+            "td,th{padding:2px 8px;text-align:left;vertical-align:top}img{max-width:100%;height:auto}"
+            ".flag{color:#b00}.note{color:#555}.wide{overflow-x:auto;font-size:85%}"
+            "@media print{.wide{overflow:visible;font-size:60%}video,iframe{display:none}}"
+            "</style></head><body>" + "\n".join(sections) + "</body></html>\n")
     return write_text(path, page)
 
 
 def _png(figure) -> str:
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=90)
+    figure.savefig(buffer, format="png", dpi=PLOT_DPI)
     plt.close(figure)
     return f"<img src='data:image/png;base64,{base64.b64encode(buffer.getvalue()).decode()}'>"
 
@@ -186,8 +237,10 @@ def _label(key: str) -> str:
 
 def _plain(value) -> str:
     """A value for a table: numbers to 3 significant digits, nested values as 'key: value'."""
-    if isinstance(value, bool) or value is None:
-        return str(value)
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if value is None:
+        return "-"
     if isinstance(value, float):
         return f"{value:.3g}"
     if isinstance(value, (list, tuple)):
@@ -218,31 +271,48 @@ def _table(title: str, rows: dict) -> str:
     return f"<h2>{html.escape(title)}</h2><table>{body}</table>"
 
 
-def _figure(title: str, series, names, scale: float = 1.0, window=None) -> str:
-    """One panel per quantity (four to a row), right and left legs together; a quantity absent
-    is left out; `window` (start, end) s shaded."""
-    panels = []
-    for name in names:
-        columns = {side: (name.format(s=side) if "{s}" in name else f"{name}_{side}") for side in "rl"}
-        if any(c in series.labels for c in columns.values()):
-            panels.append((name.replace("_{s}", "").replace("_", " "), columns))
-    if not panels:
-        return ""
-    per_row = min(len(panels), 4)
-    lines = (len(panels) + per_row - 1) // per_row
-    figure, axes = plt.subplots(lines, per_row, figsize=(4 * per_row, 3 * lines), squeeze=False)
-    for axis in list(axes.flat)[len(panels):]:
+def _figure(title: str, series, panels: tuple[Panel, ...], unit: str, scale: float = 1.0, window=None,
+            unseen=()) -> str:
+    """`title` and the plots of `panels` (see `plot`), "" where the series has none of them."""
+    figure = plot(series, panels, unit, scale, window, unseen)
+    return "" if figure is None else f"<h2>{html.escape(title)}</h2>" + _png(figure)
+
+
+def plot(series, panels: tuple[Panel, ...], unit: str, scale: float = 1.0, window=None, unseen=()):
+    """One plot per panel (three to a row), right and left legs together, each titled in words
+    with its unit; a panel whose columns the series lacks is left out (None: all). `window`
+    (start, end) s shaded grey; `unseen`: [start, end] s spans without the person, hatched
+    and not drawn."""
+    shown = [panel for panel in panels if any(panel.column.format(s=side) in series.labels for side in "rl")]
+    if not shown:
+        return None
+    per_row = min(len(shown), 3)
+    lines = (len(shown) + per_row - 1) // per_row
+    figure, axes = plt.subplots(lines, per_row, figsize=(PAGE_WIDTH_IN * (0.4 + 0.3 * (per_row - 1)),
+                                                         3.0 * lines + 0.4), squeeze=False, layout="constrained")
+    for axis in list(axes.flat)[len(shown):]:
         axis.set_visible(False)
-    for axis, (label, columns) in zip(axes.flat, panels):
-        for side, column in columns.items():
+    hidden = np.zeros(len(series.time), bool)
+    for start, end in unseen:
+        hidden |= (series.time >= start) & (series.time <= end)
+    for axis, panel in zip(axes.flat, shown):
+        for side in "rl":
+            column = panel.column.format(s=side)
             if column in series.labels:
-                values = series.column(column) * scale
+                values = np.where(hidden, np.nan, series.column(column) * scale * panel.sign)
                 axis.plot(series.time, values, label={"r": "right", "l": "left"}[side],
                           color={"r": "tab:orange", "l": "tab:blue"}[side])
         if window:
-            axis.axvspan(*window, color="0.9", zorder=0)
-        axis.set_title(label)
+            axis.axvspan(*window, color="0.9", zorder=0, label="simulated")
+        for k, (start, end) in enumerate(unseen):
+            if end > series.time[0] and start < series.time[-1]:
+                axis.axvspan(max(start, series.time[0]), min(end, series.time[-1]), facecolor="none",
+                             hatch="//", edgecolor="0.6", lw=0, zorder=0, label="person not seen" if k == 0 else None)
+        axis.set_xlim(series.time[0], series.time[-1])
+        axis.set_title(textwrap.fill(panel.title, 36), fontsize=10)
         axis.set_xlabel("time (s)")
-        axis.legend()
-    figure.tight_layout()
-    return f"<h2>{html.escape(title)}</h2>" + _png(figure)
+        axis.set_ylabel(unit)
+    # One legend for the figure, above the plots, where it hides no curve.
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="outside upper center", ncols=len(labels), fontsize=8, frameon=False)
+    return figure

@@ -42,24 +42,28 @@ MUSCLE_KEYS_PER_S = 25.0
 METRES_PER_BODY_WEIGHT = 1.0
 
 
-def _paths(folder: Path) -> dict:
+def _paths(folder: Path, stages: set[str] | None = None) -> dict:
+    """The files a replay shows; `stages`, where given, the stages whose folders to read (a run
+    stopped by --to leaves an earlier run's later stages in place)."""
     folder = Path(folder)
+
+    def found(path: Path) -> Path | None:
+        return path if path.is_file() and (stages is None or path.relative_to(folder).parts[0] in stages) else None
+
     ik = folder / "ik"
     if not (ik / "model").is_dir() or not (ik / "kinematics.mot").is_file():
         raise DrakecapError(f"{folder}: no ik/model and ik/kinematics.mot (run drakecap process first)")
-    dynamics = folder / "dynamics"
-    simulated = dynamics / "kinematics_sim.mot"
+    simulated = found(folder / "dynamics" / "kinematics_sim.mot")
     return {"model": ik / "model",
-            "kinematics": simulated if simulated.is_file() else ik / "kinematics.mot",
-            "grf": dynamics / "grf.mot" if (dynamics / "grf.mot").is_file() else None,
-            "activations": folder / "muscles" / "activations.sto" if simulated.is_file() and
-            (folder / "muscles" / "activations.sto").is_file() else None,
-            "markers": folder / "refine" / "markers.trc" if (folder / "refine" / "markers.trc").is_file() else None}
+            "kinematics": simulated or ik / "kinematics.mot",
+            "grf": found(folder / "dynamics" / "grf.mot"),
+            "activations": found(folder / "muscles" / "activations.sto") if simulated else None,
+            "markers": found(folder / "refine" / "markers.trc")}
 
 
-def build_scene(folder, meshcat: Meshcat) -> float:
+def build_scene(folder, meshcat: Meshcat, stages: set[str] | None = None) -> float:
     """Records the animation of `folder` into `meshcat`; returns its duration (s)."""
-    paths = _paths(folder)
+    paths = _paths(folder, stages)
     skeleton = Skeleton.load(paths["model"])
     builder = DiagramBuilder()
     sp = build_plant(skeleton, builder)
@@ -87,7 +91,9 @@ def build_scene(folder, meshcat: Meshcat) -> float:
     _, _, axes = np.linalg.svd(pelvis_W[:, :2] - pelvis_W[:, :2].mean(0))
     across = np.array([-axes[0, 1], axes[0, 0], 0.0]) if np.ptp(pelvis_W[:, :2], axis=0).max() > 0.3 \
         else np.array([0.0, -1.0, 0.0])
-    meshcat.SetCameraPose(centre + max(3.0, 1.2 * extent.max()) * across + [0.0, 0.0, 1.2],
+    # Near enough that the body, not the floor, fills the view: the path's length fits
+    # Meshcat's 75 deg field of view at about 0.65 of it.
+    meshcat.SetCameraPose(centre + max(3.0, 0.65 * extent.max()) * across + [0.0, 0.0, 1.2],
                           centre + [0.0, 0.0, 0.9])
     for default in ("/Grid", "/Axes"):          # Meshcat's own grid and triad: our floor replaces them
         meshcat.SetProperty(default, "visible", False)
@@ -195,13 +201,42 @@ def _set_muscles(animation, frame, muscles, k, t):
                 animation.SetProperty(frame, path, "scale", [1.0, 1.0, length])
 
 
-def export_html(folder, path) -> Path:
+def export_html(folder, path, stages: set[str] | None = None) -> Path:
+    """The replay of `folder` (of its `stages` only, where given) as one HTML file."""
     check_output_file(path)
     # The server Meshcat starts is not used here: its "listening" notice would only mislead.
     logging.getLogger("drake").setLevel(logging.WARNING)
     meshcat = Meshcat(MeshcatParams(host="127.0.0.1", port=None))
-    build_scene(folder, meshcat)
-    return write_text(path, meshcat.StaticHtml())
+    build_scene(folder, meshcat, stages)
+    page = meshcat.StaticHtml()
+    legend = _legend(_paths(folder, stages))
+    # After the page's own markup, so that it is drawn over the scene.
+    at = page.rfind("</body>")
+    return write_text(path, page[:at] + legend + page[at:] if at >= 0 else page + legend)
+
+
+def _legend(paths: dict) -> str:
+    """What the replay's colours and arrows stand for, as a box in the page's corner."""
+    def swatch(colour: Rgba, text: str, shape: str = "50%") -> str:
+        rgb = ",".join(str(int(255 * v)) for v in (colour.r(), colour.g(), colour.b()))
+        return (f"<div><span style='display:inline-block;width:10px;height:10px;border-radius:{shape};"
+                f"background:rgb({rgb});margin-right:6px'></span>{text}</div>")
+
+    items = [swatch(SPHERE_COLOUR, "foot contact spheres")]
+    if paths["markers"]:
+        items.append(swatch(MARKER_COLOUR, "virtual markers from the video"))
+    if paths["grf"]:
+        items.append(swatch(GRF_COLOUR, f"ground reaction force per foot, from its centre of pressure "
+                                        f"({METRES_PER_BODY_WEIGHT:g} m per body weight)", "0"))
+    if paths["activations"]:
+        bounds = (0.0, *ACTIVATION_BANDS, 1.0)
+        items += [swatch(colour, f"muscle activation {low:g}-{high:g}", "0")
+                  for colour, low, high in zip(ACTIVATION_COLOURS, bounds[:-1], bounds[1:])]
+    motion = "simulated motion (dynamics)" if paths["kinematics"].name == "kinematics_sim.mot" else \
+        "inverse kinematics of the video"
+    return ("<div style='position:fixed;left:8px;bottom:8px;z-index:10;background:rgba(255,255,255,0.85);"
+            "font:12px sans-serif;padding:6px 8px;border-radius:4px;pointer-events:none'>"
+            f"<b>drakecap replay</b>: {motion}" + "".join(items) + "</div>")
 
 
 def _check_port(port: int) -> None:

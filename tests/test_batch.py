@@ -4,6 +4,7 @@ resumed, a re-run that does nothing new; locally and on a local Ray."""
 import csv
 import json
 import os
+import re
 import signal
 import threading
 import time
@@ -116,8 +117,13 @@ def test_the_batch_runs_records_a_failure_and_a_rerun_does_nothing_new(clips, tm
     assert [rows[k]["status"] for k in ("a", "b", "c", "bad")] == ["done", "done", "done", "failed"]
     assert all(rows[k]["stage"] == "ik" for k in "abc") and "not a video" in rows["bad"]["error"]
     assert rows["a"]["activity"] == "walking" and float(rows["a"]["knee_angle_r_range_deg"]) > 5
+    # Numbers to 4 significant digits; the kinetics' columns, empty in a study stopped at IK, are
+    # in the CSV (its columns stay fixed) but not in the report's table.
+    numbers = [value for value in rows["a"].values() if re.fullmatch(r"-?[0-9.]+(e[-+]?[0-9]+)?", value)]
+    assert numbers and all(float(value) == float(f"{float(value):.4g}") for value in numbers)
+    assert "kam_first_peak_r_pct_bw_ht" in rows["a"] and rows["a"]["kam_first_peak_r_pct_bw_ht"] == ""
     report = (out / "batch_report.html").read_text()
-    assert "href='a/report.html'" in report and "<img" in report
+    assert "href='a/report.html'" in report and "<img" in report and "kam first peak" not in report
     # Again: nothing runs, nothing is rewritten; the failure is reported from its record.
     stamps = _stamps(out)
     assert main(args) == 1

@@ -1,6 +1,9 @@
 """`drakecap process`: the stages in order, skipping what is up to date, and its bad input."""
 
+import base64
 import json
+import re
+import struct
 
 import numpy as np
 import pytest
@@ -38,17 +41,22 @@ def test_process_runs_the_stages_then_skips_them(tmp_path, capsys):
     messages = [json.loads(line)["message"] for line in capsys.readouterr().out.splitlines()]
     assert messages[0].startswith("activity") and messages[1].startswith("refine: done")
     assert messages[2].startswith("ik: done")
-    # A window of the user's: passed to the dynamics (here past the clip's end: one line).
-    # Results of an earlier window (here a stand-in) go before the stage runs again: a failure
-    # leaves nothing of them to pass for this run's.
-    (out / "dynamics").mkdir()
-    (out / "dynamics" / "grf.mot").write_text("from an earlier window")
+    # A window past the clip's end: one line before any stage runs, the folder as it was.
+    before = (out / "summary.json").read_text()
     simulate = [a for a in args if a != "--no-dynamics"] + ["--from", "dynamics", "--window", "50", "60"]
     assert main(simulate) == 2
     error = capsys.readouterr().err.strip()
-    assert "window" in error and len(error.splitlines()) == 1
-    assert json.loads((out / "summary.json").read_text())["dynamics_window_s"] == [50.0, 60.0]
-    assert not (out / "dynamics" / "grf.mot").exists()
+    assert "window 50-60 s ends after the video" in error and len(error.splitlines()) == 1
+    assert (out / "summary.json").read_text() == before and not (out / "dynamics").exists()
+    # Stopping after the keypoints or the refinement: a summary and a report of those stages
+    # alone, no flag or plot of the later stages an earlier run left.
+    for last, stopped in (("keypoints", "refine"), ("refine", "ik")):
+        assert main(args + ["--to", last]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["stages"][stopped] == {"skipped": "after --to"}
+        assert not any(flag["flag"] == "IK marker error large" for flag in summary["flags"])
+        assert "Joint angles" not in (out / "report.html").read_text()
+    capsys.readouterr()
     # Stopping before the dynamics is a success: no failure, no flag, no kinetics.
     assert main([a for a in args if a != "--no-dynamics"] + ["--to", "ik"]) == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -133,13 +141,16 @@ def test_a_write_cut_off_leaves_the_old_file_whole(tmp_path):
 
 
 def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
-    """A folder whose results are poor in every way the summary checks."""
+    """A folder whose results are poor in every way the summary checks; each flag says what
+    it means."""
     import numpy as np
 
+    from drakecap.io.keypoints_file import Keypoints
     from drakecap.io.opensim_files import TimeSeries, write_storage
     from drakecap.io.outputs import write_json
-    from drakecap.quality import quality_flags
+    from drakecap.quality import MEANINGS, quality_flags
 
+    every = {"refine", "ik", "dynamics"}
     for stage in ("refine", "ik", "dynamics"):
         (tmp_path / stage).mkdir()
     write_json(tmp_path / "refine" / "refine_report.json",
@@ -147,27 +158,64 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
                 "sides_swapped_frames": {"upper_body": 0, "legs": 12}})
     (tmp_path / "refine" / "contacts.csv").write_text("h\n" + "0,0,0,0,0,0,0,0,0\n" * 3)
     write_json(tmp_path / "ik" / "ik_report.json", {"marker_rms_m": {"mean": 0.05}})
+    kam = {"r": {"first_peak": 2.9, "second_peak": 5.4}, "l": {"first_peak": -0.4, "second_peak": 2.0}}
     write_json(tmp_path / "dynamics" / "dynamics_report.json",
-               {"solver": {"converged": True, "iterations": 20}, "pelvis_residual_max": {"force_N": 5.0}})
+               {"solver": {"converged": True, "iterations": 20}, "pelvis_residual_max": {"force_N": 5.0},
+                "outcomes": {"knee_adduction_moment_pct_bw_ht": kam}})
     t = np.linspace(0, 1, 11)
     labels = [f"ground_force_{s}_v{a}" for s in "rl" for a in "xyz"]
     values = np.zeros((11, 6))
     values[:, [1, 4]] = 0.25 * 60 * 9.81                  # half the body weight in all
     values[3:6, [1, 4]] = 0.0                              # and 0.2 s off the floor
     write_storage(tmp_path / "dynamics" / "grf.mot", TimeSeries(t, labels, values, name="GRF"))
-    flags = {f["flag"] for f in quality_flags(tmp_path, True, 60.0)}
-    assert flags == {"large reprojection error", "person unusable in many of the frames they are in view",
-                     "detector turned the person round: left and right put back",
-                     "no foot contact found: feet unseen or always moving", "IK marker error large",
-                     "pelvis residual force large", "implausible ground reaction force",
-                     "simulated body in flight"}
-    assert next(f for f in quality_flags(tmp_path, True, 60.0) if f["flag"] == "simulated body in flight")[
-        "longest_s"] == pytest.approx(0.2)
-    # Out of view for 45 of the 100 frames (walking through the picture), usable in 50 of 55.
+    # 90 Nm (1.5 Nm/kg) at the right knee while that foot is off the floor; 30 Nm in stance.
+    moment_labels = [f"{j}_{s}_moment" for j in ("hip_flexion", "knee_angle") for s in "rl"]
+    moments = np.zeros((11, 4))
+    moments[:, 2] = 30.0
+    moments[4, 2] = -90.0
+    write_storage(tmp_path / "dynamics" / "joint_moments.sto", TimeSeries(t, moment_labels, moments, name="m"))
+    flags = quality_flags(tmp_path, every, 60.0)
+    assert {f["flag"] for f in flags} == {
+        "large reprojection error", "person unusable in many of the frames they are in view",
+        "detector turned the person round: left and right put back",
+        "no foot contact found: feet unseen or always moving", "IK marker error large",
+        "pelvis residual force large", "implausible ground reaction force", "simulated body in flight",
+        "knee adduction moment outside the physiological range", "joint moment in swing implausible"}
+    found = {f["flag"]: f for f in flags}
+    assert all(f["meaning"] == MEANINGS[f["flag"]] for f in flags)
+    assert found["simulated body in flight"]["longest_s"] == pytest.approx(0.2)
+    assert found["knee adduction moment outside the physiological range"]["peaks_pct_bw_ht"] == {
+        "r second": 5.4, "l first": -0.4}
+    assert found["joint moment in swing implausible"]["peak_nm_per_kg"] == {"knee_angle_r": 1.5}
+    # Out of view for 45 of the 100 frames (walking through the picture), usable in 50 of 55:
+    # not unusable, but not seen for 1.5 s.
     (tmp_path / "keypoints").mkdir()
     write_json(tmp_path / "keypoints" / "keypoints_report.json", {"person": {"frames_in_view": 55}})
-    assert "person unusable in many of the frames they are in view" not in {
-        f["flag"] for f in quality_flags(tmp_path, True, 60.0)}
+    T = 100
+    usable = np.ones(T, bool)
+    usable[:45] = False
+    Keypoints(np.arange(T) / 30, np.arange(T), np.zeros((T, 33, 5)), np.zeros((T, 33, 4)), np.zeros((T, 4)),
+              np.ones(T), usable, np.where(usable, 0, 1)).save(tmp_path / "keypoints" / "keypoints.npz")
+    found = {f["flag"]: f for f in quality_flags(tmp_path, every, 60.0)}
+    assert "person unusable in many of the frames they are in view" not in found
+    assert found["person not seen in part of the clip"]["spans_s"] == [[0.0, 1.5]]
+    # The stages not of this run (a run stopped by --to) are not judged.
+    assert not quality_flags(tmp_path, {"keypoints"}, 60.0)
+    assert "IK marker error large" not in {f["flag"] for f in quality_flags(tmp_path, {"refine"}, 60.0)}
+
+
+def test_muscle_flags_bound_the_group_forces_by_activity(tmp_path):
+    from drakecap.io.outputs import write_json
+    from drakecap.quality import muscle_flags
+
+    write_json(tmp_path / "muscles_report.json", {
+        "peak_forces_bw": {"soleus_r": 3.6, "vasti_r": 2.0}, "reserve_flag": 0.05, "solver": {"converged": True},
+        "flags": [{"flag": "reserves", "coordinate": "mtp_angle_r", "share": 0.89}]})
+    walking = {f["flag"]: f for f in muscle_flags(tmp_path, "walking")}
+    assert walking["muscle force implausible"]["peak_bw"] == {"soleus_r": 3.6}
+    assert walking["muscles need reserves"] == {**walking["muscles need reserves"], "limit": 0.05,
+                                                "share_of_peak_moment": {"mtp_angle_r": 0.89}}
+    assert "muscle force implausible" not in {f["flag"] for f in muscle_flags(tmp_path, "squats")}
 
 
 def test_the_report_plots_the_dynamics_outputs(tmp_path):
@@ -183,10 +231,35 @@ def test_the_report_plots_the_dynamics_outputs(tmp_path):
     write_storage(tmp_path / "dynamics" / "joint_moments.sto",
                   TimeSeries(t, moment_labels, np.ones((11, 6)), name="moments"))
     summary = {"inputs": {"video": "v.mp4", "mass_kg": 60.0}, "activity": {"name": "walking", "evidence": "-"},
-               "stages": {}, "flags": [], "outcomes": {}}
+               "stages": {"dynamics": {"signature": "s"}}, "flags": [], "outcomes": {}}
     report = write_report(tmp_path, summary).read_text()
     assert "Vertical ground reaction force" in report
     assert report.count("<img") == 2 and "Joint moments" in report
+    # Each plot fits the page (1100 px, read at 1280) and is titled with its unit.
+    widths = [struct.unpack(">I", base64.b64decode(data)[16:20])[0]
+              for data in re.findall(r"data:image/png;base64,([^']+)", report)]
+    assert widths and max(widths) <= 1100
+    assert all(re.search(r"\(.+\)", title) for title in re.findall(r"<h2>([^<]*)</h2><img", report))
+    # A run stopped before the dynamics (--to ik) does not show an earlier run's.
+    summary["stages"]["dynamics"] = {"skipped": "after --to"}
+    assert "<img" not in write_report(tmp_path, summary).read_text()
+
+
+def test_frames_without_the_person_are_hatched_and_not_drawn():
+    """Joint angles over a clip whose first second has nobody in it: no curve there, a hatched
+    span named in the legend; the plot's sign convention applied."""
+    from drakecap.io.opensim_files import TimeSeries
+    from drakecap.report import MOMENTS, plot
+
+    t = np.linspace(0, 3, 31)
+    series = TimeSeries(t, ["knee_angle_r_moment", "knee_angle_l_moment"], np.column_stack([t, -t]), name="m")
+    figure = plot(series, MOMENTS, "Nm", unseen=[[0.0, 1.0]])
+    axis = figure.axes[0]
+    assert axis.get_title().startswith("knee extension (+)")
+    right = axis.get_lines()[0].get_ydata()
+    assert np.isnan(right[t <= 1.0]).all() and np.allclose(right[t > 1.0], -t[t > 1.0])
+    assert any(patch.get_hatch() == "//" for patch in axis.patches)
+    assert "person not seen" in [text.get_text() for text in figure.legends[0].get_texts()]
 
 
 def test_every_squat_is_a_window():
@@ -272,3 +345,43 @@ def test_process_takes_the_example_video_through_the_muscles(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert "muscles" not in summary["stages"] and "muscles" not in summary
     assert summary["stages"]["dynamics"]["skipped"] == "inputs unchanged"
+
+
+def test_a_stage_replaced_interrupted_or_failed(tmp_path):
+    """An earlier run's stage folder and pages stay until the new folder is whole; Ctrl-C leaves
+    both as they were (consistent with each other); a stage that fails takes its stale
+    results and the pages with it."""
+    from drakecap.pipeline import PAGES, replace_stage
+
+    def earlier_run():
+        (tmp_path / "dynamics").mkdir(exist_ok=True)
+        (tmp_path / "dynamics" / "grf.mot").write_text("earlier")
+        for page in PAGES:
+            (tmp_path / page).write_text("earlier")
+
+    def retire_pages():
+        for page in PAGES:
+            (tmp_path / page).unlink(missing_ok=True)
+
+    def interrupted(folder):
+        (folder / "grf.mot").write_text("half")
+        raise KeyboardInterrupt
+
+    def failed(folder):
+        raise DrakecapError("did not converge")
+
+    def finished(folder):
+        (folder / "grf.mot").write_text("new")
+
+    earlier_run()
+    with pytest.raises(KeyboardInterrupt):
+        replace_stage(tmp_path, "dynamics", interrupted, retire_pages)
+    assert (tmp_path / "dynamics" / "grf.mot").read_text() == "earlier"
+    assert all((tmp_path / page).read_text() == "earlier" for page in PAGES)
+    with pytest.raises(DrakecapError):
+        replace_stage(tmp_path, "dynamics", failed, retire_pages)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    earlier_run()
+    replace_stage(tmp_path, "dynamics", finished, retire_pages)
+    assert (tmp_path / "dynamics" / "grf.mot").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dynamics"]
