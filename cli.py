@@ -4,6 +4,7 @@ every user mistake into one line on stderr and a non-zero exit."""
 from __future__ import annotations
 
 import argparse
+import errno
 import logging
 import os
 import signal
@@ -21,8 +22,8 @@ def _ik(args) -> None:
                     height=args.height, out_dir=args.out, model=args.model,
                     solver=args.solver, static_on_floor=args.static_on_floor, quiet=args.quiet)
     rms = result.report["marker_rms_m"]
-    print(f"IK of {result.report['frames']} frames at {result.report['frames_per_second']:.0f} "
-          f"frames/s: marker RMS {100 * rms['mean']:.2f} cm mean, {100 * rms['max']:.2f} cm max; "
+    print(f"IK of {result.report['frames']} frames, solved at {result.report['frames_per_second']:.0f} "
+          f"frames per second of computing: marker RMS {100 * rms['mean']:.2f} cm mean, {100 * rms['max']:.2f} cm max; "
           f"results in {args.out}")
 
 
@@ -201,13 +202,18 @@ def _convert_osim(args) -> None:
         print("\n".join(["notes:", *notes]))
 
 
-def _outputs(command: argparse.ArgumentParser, run) -> None:
-    """The options every stage command shares, and what it runs."""
+def _outputs(command: argparse.ArgumentParser, run, threads: str = "NumPy's BLAS") -> None:
+    """The options every stage command shares, and what it runs; `threads`: what --threads
+    sets the threads of in this command."""
     command.add_argument("-o", "--out", required=True, help="output folder")
     command.add_argument("--quiet", action="store_true", help="no progress bars")
     command.add_argument("--threads", type=int, metavar="N",
-                         help="threads for the Torch and OpenCV stages (default: $DRAKECAP_THREADS, else 1)")
+                         help=f"threads of {threads} (default: $DRAKECAP_THREADS, else 1)")
     command.set_defaults(run=run)
+
+
+TORCH_THREADS = "Torch and OpenCV"
+ALL_THREADS = "Torch, OpenCV and NumPy's BLAS, in every stage"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -285,7 +291,7 @@ def _parser() -> argparse.ArgumentParser:
     keypoints.add_argument("--person", metavar="X,Y",
                            help="follow the person nearest this pixel (default: who moves most)")
     keypoints.add_argument("--overlay", action="store_true", help="also write OUT/overlay.webm")
-    _outputs(keypoints, _keypoints)
+    _outputs(keypoints, _keypoints, TORCH_THREADS)
 
     refine = commands.add_parser("refine", help="keypoints -> refined 3D body and virtual markers")
     refine.add_argument("keypoints", help="drakecap keypoints' OUT/keypoints.npz")
@@ -299,7 +305,7 @@ def _parser() -> argparse.ArgumentParser:
     refine.add_argument("--ignore-extrinsics", action="store_true",
                         help="estimate the floor and the vertical from the body even where the camera file "
                              "has a calibration's extrinsics")
-    _outputs(refine, _refine)
+    _outputs(refine, _refine, TORCH_THREADS)
 
     process = commands.add_parser("process", help="video -> kinematics and kinetics, every stage")
     process.add_argument("video", help="the video")
@@ -323,7 +329,7 @@ def _parser() -> argparse.ArgumentParser:
                          help="stop after this stage")
     process.add_argument("--force", action="store_true", help="rerun stages even if up to date")
     process.add_argument("--log-json", action="store_true", help="log lines as JSON, no progress bars")
-    _outputs(process, _process)
+    _outputs(process, _process, ALL_THREADS)
 
     batch = commands.add_parser("batch", help="a study: every video of a manifest through process")
     batch.add_argument("manifest", help="study .csv or .yaml: a row per video with id, video, height, mass "
@@ -341,7 +347,7 @@ def _parser() -> argparse.ArgumentParser:
     batch.add_argument("--no-dynamics", action="store_true", help="stop each video after kinematics")
     batch.add_argument("--no-muscles", action="store_true", help="stop each video after the joint moments")
     batch.add_argument("--log-json", action="store_true", help="a JSON line per event, no progress bar")
-    _outputs(batch, _batch)
+    _outputs(batch, _batch, ALL_THREADS + " of each video")
 
     view = commands.add_parser("view", help="replay a processed folder in Meshcat (127.0.0.1)")
     view.add_argument("folder", help="drakecap process' OUT/")
@@ -384,6 +390,15 @@ def main(argv: list[str] | None = None) -> int:
         status = args.run(args)
     except DrakecapError as error:
         print(f"drakecap: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        # A full disk or quota mid-stage: the stage's staging folder is already gone, so the
+        # output folder holds what it held before.
+        if error.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        where = f" for {args.out}" if getattr(args, "out", None) else ""
+        print(f"drakecap: error: no space left on the device{where}; nothing partial was kept: "
+              f"free some space and run the command again", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         # A second interrupt (native code can re-raise a pending one at exit) must not turn the

@@ -170,11 +170,21 @@ def read_calibration(path, name: str | None = None) -> Camera:
             return _from_opencv_storage(path)
         data = yaml.safe_load(text)
         if not isinstance(data, dict):
-            raise ValueError("no camera matrix")
+            raise ValueError("no 3x3 camera matrix (camera_matrix or K)")
         return _from_mapping(data, path)
     except (KeyError, ValueError, TypeError, IndexError, tomllib.TOMLDecodeError,
             json.JSONDecodeError, yaml.YAMLError, cv2.error, SystemError) as error:
-        raise DrakecapError(f"{path}: not a calibration drakecap can read ({error})") from None
+        raise DrakecapError(f"{path}: not a calibration drakecap can read ({_reason(error)})") from None
+
+
+def _reason(error: Exception) -> str:
+    """One line of a parser's complaint: YAML's and OpenCV's run over several lines."""
+    if isinstance(error, yaml.MarkedYAMLError) and error.problem_mark is not None:
+        return f"{error.problem} at line {error.problem_mark.line + 1}"
+    if isinstance(error, KeyError):
+        return f"no {error.args[0]}"
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return lines[-1] if lines else type(error).__name__
 
 
 def _pick(cameras: dict, name: str | None, path: Path):
@@ -228,7 +238,10 @@ def _from_qca(root, name: str | None, path: Path) -> Camera:
 
 
 def _from_mapping(data: dict, path: Path) -> Camera:
-    K = np.array(data.get("camera_matrix", data.get("K")), float).reshape(3, 3)
+    matrix = data.get("camera_matrix", data.get("K"))
+    if matrix is None or np.size(matrix) != 9:
+        raise ValueError("no 3x3 camera matrix (camera_matrix or K)")
+    K = np.array(matrix, float).reshape(3, 3)
     dist = np.array(data.get("distortion_coefficients", data.get("dist", [0] * 5)), float).ravel()
     distortion = np.zeros(5)
     distortion[:min(5, dist.size)] = dist[:5]

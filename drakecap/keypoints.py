@@ -15,7 +15,9 @@ the reasons are kept per frame.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import shutil
 import sys
 import threading
 from pathlib import Path
@@ -326,12 +328,36 @@ def _write_overlay(video, info, pixels: np.ndarray, path: Path, progress: bool):
         writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP80"), info.fps, size)
     if not writer.isOpened():
         raise DrakecapError(f"{path}: OpenCV cannot write a WebM video here")
+    # The writer reports no failed write but a warning per frame (a full disk: one a frame);
+    # the file is checked instead, once written.
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    written = 0
     try:
         for _, _, _, image in tqdm(frames(video, prefetch=PREFETCH_FRAMES, prepare=drawn), total=len(pixels),
                                    desc="overlay", unit="frame", disable=not progress, leave=False):
             writer.write(image)
+            written += 1
     finally:
         writer.release()
+        cv2.utils.logging.setLogLevel(level)
+    _check_written(path, written)
+
+
+def _check_written(path: Path, written: int) -> None:
+    """Raises where the video at `path` holds fewer than `written` frames: ENOSPC where the
+    disk is full (the command line says so in one line), else a DrakecapError."""
+    capture = cv2.VideoCapture(str(path))
+    count = 0
+    while capture.isOpened() and capture.grab():
+        count += 1
+    capture.release()
+    if count >= written:
+        return
+    if shutil.disk_usage(path.parent).free < (1 << 20):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+    raise DrakecapError(f"{path}: the overlay video holds {count} of its {written} frames; "
+                        f"run again, or leave the overlay out")
 
 
 @contextlib.contextmanager

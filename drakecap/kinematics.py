@@ -33,6 +33,9 @@ from drakecap.solvers.scaling import ScalingReport, check_subject, scale_to_subj
 MODEL_DIR = "model"
 KINEMATICS_FILE = "kinematics.mot"
 REPORT_FILE = "ik_report.json"
+# Fewer frames are no movement to speak of: velocities and the later stages' 6 Hz low-pass
+# need a tenth of a second at 100 Hz.
+MIN_TRIAL_FRAMES = 10
 
 
 @dataclass
@@ -81,6 +84,9 @@ def run_ik(*, markers_path: str | Path, out_dir: str | Path, mass: float,
     check_subject(mass, height)
     check_output_folder(out_dir)
     trial = read_markers(markers_path)
+    if len(trial.time) < MIN_TRIAL_FRAMES:
+        raise DrakecapError(f"{markers_path}: {len(trial.time)} frames; a movement trial needs at least "
+                            f"{MIN_TRIAL_FRAMES} (a static trial for scaling goes to --static)")
     static = read_markers(static_path) if static_path is not None else None
     generic = load_model(model)
     skeleton, scaling = scale_to_subject(

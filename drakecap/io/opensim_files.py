@@ -102,6 +102,10 @@ def read_trc(path: str | Path) -> MarkerData:
             raise DrakecapError(f"{path}: non-numeric value in data row {i + 1}") from None
     if len(rows) == 0:
         raise DrakecapError(f"{path}: no data rows")
+    declared = header.get("NumFrames", "")
+    if declared.isdigit() and int(declared) > len(rows):
+        raise DrakecapError(f"{path}: the header says {declared} frames, the file holds {len(rows)}: "
+                            f"it looks cut short")
     p_GM = table[:, 2:].reshape(len(rows), num_markers, 3) * _LENGTH_UNITS[units]
     return MarkerData(time=recorded_times(table[:, 1], rate), names=names, p_GM=p_GM, rate=rate)
 

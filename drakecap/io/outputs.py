@@ -20,6 +20,10 @@ from drakecap.errors import DrakecapError
 def check_output_folder(out_dir: str | Path) -> None:
     """Refuses, before any work, an output folder that could not be written: a file of
     that name, or a place where no folder can be made."""
+    if not str(out_dir).strip():
+        # Path("") is the current folder: an empty -o (an unset shell variable, say) must not
+        # spread results over wherever the command was run.
+        raise DrakecapError("the output folder's name is empty; give a folder for the results")
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise DrakecapError(f"{out_dir}: is a file, not a folder; give a folder for the results")
@@ -29,6 +33,8 @@ def check_output_folder(out_dir: str | Path) -> None:
 def check_output_file(path: str | Path) -> None:
     """Refuses, before any work, an output file that could not be written: a folder of
     that name, a missing or unwritable parent folder."""
+    if not str(path).strip():
+        raise DrakecapError("the output file's name is empty; give a file name")
     path = Path(path)
     if path.is_dir():
         raise DrakecapError(f"{path}: is a folder; give a file name")
@@ -95,3 +101,34 @@ def _plain(value):
     if hasattr(value, "tolist"):
         return value.tolist()
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+@contextlib.contextmanager
+def folder_lock(out_dir: str | Path):
+    """Holds OUT/.drakecap.lock for one process: a second `process` into the same folder
+    would redo and overwrite the stages the first is writing. An advisory lock (flock), so
+    it goes with the process that held it, however that process ends."""
+    import fcntl
+
+    path = Path(out_dir) / LOCK_FILE
+    handle = open(path, "a+")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        holder = handle.read().strip()
+        handle.close()
+        raise DrakecapError(f"{out_dir}: another drakecap process ({holder or 'pid unknown'}) is writing "
+                            f"there; wait for it to finish or give another folder") from None
+    try:
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()}")
+        handle.flush()
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+        handle.close()
+
+
+LOCK_FILE = ".drakecap.lock"
