@@ -30,7 +30,7 @@ from drakecap.camera import camera_for_video
 from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import LANDMARK_NAMES, REASONS, Keypoints
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
-from drakecap.io.video import frames, video_info
+from drakecap.io.video import check_person, frames, video_info
 from drakecap.pose.blazepose import MIN_PRESENCE, BlazePose, RoiSmoother, roi_from_points
 from drakecap.pose.tracking import (FOLLOW_GATE, choose_track, distinct, is_following,
                                      link_tracks, others_in_view, pick_detection)
@@ -68,6 +68,7 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
     threads = set_threads(threads)
     check_output_folder(out_dir)
     info = video_info(video)
+    check_person(person, info)
     camera = camera_for_video(info.width, info.height, calibration, device,
                               camera_name or Path(video).stem)
     model = model or BlazePose()

@@ -25,7 +25,7 @@ from drakecap.activity import detect_activity, dynamics_windows
 from drakecap.config import ACTIVITIES, STAGES, load_config, settings_dict
 from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, folder_lock, write_json
-from drakecap.io.video import video_info
+from drakecap.io.video import check_person, video_info
 from drakecap.io.moments_file import MOMENTS_FILE
 from drakecap.models.skeleton import SKELETON_FILE
 from drakecap.quality import current_stages, flag, muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
@@ -62,9 +62,11 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     stages = _selected(first, last, dynamics, muscles)
     # Before any stage: a folder, a file that is not a video, a still image, a window past the end.
     info = video_info(video)
-    if window is not None and info.frame_count > 0 and window[1] > (info.frame_count + 1) / info.fps:
-        raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s ends after the video "
-                            f"({info.frame_count / info.fps:.2f} s long)")
+    last_frame_s = (info.frame_count - 1) / info.fps
+    if window is not None and info.frame_count > 0 and window[1] > last_frame_s + 0.5 / info.fps:
+        raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s ends after the video's last frame "
+                            f"(at {last_frame_s:.2f} s)")
+    check_person(person, info)
     # A stage after --to is not reached; one before --from is read from its stamp.
     reached = {name: name in STAGES[:STAGES.index(stages[-1]) + 1] for name in ("dynamics", "muscles")}
     stopped_before = [name for name, wanted in (("dynamics", dynamics), ("muscles", dynamics and muscles))
@@ -104,7 +106,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
             if dry_run:
                 raise WouldRun(name)
             start = time.perf_counter()
-            replace_stage(out, name, run, retire_pages)
+            replace_stage(out, name, run, retire_pages, reported=name in ("dynamics", "muscles"))
             record = {"signature": signature, "inputs": inputs, "wall_time_s": round(time.perf_counter() - start, 2)}
             write_json(stamp, record)
             summary["stages"][name] = record
@@ -223,28 +225,27 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
 PAGES = ("summary.json", "report.html", "viz.html")
 
 
-def replace_stage(out: Path, name: str, run, retire_pages) -> None:
+def replace_stage(out: Path, name: str, run, retire_pages, reported: bool = False) -> None:
     """Runs `run(folder)` into a staging folder, then puts it in place of OUT/<name>/.
 
     The earlier run's folder (and its stamp) stands until this one is whole, and the earlier
-    summary and pages with it until the first stage is replaced (`retire_pages`): Ctrl-C
-    leaves the folder as the last finished run left it, pages included. A stage that fails
-    (DrakecapError) takes its earlier results and the pages with it: this run's summary will
-    say it failed, and must not stand beside results it did not compute."""
+    summary and pages with it until the first stage is replaced (`retire_pages`): Ctrl-C or
+    bad input found by the stage leaves the folder as the last finished run left it, pages
+    included. A `reported` stage's failure (DrakecapError; the dynamics, the muscles) goes
+    into this run's summary instead of ending the run, so its earlier results and the pages
+    go with it: they must not stand beside a summary that says the stage failed."""
     folder, staging = out / name, out / f".staging-{name}"
     if staging.exists():
         shutil.rmtree(staging)
     staging.mkdir()
     try:
         run(staging)
-    except DrakecapError:
+    except BaseException as error:
         shutil.rmtree(staging, ignore_errors=True)
-        retire_pages()
-        if folder.exists():
-            shutil.rmtree(folder)
-        raise
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
+        if reported and isinstance(error, DrakecapError):
+            retire_pages()
+            if folder.exists():
+                shutil.rmtree(folder)
         raise
     retire_pages()
     if folder.exists():

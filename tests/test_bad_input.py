@@ -104,11 +104,14 @@ def test_an_empty_output_name_is_refused_and_nothing_lands_here(tmp_path, capsys
     assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.mp4"]
 
 
-def test_a_window_past_the_video_is_refused_before_any_stage(tmp_path, capsys):
-    video = _noise_video(tmp_path / "clip.mp4", frames=30)               # 1 s
+def test_a_window_or_a_person_outside_the_video_is_refused_before_any_stage(tmp_path, capsys):
+    video = _noise_video(tmp_path / "clip.mp4", frames=30)               # 1 s, 160 x 120
     assert main(["process", str(video), "--height", "1.7", "--mass", "60", "--window", "20", "25",
                  "-o", str(tmp_path / "out"), "--quiet"]) == 2
-    _one_line(capsys, "window 20-25 s ends after the video (1.00 s long)")
+    _one_line(capsys, "window 20-25 s ends after the video's last frame (at 0.97 s)")
+    for command in (["keypoints", str(video)], ["process", str(video), "--height", "1.7", "--mass", "60"]):
+        assert main([*command, "--person", "500,60", "-o", str(tmp_path / "out"), "--quiet"]) == 2
+        _one_line(capsys, "--person 500,60 is outside the video's 160x120 pixels")
     assert not (tmp_path / "out").exists()
 
 

@@ -348,9 +348,9 @@ def test_process_takes_the_example_video_through_the_muscles(tmp_path, capsys):
 
 
 def test_a_stage_replaced_interrupted_or_failed(tmp_path):
-    """An earlier run's stage folder and pages stay until the new folder is whole; Ctrl-C leaves
-    both as they were (consistent with each other); a stage that fails takes its stale
-    results and the pages with it."""
+    """An earlier run's stage folder and pages stay until the new folder is whole: Ctrl-C, or
+    a stage that stops on bad input, leaves both as they were (consistent with each other);
+    a failure that this run's summary will report takes its stale results and the pages."""
     from drakecap.pipeline import PAGES, replace_stage
 
     def earlier_run():
@@ -358,6 +358,10 @@ def test_a_stage_replaced_interrupted_or_failed(tmp_path):
         (tmp_path / "dynamics" / "grf.mot").write_text("earlier")
         for page in PAGES:
             (tmp_path / page).write_text("earlier")
+
+    def as_before():
+        return (tmp_path / "dynamics" / "grf.mot").read_text() == "earlier" and all(
+            (tmp_path / page).read_text() == "earlier" for page in PAGES)
 
     def retire_pages():
         for page in PAGES:
@@ -375,11 +379,13 @@ def test_a_stage_replaced_interrupted_or_failed(tmp_path):
 
     earlier_run()
     with pytest.raises(KeyboardInterrupt):
-        replace_stage(tmp_path, "dynamics", interrupted, retire_pages)
-    assert (tmp_path / "dynamics" / "grf.mot").read_text() == "earlier"
-    assert all((tmp_path / page).read_text() == "earlier" for page in PAGES)
+        replace_stage(tmp_path, "dynamics", interrupted, retire_pages, reported=True)
+    assert as_before()
     with pytest.raises(DrakecapError):
         replace_stage(tmp_path, "dynamics", failed, retire_pages)
+    assert as_before()
+    with pytest.raises(DrakecapError):
+        replace_stage(tmp_path, "dynamics", failed, retire_pages, reported=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == []
     earlier_run()
     replace_stage(tmp_path, "dynamics", finished, retire_pages)

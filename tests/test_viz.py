@@ -40,6 +40,10 @@ def test_export_html_writes_one_self_contained_file(processed, tmp_path, capsys)
     assert b"/drakecap/markers/" in commands and b"/drakecap/floor" in commands
     assert b"set_animation" in commands
     assert "replay written" in capsys.readouterr().out
+    # A legend of what is drawn: this folder has IK and markers, no forces or muscles.
+    legend = text[text.rindex("drakecap replay"):]
+    assert "inverse kinematics of the video" in legend and "virtual markers" in legend
+    assert "ground reaction force" not in legend and "muscle activation" not in legend
 
 
 def _commands(html_path) -> list[dict]:

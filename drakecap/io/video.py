@@ -75,6 +75,13 @@ def open_video(path) -> tuple[cv2.VideoCapture, VideoInfo]:
     return capture, info
 
 
+def check_person(person: tuple[float, float] | None, info: VideoInfo) -> None:
+    """Refuses a --person pixel outside the video's frames."""
+    if person is not None and not (0 <= person[0] < info.width and 0 <= person[1] < info.height):
+        raise DrakecapError(f"--person {person[0]:g},{person[1]:g} is outside the video's "
+                            f"{info.width}x{info.height} pixels (x right, y down from the top-left corner)")
+
+
 def video_info(path) -> VideoInfo:
     capture, info = open_video(path)
     capture.release()
