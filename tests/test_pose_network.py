@@ -32,10 +32,26 @@ def test_torch_network_matches_tflite_runtime(name):
         for tensor_id, output in zip(net.output_ids, outputs):
             reference = expected[graph["names"][tensor_id]]
             assert output.shape == reference.shape
-            # 1e-4 relative; the presence flag, a probability near 0 on these inputs, also
-            # gets an absolute floor of 1e-6.
+            # Float32 sums in another order (TFLite's XNNPACK against Torch's kernels, which
+            # differ between processors) leave 1e-6-1.3e-4 relative after the network's depth;
+            # a wrong operator leaves order 1. 1e-3 relative, with an absolute floor for the
+            # presence flag, a probability near 0 on these inputs.
+            name_out = graph["names"][tensor_id]
             error = np.linalg.norm(output.numpy() - reference)
-            assert error < 1e-4 * np.linalg.norm(reference) + 1e-6, (graph["names"][tensor_id], error)
+            assert error < 1e-3 * np.linalg.norm(reference) + 1e-6, (name_out, error)
+            # And what the pipeline uses, in its own units: landmarks to 0.1 px of the crop,
+            # world landmarks to 0.5 mm (measured: 0.008 px, 0.04 mm).
+            if (name, name_out) in OUTPUT_BOUNDS:
+                columns, bound = OUTPUT_BOUNDS[name, name_out]
+                difference = np.abs(output.numpy() - reference).reshape(-1, columns[1])[:, columns[0]]
+                assert difference.max() < bound, (name_out, difference.max())
+
+
+# (network, output): ((the columns that hold positions, the columns per point), the largest
+# difference allowed there, in the output's unit: pixels of the network's input, or metres).
+OUTPUT_BOUNDS = {("pose_landmark_full", "Identity"): ((slice(0, 2), 5), 0.1),
+                 ("pose_landmark_full", "Identity_4"): ((slice(0, 3), 3), 5e-4),
+                 ("pose_detection", "Identity"): ((slice(0, 12), 12), 0.1)}
 
 
 def test_pruned_network_keeps_only_what_the_outputs_need():
