@@ -119,16 +119,23 @@ def _process(args) -> None:
         elif not args.quiet:
             print(message, flush=True)
 
-    summary = run_process(args.video, args.out, height=args.height, mass=args.mass,
-                          activity=args.activity, calibration=args.intrinsics, device=args.device,
-                          person=_point(args.person), dynamics=not args.no_dynamics,
-                          muscles=not args.no_muscles,
-                          first=args.first, last=args.last, force=args.force, window=args.window,
-                          progress=not (args.quiet or args.log_json), log=log,
-                          threads=args.threads, extrinsics=not args.ignore_extrinsics)
+    summary = run_process(args.video, args.out, process_options(args),
+                          progress=not (args.quiet or args.log_json), log=log)
     flags = "; ".join(f["flag"] for f in summary["flags"]) or "none"
     log(f"activity {summary['activity']['name']}; quality flags: {flags}; summary in "
         f"{args.out}/summary.json")
+
+
+def process_options(args):
+    """`drakecap process`'s parsed arguments as the ProcessOptions they stand for."""
+    from drakecap.options import ProcessOptions
+
+    return ProcessOptions(height=args.height, mass=args.mass, activity=args.activity,
+                          calibration=args.intrinsics, device=args.device, person=_point(args.person),
+                          window=tuple(args.window) if args.window else None,
+                          extrinsics=not args.ignore_extrinsics, dynamics=not args.no_dynamics,
+                          muscles=not args.no_muscles, first=args.first, last=args.last, force=args.force,
+                          threads=args.threads)
 
 
 def _batch(args) -> int:
@@ -333,7 +340,8 @@ def _parser() -> argparse.ArgumentParser:
 
     batch = commands.add_parser("batch", help="a study: every video of a manifest through process")
     batch.add_argument("manifest", help="study .csv or .yaml: a row per video with id, video, height, mass "
-                       "and optionally activity, intrinsics, device, person, window (paths relative to it)")
+                       "and optionally activity, intrinsics, device, person, window, ignore_extrinsics "
+                       "(paths relative to it)")
     batch.add_argument("--workers", type=int, metavar="N",
                        help="videos at once on this machine (default: its cores / --threads)")
     batch.add_argument("--ray", nargs="?", const="auto", metavar="ADDRESS",

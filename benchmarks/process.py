@@ -17,6 +17,7 @@ from pathlib import Path
 from drakecap.errors import DrakecapError
 from drakecap.examples import fetch_example
 from drakecap.io.video import video_info
+from drakecap.options import ProcessOptions
 from drakecap.pipeline import run_process
 
 
@@ -32,8 +33,9 @@ def main():
         seconds = info.frame_count / info.fps
         with tempfile.TemporaryDirectory() as out:
             try:
-                summary = run_process(video, out, height=args.height, mass=args.mass,
-                                      dynamics=not args.no_dynamics, progress=False, log=lambda _: None)
+                summary = run_process(video, out, ProcessOptions(height=args.height, mass=args.mass,
+                                                                 dynamics=not args.no_dynamics),
+                                      progress=False, log=lambda _: None)
             except DrakecapError as error:          # a failed stage: the others' timings still count
                 print(f"{video.name}: {error}")
                 summary = json.loads((Path(out) / "summary.json").read_text())

@@ -30,7 +30,7 @@ import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import yaml
@@ -39,10 +39,14 @@ from drakecap import __version__, threads as thread_settings
 from drakecap.config import ACTIVITIES, STAGES
 from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, write_json, write_text
+from drakecap.options import ProcessOptions
 from drakecap.pipeline import STAMP, file_hash, pending_stage
 from drakecap.solvers.scaling import check_subject
 
-COLUMNS = ("id", "video", "height", "mass", "activity", "intrinsics", "device", "person", "window")
+COLUMNS = ("id", "video", "height", "mass", "activity", "intrinsics", "device", "person", "window",
+           "ignore_extrinsics")
+# A yes/no column's words, either case.
+YES, NO = ("yes", "true", "1"), ("no", "false", "0", "")
 REQUIRED = COLUMNS[:4]
 ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 # Names the batch writes in OUT/ itself; no video's folder may take them.
@@ -61,40 +65,20 @@ _STOP = threading.Event()
 
 @dataclass(frozen=True)
 class Task:
-    """One manifest row: a video and its subject; paths absolute."""
+    """One manifest row: a video (its path absolute) and how to process it (its calibration's
+    path absolute)."""
 
     id: str
     video: str
-    height: float
-    mass: float
-    activity: str | None = None
-    intrinsics: str | None = None
-    device: str | None = None
-    person: tuple[float, float] | None = None
-    window: tuple[float, float] | None = None
+    options: ProcessOptions
 
-    def process_options(self) -> dict:
-        """The keyword arguments of pipeline.run_process (without the stage selection)."""
-        return {"height": self.height, "mass": self.mass, "activity": self.activity,
-                "calibration": self.intrinsics, "device": self.device, "person": self.person,
-                "window": self.window}
+    def for_batch(self, batch: "BatchOptions") -> ProcessOptions:
+        """The row's options with the batch's stage selection."""
+        return replace(self.options, last=batch.last, dynamics=batch.dynamics, muscles=batch.muscles)
 
-    def command(self, folder: Path, options: "BatchOptions") -> list[str]:
-        command = [sys.executable, "-m", "drakecap.app.cli", "process", self.video,
-                   "--height", repr(self.height), "--mass", repr(self.mass), "-o", str(folder), "--log-json"]
-        for flag, value in (("--activity", self.activity), ("--intrinsics", self.intrinsics),
-                            ("--device", self.device), ("--to", options.last)):
-            if value is not None:
-                command += [flag, value]
-        if self.person is not None:
-            command += ["--person", f"{self.person[0]!r},{self.person[1]!r}"]
-        if self.window is not None:
-            command += ["--window", repr(self.window[0]), repr(self.window[1])]
-        if not options.dynamics:
-            command.append("--no-dynamics")
-        if not options.muscles:
-            command.append("--no-muscles")
-        return command
+    def command(self, folder: Path, batch: "BatchOptions") -> list[str]:
+        return [sys.executable, "-m", "drakecap.app.cli", "process", self.video, *self.for_batch(batch).arguments(),
+                "-o", str(folder), "--log-json"]
 
 
 @dataclass(frozen=True)
@@ -233,11 +217,14 @@ def _task(row: dict, folder: Path) -> tuple[Task | None, list[str]]:
             assert len(window) == 2 and 0 <= window[0] < window[1]
         except (ValueError, AssertionError):
             problems.append(f"window {values['window']!r}: give START-END in seconds, END after START")
+    ignore = values.get("ignore_extrinsics", "").lower()
+    if ignore not in YES + NO:
+        problems.append(f"ignore_extrinsics {values['ignore_extrinsics']!r}: give yes or no")
     if problems:
         return None, problems
-    return Task(id=identifier, video=files["video"], height=numbers["height"], mass=numbers["mass"],
-                activity=activity, intrinsics=files.get("intrinsics"), device=values.get("device") or None,
-                person=person, window=window), []
+    return Task(id=identifier, video=files["video"], options=ProcessOptions(
+        height=numbers["height"], mass=numbers["mass"], activity=activity, calibration=files.get("intrinsics"),
+        device=values.get("device") or None, person=person, window=window, extrinsics=ignore not in YES)), []
 
 
 def run_batch(manifest, out_dir, *, workers: int | None = None, options: BatchOptions = BatchOptions(),
@@ -385,8 +372,7 @@ def _skipped(task: Task, folder: Path, options: BatchOptions) -> Result | None:
         if record.get("signature") == _signature(task, options):
             return Result(id=task.id, status="failed before", stage=record.get("stage"), error=record["error"])
     try:
-        pending = pending_stage(task.video, folder, **task.process_options(), last=options.last,
-                                dynamics=options.dynamics, muscles=options.muscles)
+        pending = pending_stage(task.video, folder, task.for_batch(options))
     except DrakecapError:
         return None
     return None if pending else Result(id=task.id, status="up to date", stage=_reached(folder))
@@ -394,7 +380,7 @@ def _skipped(task: Task, folder: Path, options: BatchOptions) -> Result | None:
 
 def _signature(task: Task, options: BatchOptions) -> str:
     """Of everything a video's result depends on: the row, its files' contents, the version."""
-    inputs = [__version__, asdict(task), file_hash(task.video), file_hash(task.intrinsics),
+    inputs = [__version__, asdict(task), file_hash(task.video), file_hash(task.options.calibration),
               options.last, options.dynamics, options.muscles]
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 

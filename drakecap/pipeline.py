@@ -22,10 +22,11 @@ from pathlib import Path
 
 from drakecap import __version__
 from drakecap.activity import detect_activity, dynamics_windows
-from drakecap.config import ACTIVITIES, STAGES, load_config, settings_dict
+from drakecap.config import STAGES, load_config, settings_dict
 from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, folder_lock, write_json
 from drakecap.io.video import check_person, video_info
+from drakecap.options import ProcessOptions
 from drakecap.io.moments_file import MOMENTS_FILE
 from drakecap.models.skeleton import SKELETON_FILE
 from drakecap.quality import current_stages, flag, muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
@@ -34,16 +35,12 @@ from drakecap.solvers.scaling import check_subject
 STAMP = "stage.json"
 
 
-def run_process(video, out_dir, *, height: float, mass: float, activity: str | None = None,
-                calibration=None, device: str | None = None, person=None, dynamics: bool = True,
-                muscles: bool = True,
-                first: str | None = None, last: str | None = None, force: bool = False,
-                window: tuple[float, float] | None = None, progress: bool = True, log=print,
-                threads: int | None = None, extrinsics: bool = True, dry_run: bool = False) -> dict:
-    """Runs the stages from `first` to `last` (default: all); returns the summary. `window`
-    (s from the video's first frame) is what the dynamics simulates, else it is chosen.
-    `dry_run` runs nothing and writes nothing: it raises WouldRun at the first stage that
-    would run (see pending_stage)."""
+def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = True, log=print,
+                dry_run: bool = False) -> dict:
+    """Runs the stages of `options` (ProcessOptions: from `first` to `last`, default all);
+    returns the summary. Its `window` (s from the video's first frame) is what the dynamics
+    simulates, else it is chosen. `dry_run` runs nothing and writes nothing: it raises
+    WouldRun at the first stage that would run (see pending_stage)."""
     from drakecap.keypoints import run_keypoints
     from drakecap.kinematics import run_ik
     from drakecap.muscles import run_muscles
@@ -52,27 +49,24 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     from drakecap.simulation import run_dynamics
     from drakecap.viz import export_html
 
-    if activity is not None and activity not in ACTIVITIES:
-        raise DrakecapError(f"unknown activity {activity!r} (choose from {', '.join(ACTIVITIES)})")
+    height, mass, window = options.height, options.mass, options.window
     check_subject(mass, height)
     check_output_folder(out_dir)
     video, out = Path(video), Path(out_dir)
-    if window is not None and not 0 <= window[0] < window[1]:
-        raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s: it must start at 0 s or later and end after it starts")
-    stages = _selected(first, last, dynamics, muscles)
+    stages = _selected(options.first, options.last, options.dynamics, options.muscles)
     # Before any stage: a folder, a file that is not a video, a still image, a window past the end.
     info = video_info(video)
     last_frame_s = (info.frame_count - 1) / info.fps
     if window is not None and info.frame_count > 0 and window[1] > last_frame_s + 0.5 / info.fps:
         raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s ends after the video's last frame "
                             f"(at {last_frame_s:.2f} s)")
-    check_person(person, info)
+    check_person(options.person, info)
     # A stage after --to is not reached; one before --from is read from its stamp.
     reached = {name: name in STAGES[:STAGES.index(stages[-1]) + 1] for name in ("dynamics", "muscles")}
-    stopped_before = [name for name, wanted in (("dynamics", dynamics), ("muscles", dynamics and muscles))
-                      if wanted and not reached[name]]
-    dynamics = dynamics and reached["dynamics"]
-    muscles = dynamics and muscles and reached["muscles"]
+    wanted = {"dynamics": options.dynamics, "muscles": options.dynamics and options.muscles}
+    stopped_before = [name for name in ("dynamics", "muscles") if wanted[name] and not reached[name]]
+    dynamics = wanted["dynamics"] and reached["dynamics"]
+    muscles = wanted["muscles"] and reached["muscles"]
     created = not out.exists()
     if not dry_run:
         out.mkdir(parents=True, exist_ok=True)
@@ -81,9 +75,10 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
     try:
         if not dry_run:
             lock.enter_context(folder_lock(out))
+        calibration, device, person = options.calibration, options.device, options.person
         summary = {"inputs": {"video": str(video.resolve()), "height_m": height, "mass_kg": mass,
                               "calibration": str(calibration) if calibration else None, "device": device,
-                              "activity": activity},
+                              "activity": options.activity},
                    "versions": _versions(), "stages": {}, "flags": []}
 
         def stage(name, inputs: dict, run):
@@ -99,7 +94,7 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                 summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "outside --from/--to"}
                 return
             # --from asks for those stages again; otherwise an unchanged stage is skipped.
-            if not (force or first) and stamp.exists() and json.loads(stamp.read_text())["signature"] == signature:
+            if not (options.force or options.first) and stamp.exists() and json.loads(stamp.read_text())["signature"] == signature:
                 summary["stages"][name] = {**json.loads(stamp.read_text()), "skipped": "inputs unchanged"}
                 log(f"{name}: up to date, skipped")
                 return
@@ -120,17 +115,18 @@ def run_process(video, out_dir, *, height: float, mass: float, activity: str | N
                             "device": device, "person": person},
               lambda folder: run_keypoints(video, folder, calibration=calibration, device=device,
                                            person=person, overlay=True, progress=progress,
-                                           threads=threads))
+                                           threads=options.threads))
         keypoints = out / "keypoints"
-        chosen, evidence = detect_activity(keypoints, activity)
+        chosen, evidence = detect_activity(keypoints, options.activity)
         summary["activity"] = {"name": chosen, "evidence": evidence}
         log(f"activity: {chosen} ({evidence})")
         stage("refine", {"keypoints": file_hash(keypoints / "keypoints.npz"),
                          "camera": file_hash(keypoints / "camera.yaml"), "height": height,
-                         "activity": chosen, "config": _config_hash(chosen, "refine"), "extrinsics": extrinsics},
+                         "activity": chosen, "config": _config_hash(chosen, "refine"),
+                         "extrinsics": options.extrinsics},
               lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
-                                        folder, activity=chosen, progress=progress, threads=threads,
-                                        extrinsics=extrinsics))
+                                        folder, activity=chosen, progress=progress, threads=options.threads,
+                                        extrinsics=options.extrinsics))
         refine = out / "refine"
         stage("ik", {"markers": file_hash(refine / "markers.trc"), "static": file_hash(refine / "static.trc"),
                      "mass": mass},
@@ -261,11 +257,11 @@ class WouldRun(Exception):
         self.stage = stage
 
 
-def pending_stage(video, out_dir, **options) -> str | None:
-    """The first stage `run_process(video, out_dir, **options)` would run ("summary" where only
+def pending_stage(video, out_dir, options: ProcessOptions) -> str | None:
+    """The first stage `run_process(video, out_dir, options)` would run ("summary" where only
     the summary is missing), or None where its results are all up to date. Runs no stage."""
     try:
-        run_process(video, out_dir, **options, log=lambda message: None, progress=False, dry_run=True)
+        run_process(video, out_dir, options, log=lambda message: None, progress=False, dry_run=True)
     except WouldRun as would:
         return would.stage
     return None

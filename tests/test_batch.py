@@ -12,6 +12,7 @@ import time
 import pytest
 
 from drakecap.app.cli import main
+from drakecap.errors import DrakecapError
 from helpers import needs_blazepose
 
 
@@ -103,6 +104,30 @@ def test_a_yaml_manifest_reads_as_the_csv_does(tmp_path):
     assert tasks == read_manifest(tmp_path / "study.csv")
     assert tasks[0].person == (400.0, 300.0) and tasks[0].window == (1.5, 3.0)
     assert tasks[0].video == str((tmp_path / "v.mp4").resolve())
+
+
+def test_a_row_is_the_options_its_process_is_given(tmp_path):
+    """A manifest row's options (ignore_extrinsics too) reach the child's command line whole: the
+    command, parsed as `process` parses it, gives them back with the batch's stage selection."""
+    from dataclasses import replace
+
+    from drakecap.app.cli import _parser, process_options
+    from drakecap.batch import BatchOptions, read_manifest
+
+    (tmp_path / "a.mp4").write_bytes(b"")
+    (tmp_path / "calib.toml").write_text("")
+    (tmp_path / "study.csv").write_text(
+        "id,video,height,mass,activity,intrinsics,person,window,ignore_extrinsics\n"
+        'a,a.mp4,1.655,61.3,sts,calib.toml,"812.5,400",1.25-3.5,yes\n')
+    task, = read_manifest(tmp_path / "study.csv")
+    assert not task.options.extrinsics and task.options.person == (812.5, 400.0)
+    batch = BatchOptions(last="ik", muscles=False)
+    command = task.command(tmp_path / "out", batch)
+    args = _parser().parse_args(command[command.index("process"):])
+    assert process_options(args) == replace(task.options, last="ik", muscles=False)
+    (tmp_path / "study.csv").write_text("id,video,height,mass,ignore_extrinsics\na,a.mp4,1.7,60,maybe\n")
+    with pytest.raises(DrakecapError, match="ignore_extrinsics 'maybe': give yes or no"):
+        read_manifest(tmp_path / "study.csv")
 
 
 def test_the_batch_runs_records_a_failure_and_a_rerun_does_nothing_new(clips, tmp_path, capsys):
