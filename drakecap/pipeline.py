@@ -128,10 +128,12 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
                                         folder, activity=chosen, progress=progress, threads=options.threads,
                                         extrinsics=options.extrinsics))
         refine = out / "refine"
+        # The height given is the model's stature, which the %BW*ht outcomes divide by.
         stage("ik", {"markers": file_hash(refine / "markers.trc"), "static": file_hash(refine / "static.trc"),
-                     "mass": mass},
+                     "mass": mass, "height": height},
               lambda folder: run_ik(markers_path=refine / "markers.trc", static_path=refine / "static.trc",
-                                    mass=mass, out_dir=folder, static_on_floor=True, quiet=not progress))
+                                    mass=mass, height=height, out_dir=folder, static_on_floor=True,
+                                    quiet=not progress))
         ik = out / "ik"
         failure = None
         if dynamics:

@@ -29,6 +29,8 @@ def test_process_runs_the_stages_then_skips_them(tmp_path, capsys):
     assert set(summary["stages"]) == {"keypoints", "refine", "ik"}
     assert summary["activity"] == {"name": "other", "evidence": "given with --activity"}
     assert (out / "ik" / "kinematics.mot").is_file() and (out / "keypoints" / "overlay.webm").is_file()
+    # The height given is the scaled model's stature, which the %BW*ht outcomes divide by.
+    assert json.loads((out / "ik" / "ik_report.json").read_text())["scaling"]["height_m"] == 1.63
     report = (out / "report.html").read_text()
     assert "Joint angles" in report and "overlay.webm" in report and "viz.html" in report
     assert (out / "viz.html").stat().st_size > 100_000
