@@ -34,13 +34,14 @@ from muscle_paths import _opensim_model  # noqa: E402
 
 from drakecap.filters import smooth_derivatives  # noqa: E402
 from drakecap.io.kinematics_file import read_kinematics, write_kinematics  # noqa: E402
-from drakecap.io.moments_file import MOMENTS_FILE, Kinetics  # noqa: E402
+from drakecap.io.layout import FORCES_FILE, MOMENTS_FILE  # noqa: E402
+from drakecap.io.moments_file import Kinetics  # noqa: E402
 from drakecap.io.opensim_files import TimeSeries, read_storage  # noqa: E402
 from drakecap.kinematics import run_ik  # noqa: E402
 from drakecap.kinetics import run_id  # noqa: E402
 from drakecap.models.skeleton import Skeleton  # noqa: E402
 from drakecap.models.muscle_model import MUSCLE_GROUPS  # noqa: E402
-from drakecap.muscles import FORCES_FILE, run_muscles  # noqa: E402
+from drakecap.muscles import run_muscles  # noqa: E402
 
 MASS = 60.0
 CUTOFF_HZ = 6.0

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from drakecap.io.layout import ProcessFolder
+
 MAX_DYNAMICS_S = 3.0            # longest window simulated (s): a repetition fits
 MIN_REPETITION_S = 0.5          # a squat or a rise takes longer than this
 MAX_GAIT_CYCLE_S = 1.5          # a longer "cycle" means missed heel strikes: simulate this much
@@ -17,7 +19,8 @@ MIN_GAIT_CYCLE_S = 0.7          # heel strikes of one foot closer than this are 
 
 
 def detect_activity(keypoints: Path, given: str | None) -> tuple[str, str]:
-    """The activity, from the motion of BlazePose's hips and ankles unless the user named it.
+    """The activity, from the motion of BlazePose's hips and ankles (the keypoints file at
+    `keypoints`) unless the user named it.
 
     Measured in body heights, from the 2D landmarks (the camera is static): a walker's hips
     travel across the image while the ankles alternate; in squats and sit-to-stand the hips go
@@ -27,7 +30,7 @@ def detect_activity(keypoints: Path, given: str | None) -> tuple[str, str]:
         return given, "given with --activity"
     from drakecap.io.keypoints_file import Keypoints
 
-    kp = Keypoints.load(keypoints / "keypoints.npz")
+    kp = Keypoints.load(keypoints)
     px = kp.pixels[kp.usable]
     if len(px) < 10:
         return "other", "too few usable frames to tell"
@@ -48,16 +51,16 @@ def detect_activity(keypoints: Path, given: str | None) -> tuple[str, str]:
     return "other", evidence
 
 
-def dynamics_windows(refine: Path, activity: str) -> list[list[float]]:
+def dynamics_windows(folder: ProcessFolder, activity: str) -> list[list[float]]:
     """Which parts of the trial to simulate: for walking, one gait cycle (right heel strike to
     the next, from the contact bouts; the left heel where the right never strikes); for squats
     and sit-to-stand every repetition (`repetitions`); otherwise the deepest one (the pelvis from
     its highest before its lowest point to its highest after); each at most MAX_GAIT_CYCLE_S
     and MAX_DYNAMICS_S."""
-    refined = np.load(refine / "refined.npz")
+    refined = np.load(folder.refined)
     times = refined["times"] - refined["times"][0]
     if activity == "walking":
-        contact = np.loadtxt(refine / "contacts.csv", delimiter=",", skiprows=1)
+        contact = np.loadtxt(folder.contacts, delimiter=",", skiprows=1)
         for heel in (contact[:, 5], contact[:, 7]):              # right heel, else left heel
             strikes = times[np.nonzero(np.diff(heel) > 0)[0] + 1]
             # A heel bout that breaks for a few frames is no new step: the

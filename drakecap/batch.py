@@ -39,6 +39,7 @@ from drakecap import __version__, threads as thread_settings
 from drakecap.config import ACTIVITIES, STAGES
 from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, write_json, write_text
+from drakecap.io.layout import ProcessFolder
 from drakecap.options import ProcessOptions
 from drakecap.pipeline import STAMP, file_hash, pending_stage
 from drakecap.solvers.scaling import check_subject
@@ -287,7 +288,7 @@ def run_batch(manifest, out_dir, *, workers: int | None = None, options: BatchOp
         bar.close()
         ordered = [results.get(t.id) or Result(id=t.id, status="not run") for t in tasks]
         rows = [{"id": r.id, "status": r.status, "stage": r.stage, "wall_time_s": round(r.wall_time_s, 1),
-                 "attempts": r.attempts, "error": r.error, **cohort_row(out / r.id)} for r in ordered]
+                 "attempts": r.attempts, "error": r.error, **cohort_row(ProcessFolder(out / r.id))} for r in ordered]
         _write_csv(out / "batch_summary.csv", rows)
         write_batch_report(out, rows)
     return ordered

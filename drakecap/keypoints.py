@@ -29,6 +29,7 @@ from tqdm import tqdm
 from drakecap.camera import camera_for_video
 from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import LANDMARK_NAMES, REASONS, Keypoints
+from drakecap.io.layout import CAMERA_FILE, KEYPOINTS_FILE, KEYPOINTS_REPORT, OVERLAY_FILE
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.io.video import check_person, frames, video_info
 from drakecap.pose.blazepose import MIN_PRESENCE, BlazePose, RoiSmoother, roi_from_points
@@ -147,11 +148,11 @@ def run_keypoints(video, out_dir, calibration=None, device: str | None = None,
                             f"image height")
 
     with staged_output(out_dir) as staging:
-        keypoints.save(staging / "keypoints.npz")
-        camera.save(staging / "camera.yaml")
-        write_json(staging / "keypoints_report.json", keypoints.info)
+        keypoints.save(staging / KEYPOINTS_FILE)
+        camera.save(staging / CAMERA_FILE)
+        write_json(staging / KEYPOINTS_REPORT, keypoints.info)
         if overlay:
-            _write_overlay(video, info, keypoints.pixels, staging / "overlay.webm", progress)
+            _write_overlay(video, info, keypoints.pixels, staging / OVERLAY_FILE, progress)
     return keypoints
 
 

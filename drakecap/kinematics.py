@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from drakecap.errors import DrakecapError
 from drakecap.io.c3d import read_c3d
+from drakecap.io.layout import IK_REPORT, KINEMATICS_FILE, MODEL_DIR
 from drakecap.io.opensim_files import MarkerData, read_trc
 from drakecap.io.kinematics_file import read_kinematics, write_kinematics
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
@@ -30,9 +31,7 @@ from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.ik import IKSolution, marker_targets, solve_trial
 from drakecap.solvers.scaling import ScalingReport, check_subject, scale_to_subject
 
-MODEL_DIR = "model"
-KINEMATICS_FILE = "kinematics.mot"
-REPORT_FILE = "ik_report.json"
+REPORT_FILE = IK_REPORT
 # Fewer frames are no movement to speak of: velocities and the later stages' 6 Hz low-pass
 # need a tenth of a second at 100 Hz.
 MIN_TRIAL_FRAMES = 10

@@ -18,14 +18,14 @@ from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.external_loads import ExternalLoad, read_external_loads
 from drakecap.io.kinematics_file import read_kinematics
-from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
+from drakecap.io.layout import ID_REPORT, MOMENTS_FILE
+from drakecap.io.moments_file import Kinetics
 from drakecap.io.opensim_files import read_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.models.library import load_model
 from drakecap.models.plant import build_plant
 from drakecap.solvers.inverse_dynamics import generalized_forces
 
-ID_REPORT_FILE = "id_report.json"
 PELVIS_RESIDUALS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation",
                     "pelvis_tx", "pelvis_ty", "pelvis_tz")
 
@@ -89,5 +89,5 @@ def run_id(*, kinematics_path: str | Path, model: str, grf_path: str | Path,
     }
     with staged_output(out_dir) as staging:
         kinetics.save(staging / MOMENTS_FILE, skeleton.height)
-        write_json(staging / ID_REPORT_FILE, report)
+        write_json(staging / ID_REPORT, report)
     return kinetics

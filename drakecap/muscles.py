@@ -24,7 +24,9 @@ from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.kinematics_file import check_ranges, read_kinematics
-from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
+from drakecap.io.layout import (ACTIVATIONS_FILE, DYNAMICS_REPORT, FORCES_FILE, ID_REPORT, MOMENTS_FILE, MUSCLES_REPORT,
+                                RESERVES_FILE, SIMULATED_KINEMATICS_FILE)
+from drakecap.io.moments_file import Kinetics
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.models.library import load_model
@@ -35,8 +37,7 @@ from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
 
-ACTIVATIONS_FILE, FORCES_FILE, RESERVES_FILE = "activations.sto", "muscle_forces.sto", "reserves.sto"
-REPORT_FILE = "muscles_report.json"
+REPORT_FILE = MUSCLES_REPORT
 # A coordinate is muscle-actuated where some muscle's moment arm about it exceeds this (m);
 # the pelvis' six are the body's, not a joint's.
 _ACTUATED_ARM = 1e-3
@@ -100,11 +101,11 @@ def muscle_inputs(folder: str | Path, model: str | None = None) -> MuscleInputs:
     """The inputs of a dynamics or id folder (with another `model` if given), the kinematics
     resampled onto the moments' times."""
     folder = Path(folder)
-    if (folder / "dynamics_report.json").is_file():
-        report = json.loads((folder / "dynamics_report.json").read_text())
-        kinematics, cutoff = folder / "kinematics_sim.mot", None
-    elif (folder / "id_report.json").is_file():
-        report = json.loads((folder / "id_report.json").read_text())
+    if (folder / DYNAMICS_REPORT).is_file():
+        report = json.loads((folder / DYNAMICS_REPORT).read_text())
+        kinematics, cutoff = folder / SIMULATED_KINEMATICS_FILE, None
+    elif (folder / ID_REPORT).is_file():
+        report = json.loads((folder / ID_REPORT).read_text())
         kinematics = Path(report["inputs"]["kinematics"])
         cutoff = report["inputs"].get("cutoff_hz", _ID_CUTOFF_HZ)
     else:

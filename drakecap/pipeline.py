@@ -27,7 +27,7 @@ from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, folder_lock, write_json
 from drakecap.io.video import check_person, video_info
 from drakecap.options import ProcessOptions
-from drakecap.io.moments_file import MOMENTS_FILE
+from drakecap.io.layout import PAGES, ProcessFolder
 from drakecap.models.skeleton import SKELETON_FILE
 from drakecap.quality import current_stages, flag, muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
 from drakecap.solvers.scaling import check_subject
@@ -116,28 +116,25 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
               lambda folder: run_keypoints(video, folder, calibration=calibration, device=device,
                                            person=person, overlay=True, progress=progress,
                                            threads=options.threads))
-        keypoints = out / "keypoints"
-        chosen, evidence = detect_activity(keypoints, options.activity)
+        layout = ProcessFolder(out)
+        chosen, evidence = detect_activity(layout.keypoints, options.activity)
         summary["activity"] = {"name": chosen, "evidence": evidence}
         log(f"activity: {chosen} ({evidence})")
-        stage("refine", {"keypoints": file_hash(keypoints / "keypoints.npz"),
-                         "camera": file_hash(keypoints / "camera.yaml"), "height": height,
-                         "activity": chosen, "config": _config_hash(chosen, "refine"),
+        stage("refine", {"keypoints": file_hash(layout.keypoints), "camera": file_hash(layout.camera),
+                         "height": height, "activity": chosen, "config": _config_hash(chosen, "refine"),
                          "extrinsics": options.extrinsics},
-              lambda folder: run_refine(keypoints / "keypoints.npz", keypoints / "camera.yaml", height,
+              lambda folder: run_refine(layout.keypoints, layout.camera, height,
                                         folder, activity=chosen, progress=progress, threads=options.threads,
                                         extrinsics=options.extrinsics))
-        refine = out / "refine"
         # The height given is the model's stature, which the %BW*ht outcomes divide by.
-        stage("ik", {"markers": file_hash(refine / "markers.trc"), "static": file_hash(refine / "static.trc"),
+        stage("ik", {"markers": file_hash(layout.markers), "static": file_hash(layout.static),
                      "mass": mass, "height": height},
-              lambda folder: run_ik(markers_path=refine / "markers.trc", static_path=refine / "static.trc",
+              lambda folder: run_ik(markers_path=layout.markers, static_path=layout.static,
                                     mass=mass, height=height, out_dir=folder, static_on_floor=True,
                                     quiet=not progress))
-        ik = out / "ik"
         failure = None
         if dynamics:
-            windows = [list(window)] if window is not None else dynamics_windows(refine, chosen)
+            windows = [list(window)] if window is not None else dynamics_windows(layout, chosen)
             summary["dynamics_window_s"] = windows[0]
 
             def simulate(folder):
@@ -145,7 +142,7 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
                 # them, each on its own: one that fails leaves the others standing.
                 for k, (start, end) in enumerate(windows, 1):
                     try:
-                        run_dynamics(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"),
+                        run_dynamics(kinematics_path=layout.kinematics, model=str(layout.model),
                                      activity=chosen, out_dir=folder if k == 1 else folder / f"repetition_{k}",
                                      start=start, end=end, quiet=not progress)
                     except DrakecapError:
@@ -155,7 +152,7 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
                             f"{folder / f'repetition_{k}'}")
 
             try:
-                stage("dynamics", {"kinematics": file_hash(ik / "kinematics.mot"), "activity": chosen,
+                stage("dynamics", {"kinematics": file_hash(layout.kinematics), "activity": chosen,
                                    "windows": windows, "config": _config_hash(chosen, "dynamics")}, simulate)
             except DrakecapError as error:
                 # The kinematics stand; the summary says what happened before the run reports failure.
@@ -165,12 +162,12 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
                 def solve_muscles(folder):
                     # Each repetition's muscles beside its dynamics; one whose dynamics failed has none.
                     for k, (start, end) in enumerate(windows, 1):
-                        source = out / "dynamics" if k == 1 else out / "dynamics" / f"repetition_{k}"
-                        if k > 1 and not (source / MOMENTS_FILE).is_file():
+                        source = layout.window(k)
+                        if k > 1 and not source.moments.is_file():
                             continue
                         try:
-                            run_muscles(source, folder if k == 1 else folder / f"repetition_{k}",
-                                        model=str(ik / "model"), activity=chosen, quiet=not progress)
+                            run_muscles(source.stage("dynamics"), folder if k == 1 else folder / f"repetition_{k}",
+                                        model=str(layout.model), activity=chosen, quiet=not progress)
                         except DrakecapError:
                             if k == 1:
                                 raise
@@ -179,36 +176,35 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
                 try:
                     # The dynamics' stamp covers every window's moments (its kinematics, windows,
                     # settings and version).
-                    dynamics_stamp = json.loads((out / "dynamics" / STAMP).read_text())["signature"]
-                    stage("muscles", {"dynamics": dynamics_stamp, "model": file_hash(ik / "model" / SKELETON_FILE),
+                    dynamics_stamp = json.loads((layout.stage("dynamics") / STAMP).read_text())["signature"]
+                    stage("muscles", {"dynamics": dynamics_stamp, "model": file_hash(layout.model / SKELETON_FILE),
                                       "config": _config_hash(chosen, "muscles")}, solve_muscles)
                 except DrakecapError as error:
                     failure = error
                     summary["stages"]["muscles"] = {"error": str(error)}
             if len(windows) > 1:
-                summary["repetitions"] = repetition_outcomes(out / "dynamics", windows,
-                                                             out / "muscles" if muscles else None)
+                summary["repetitions"] = repetition_outcomes(layout, windows, muscles)
         for name in stopped_before:
             summary["stages"][name] = {"skipped": "after --to"}
         if dry_run:
-            if not (out / "summary.json").is_file():
+            if not layout.summary.is_file():
                 raise WouldRun("summary")
-            return json.loads((out / "summary.json").read_text())
-        summary["flags"] = quality_flags(out, current_stages(summary), mass)
+            return json.loads(layout.summary.read_text())
+        summary["flags"] = quality_flags(layout, current_stages(summary), mass)
         if failure is not None:
             failed = "muscles" if "error" in summary["stages"].get("muscles", {}) else "dynamics"
             summary["flags"].append(flag(f"{failed} failed", error=str(failure)))
-        summary["outcomes"] = outcomes(out, dynamics and failure is None)
+        summary["outcomes"] = outcomes(layout, dynamics and failure is None)
         if muscles and failure is None:
-            summary["muscles"] = muscle_outcomes(out / "muscles")
-            summary["flags"] += muscle_flags(out / "muscles", chosen)
-        write_json(out / "summary.json", summary)
+            summary["muscles"] = muscle_outcomes(layout)
+            summary["flags"] += muscle_flags(layout, chosen)
+        write_json(layout.summary, summary)
         if "ik" in current_stages(summary):
-            export_html(out, out / "viz.html", current_stages(summary))
+            export_html(out, layout.replay, current_stages(summary))
         write_report(out, summary)
-        log(f"report: {out / 'report.html'}")
+        log(f"report: {layout.report}")
         if failure is not None:
-            raise DrakecapError(f"{failure} (kinematics are in {out / 'ik'}; see {out / 'summary.json'})")
+            raise DrakecapError(f"{failure} (kinematics are in {layout.stage('ik')}; see {layout.summary})")
         return summary
     except BaseException:
         lock.close()
@@ -218,9 +214,6 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
         raise
     finally:
         lock.close()
-
-
-PAGES = ("summary.json", "report.html", "viz.html")
 
 
 def replace_stage(out: Path, name: str, run, retire_pages, reported: bool = False) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from drakecap.constants import GRAVITY
+from drakecap.io.layout import ProcessFolder
 from drakecap.io.opensim_files import read_storage
 from drakecap.models.muscle_model import MUSCLE_GROUPS
 
@@ -77,12 +78,12 @@ def flag(name: str, **values) -> dict:
     return {"flag": name, **values, "meaning": MEANINGS[name]}
 
 
-def repetition_outcomes(dynamics: Path, windows: list[list[float]], muscles: Path | None = None) -> list[dict]:
-    """Each repetition's window and outcomes (and its muscles' where `muscles` is the muscles
-    folder), or what became of it, from its reports."""
+def repetition_outcomes(out: ProcessFolder, windows: list[list[float]], muscles: bool = False) -> list[dict]:
+    """Each repetition's window and outcomes (and its muscles' with `muscles`), or what became
+    of it, from its reports."""
     rows = []
     for k, window in enumerate(windows, 1):
-        report = (dynamics if k == 1 else dynamics / f"repetition_{k}") / "dynamics_report.json"
+        report = out.window(k).dynamics_report
         row = {"window_s": window}
         if not report.exists():
             row["error"] = "no result (see the log)"
@@ -90,26 +91,26 @@ def repetition_outcomes(dynamics: Path, windows: list[list[float]], muscles: Pat
             dyn = json.loads(report.read_text())
             row.update({"outcomes": dyn.get("outcomes", {})} if dyn["solver"]["converged"]
                        else {"error": f"did not converge in {dyn['solver']['iterations']} iterations"})
-        if muscles is not None and "outcomes" in row:
-            row["muscles"] = muscle_outcomes(muscles if k == 1 else muscles / f"repetition_{k}")
+        if muscles and "outcomes" in row:
+            row["muscles"] = muscle_outcomes(out.window(k))
         rows.append(row)
     return rows
 
 
-def muscle_outcomes(folder: Path) -> dict:
+def muscle_outcomes(out: ProcessFolder) -> dict:
     """The main groups' peak forces (body weights) and the reserves' share of the joint
-    moments, from a muscles folder's report ({} where it has none)."""
-    report = folder / "muscles_report.json"
+    moments, from the muscles' report ({} where there is none)."""
+    report = out.muscles_report
     if not report.is_file():
         return {}
     data = json.loads(report.read_text())
     return {"peak_forces_bw": data["peak_forces_bw"], "reserves_share": data["reserves_share"]}
 
 
-def muscle_flags(folder: Path, activity: str) -> list[dict]:
+def muscle_flags(out: ProcessFolder, activity: str) -> list[dict]:
     """The muscles report's reserve flags, group forces past the activity's bound, and a flag
     for a solve that did not converge."""
-    report = folder / "muscles_report.json"
+    report = out.muscles_report
     if not report.is_file():
         return []
     data = json.loads(report.read_text())
@@ -145,25 +146,25 @@ def current_stages(summary: dict) -> set[str]:
     return {name for name, record in summary.get("stages", {}).items() if "signature" in record}
 
 
-def quality_flags(out: Path, current: set[str], mass: float) -> list[dict]:
+def quality_flags(out: ProcessFolder, current: set[str], mass: float) -> list[dict]:
     """The flags of the stages in `current` (see current_stages)."""
     flags = []
     if "refine" not in current:
         return flags
-    refine = json.loads((out / "refine" / "refine_report.json").read_text())
+    refine = json.loads(out.refine_report.read_text())
     error = refine["final"]["reprojection_px"]["mean"]
     if error > MAX_REPROJECTION_PX:
         flags.append(flag("large reprojection error", value_px=error, limit_px=MAX_REPROJECTION_PX))
     # Over the frames the person is in view: someone who walks through part of the clip is
     # not lost for the rest of it.
-    keypoints = out / "keypoints" / "keypoints_report.json"
+    keypoints = out.keypoints_report
     in_view = json.loads(keypoints.read_text())["person"].get("frames_in_view") if keypoints.is_file() else None
     share = refine["usable_frames"] / max(in_view or refine["frames"], 1)
     if share < MIN_USABLE_SHARE:
         flags.append(flag("person unusable in many of the frames they are in view", usable_share=round(share, 3),
                           frames_in_view=in_view or refine["frames"], limit=MIN_USABLE_SHARE))
-    if (out / "keypoints" / "keypoints.npz").is_file():
-        spans = unseen_spans(out / "keypoints" / "keypoints.npz")
+    if out.keypoints.is_file():
+        spans = unseen_spans(out.keypoints)
         if spans:
             flags.append(flag("person not seen in part of the clip", spans_s=[[round(a, 2), round(b, 2)]
                                                                              for a, b in spans],
@@ -173,22 +174,21 @@ def quality_flags(out: Path, current: set[str], mass: float) -> list[dict]:
     swapped = refine.get("sides_swapped_frames", {})
     if any(swapped.values()):
         flags.append(flag("detector turned the person round: left and right put back", frames=swapped))
-    contacts = np.loadtxt(out / "refine" / "contacts.csv", delimiter=",", skiprows=1)
+    contacts = np.loadtxt(out.contacts, delimiter=",", skiprows=1)
     if contacts[:, 5:].sum() == 0:
         flags.append(flag("no foot contact found: feet unseen or always moving"))
     if "ik" not in current:
         return flags
-    ik = json.loads((out / "ik" / "ik_report.json").read_text())
+    ik = json.loads(out.ik_report.read_text())
     rms = ik["marker_rms_m"]["mean"]
     if rms > MAX_MARKER_RMS_M:
         flags.append(flag("IK marker error large", value_m=rms, limit_m=MAX_MARKER_RMS_M))
-    report = out / "dynamics" / "dynamics_report.json"
-    if "dynamics" in current and report.exists():
-        flags += _dynamics_flags(out / "dynamics", json.loads(report.read_text()), mass)
+    if "dynamics" in current and out.dynamics_report.exists():
+        flags += _dynamics_flags(out, json.loads(out.dynamics_report.read_text()), mass)
     return flags
 
 
-def _dynamics_flags(folder: Path, dyn: dict, mass: float) -> list[dict]:
+def _dynamics_flags(out: ProcessFolder, dyn: dict, mass: float) -> list[dict]:
     flags = []
     if not dyn["solver"]["converged"]:
         flags.append(flag("dynamics solver did not converge", iterations=dyn["solver"]["iterations"]))
@@ -203,10 +203,9 @@ def _dynamics_flags(folder: Path, dyn: dict, mass: float) -> list[dict]:
     if kam:
         flags.append(flag("knee adduction moment outside the physiological range", peaks_pct_bw_ht=kam,
                           expected=list(KAM_RANGE_PCT_BW_HT)))
-    grf = folder / "grf.mot"
-    if not grf.exists():
+    if not out.grf.exists():
         return flags
-    series = read_storage(grf)
+    series = read_storage(out.grf)
     weight = mass * GRAVITY
     mean = float(np.mean(series.column("ground_force_r_vy") + series.column("ground_force_l_vy"))) / weight
     low, high = MEAN_GRF_BODY_WEIGHTS
@@ -217,9 +216,8 @@ def _dynamics_flags(folder: Path, dyn: dict, mass: float) -> list[dict]:
                             & (series.column("ground_force_l_vy") < FOOT_LOADED_N), series.time)
     if airborne > MAX_FLIGHT_S:
         flags.append(flag("simulated body in flight", longest_s=round(airborne, 3), limit_s=MAX_FLIGHT_S))
-    moments = folder / "joint_moments.sto"
-    if moments.exists():
-        swing = swing_moments(series, read_storage(moments), mass)
+    if out.moments.exists():
+        swing = swing_moments(series, read_storage(out.moments), mass)
         large = {joint: value for joint, value in swing.items()
                  if value > MAX_SWING_MOMENT_NM_PER_KG[joint[:-2]]}
         if large:
@@ -257,24 +255,22 @@ def _longest_run(mask: np.ndarray, time_s: np.ndarray) -> float:
     return longest
 
 
-def outcomes(out: Path, dynamics: bool) -> dict:
-    report = out / "dynamics" / "dynamics_report.json"
-    if not (dynamics and report.exists()):
+def outcomes(out: ProcessFolder, dynamics: bool) -> dict:
+    if not (dynamics and out.dynamics_report.exists()):
         return {}
-    return json.loads(report.read_text()).get("outcomes", {})
+    return json.loads(out.dynamics_report.read_text()).get("outcomes", {})
 
 
 # The joint ranges a cohort table shows: IK coordinates, per leg.
 COHORT_RANGES = ("hip_flexion", "knee_angle", "ankle_angle")
 
 
-def cohort_row(out: Path) -> dict:
+def cohort_row(out: ProcessFolder) -> dict:
     """One processed folder's outcomes as flat, named columns (units in the names) for a
     cohort table; what the folder lacks is None. From summary.json (activity, flags, the
     activity's outcomes, the muscle groups' peak forces), dynamics/ (peaks of vertical GRF and
     knee extension moment) and ik/ (joint ranges over the clip)."""
-    summary_path = out / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    summary = json.loads(out.summary.read_text()) if out.summary.is_file() else {}
     row = {"activity": summary.get("activity", {}).get("name"),
            "flags": "; ".join(f["flag"] for f in summary.get("flags", [])) or None}
     found = summary.get("outcomes", {})
@@ -286,13 +282,11 @@ def cohort_row(out: Path) -> dict:
         row[f"knee_extension_moment_rise_mean_{side}_nm"] = (
             found.get("knee_extension_moment_mean_Nm") or {}).get(side)
     mass = summary.get("inputs", {}).get("mass_kg")
-    dynamics = out / "dynamics"
     # Only where this run's summary has the dynamics' stamp: a run stopped before them (--to)
     # leaves an earlier run's files in place.
     current = bool(mass) and "signature" in summary.get("stages", {}).get("dynamics", {})
-    grf = read_storage(dynamics / "grf.mot") if current and (dynamics / "grf.mot").is_file() else None
-    moments = (read_storage(dynamics / "joint_moments.sto")
-               if current and (dynamics / "joint_moments.sto").is_file() else None)
+    grf = read_storage(out.grf) if current and out.grf.is_file() else None
+    moments = read_storage(out.moments) if current and out.moments.is_file() else None
     for side in ("r", "l"):
         row[f"vertical_grf_peak_{side}_bw"] = (
             float(grf.column(f"ground_force_{side}_vy").max()) / (mass * GRAVITY) if grf is not None else None)
@@ -306,8 +300,7 @@ def cohort_row(out: Path) -> dict:
         for side in ("r", "l"):
             row[f"{group}_peak_{side}_bw"] = muscles.get("peak_forces_bw", {}).get(f"{group}_{side}")
     row["muscle_reserves_share"] = muscles.get("reserves_share")
-    kinematics = out / "ik" / "kinematics.mot"
-    angles = read_storage(kinematics) if kinematics.is_file() else None
+    angles = read_storage(out.kinematics) if out.kinematics.is_file() else None
     for name in COHORT_RANGES:
         for side in ("r", "l"):
             column = f"{name}_{side}"

@@ -42,6 +42,7 @@ from drakecap.camera import Camera
 from drakecap.config import SETTINGS_FILE, RefineConfig, load_config, write_settings
 from drakecap.errors import DrakecapError
 from drakecap.io.keypoints_file import Keypoints
+from drakecap.io.layout import CONTACTS_FILE, MARKERS_FILE, REFINE_REPORT, REFINED_FILE, STATIC_FILE
 from drakecap.io.npz import read_npz
 from drakecap.io.opensim_files import R_GW, MarkerData, write_trc
 from drakecap.io.outputs import check_output_folder, staged_output, write_json, write_text
@@ -72,8 +73,7 @@ TOLERANCE = 1e-6
 
 
 REFINED_FORMAT = "drakecap.refined/1"
-REFINED_FILE, MARKERS_FILE, STATIC_FILE = "refined.npz", "markers.trc", "static.trc"
-CONTACTS_FILE, REPORT_FILE = "contacts.csv", "refine_report.json"
+REPORT_FILE = REFINE_REPORT
 
 
 @dataclass

@@ -24,6 +24,7 @@ matplotlib.use("Agg")                      # files only: no display here
 import matplotlib.pyplot as plt  # noqa: E402
 
 from drakecap.constants import GRAVITY  # noqa: E402
+from drakecap.io.layout import REPORT_PAGE, ProcessFolder  # noqa: E402
 from drakecap.io.opensim_files import TimeSeries, read_storage  # noqa: E402
 from drakecap.io.outputs import write_text  # noqa: E402
 from drakecap.models.muscle_model import MUSCLE_GROUPS, group_forces  # noqa: E402
@@ -54,7 +55,7 @@ PAGE_WIDTH_IN = 10.4             # the page's 1100 px less its margins, at PLOT_
 
 
 def write_report(out_dir, summary: dict) -> Path:
-    out = Path(out_dir)
+    out = ProcessFolder(out_dir)
     sections = [f"<h1>drakecap: {html.escape(Path(summary['inputs']['video']).name)}</h1>",
                 _table("Inputs", {k: v for k, v in summary["inputs"].items() if v is not None}),
                 _table("Activity", {summary["activity"]["name"]: summary["activity"]["evidence"]})]
@@ -75,48 +76,45 @@ def write_report(out_dir, summary: dict) -> Path:
                                           for k, v in summary["stages"].items()}))
     # Only this run's stages: a run stopped by --to leaves an earlier run's later ones in place.
     current = current_stages(summary)
-    simulated = "dynamics" in current and (out / "dynamics" / "grf.mot").is_file()
+    simulated = "dynamics" in current and out.grf.is_file()
     window = summary.get("dynamics_window_s") if simulated else None
     # Where the person was not seen, the kinematics are held or interpolated, not measured:
     # shaded and left out of every plot.
-    keypoints = out / "keypoints" / "keypoints.npz"
-    unseen = unseen_spans(keypoints) if "keypoints" in current and keypoints.is_file() else []
-    kinematics = out / "ik" / "kinematics.mot"
-    if "ik" in current and kinematics.is_file():
+    unseen = unseen_spans(out.keypoints) if "keypoints" in current and out.keypoints.is_file() else []
+    if "ik" in current and out.kinematics.is_file():
         # The whole clip's IK; .mot angles are in degrees, as OpenSim writes them.
         title = "Joint angles (deg), the whole clip" + (", the simulated window shaded" if window else "")
-        sections.append(_figure(title, read_storage(kinematics), ANGLES, "deg", window=window, unseen=unseen))
-    grf = out / "dynamics" / "grf.mot"
+        sections.append(_figure(title, read_storage(out.kinematics), ANGLES, "deg", window=window, unseen=unseen))
     if simulated:
         weight = summary["inputs"]["mass_kg"] * GRAVITY
         sections.append(_figure("Vertical ground reaction force (% body weight), the simulated window",
-                                read_storage(grf), VERTICAL_GRF, "% body weight", scale=100.0 / weight,
+                                read_storage(out.grf), VERTICAL_GRF, "% body weight", scale=100.0 / weight,
                                 unseen=unseen))
-    moments = out / "dynamics" / "joint_moments.sto"
-    if "dynamics" in current and moments.is_file():
+    if "dynamics" in current and out.moments.is_file():
         # In %BW*ht, as the clinical outcomes are (Nm / (body weight x height) x 100).
         mass, height = summary["inputs"]["mass_kg"], summary["inputs"].get("height_m")
         unit, scale = ("%BW*ht", 100.0 / (mass * GRAVITY * height)) if height else ("Nm", 1.0)
-        sections.append(_figure(f"Joint moments ({unit}), internal, extensors positive", read_storage(moments),
+        sections.append(_figure(f"Joint moments ({unit}), internal, extensors positive", read_storage(out.moments),
                                 MOMENTS, unit, scale=scale, unseen=unseen))
-    sections += _muscle_sections(out / "muscles", summary)
+    sections += _muscle_sections(out, summary)
     linked = []
-    if "keypoints" in current and (out / "keypoints" / "overlay.webm").is_file():
-        sections.append("<h2>Video</h2><video controls width='480' src='keypoints/overlay.webm'></video>")
-        linked.append("keypoints/overlay.webm")
-    if "ik" in current and (out / "viz.html").is_file():
-        sections.append("<h2>3D replay</h2><iframe src='viz.html' width='100%' height='600'></iframe>")
-        linked.append("viz.html")
+    if "keypoints" in current and out.overlay.is_file():
+        video = out.overlay.relative_to(out.root).as_posix()
+        sections.append(f"<h2>Video</h2><video controls width='480' src='{video}'></video>")
+        linked.append(video)
+    if "ik" in current and out.replay.is_file():
+        sections.append(f"<h2>3D replay</h2><iframe src='{out.replay.name}' width='100%' height='600'></iframe>")
+        linked.append(out.replay.name)
     if linked:
         sections.append(f"<p class='note'>The video and the replay are this folder's own files "
                         f"({', '.join(linked)}): send the folder, not this page alone.</p>")
-    return _write_page(out / "report.html", "drakecap report", sections)
+    return _write_page(out.report, "drakecap report", sections)
 
 
-def _muscle_sections(folder: Path, summary: dict) -> list[str]:
+def _muscle_sections(out: ProcessFolder, summary: dict) -> list[str]:
     """The muscles' table (peak group forces, reserves), the groups' forces over time and a
     heat map of every muscle's activation."""
-    forces, activations = folder / "muscle_forces.sto", folder / "activations.sto"
+    forces, activations = out.muscle_forces, out.activations
     if not (forces.is_file() and activations.is_file() and summary.get("muscles")):
         return []
     muscles = summary["muscles"]
@@ -173,8 +171,8 @@ def write_batch_report(out_dir, rows: list[dict]) -> Path:
         for column in columns:
             value = row.get(column)
             text = html.escape(_plain(value) if value is not None else "")
-            if column == "id" and (out / str(value) / "report.html").is_file():
-                text = f"<a href='{html.escape(str(value))}/report.html'>{text}</a>"
+            if column == "id" and (out / str(value) / REPORT_PAGE).is_file():
+                text = f"<a href='{html.escape(str(value))}/{REPORT_PAGE}'>{text}</a>"
             cls = " class='flag'" if column == "status" and value not in ("done", "up to date") else ""
             cells.append(f"<td{cls}>{text}</td>")
         body += "<tr>" + "".join(cells) + "</tr>"

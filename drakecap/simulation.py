@@ -23,7 +23,8 @@ from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.kinematics_file import check_ranges, read_kinematics, write_kinematics
-from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
+from drakecap.io.layout import DYNAMICS_REPORT, GRF_FILE, MOMENTS_FILE, SIMULATED_KINEMATICS_FILE
+from drakecap.io.moments_file import Kinetics
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
 from drakecap.models.library import load_model
@@ -33,9 +34,7 @@ from drakecap.solvers.dynamics import (
     DynamicsSolution, SolverOptions, TrackingProblem, TrackingWeights, lift_toes, settle_on_floor,
     solve)
 
-GRF_FILE = "grf.mot"
-SIMULATED_KINEMATICS_FILE = "kinematics_sim.mot"
-REPORT_FILE = "dynamics_report.json"
+REPORT_FILE = DYNAMICS_REPORT
 STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
 MIN_STANCE_S = 0.1           # shorter loaded bouts are touches, not stances (seen: 0.06 s in a swing)
 MIN_SWING_S = 0.1            # unloaded before and after a stance that a simulation holds whole

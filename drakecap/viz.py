@@ -23,6 +23,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drakecap.errors import DrakecapError
 from drakecap.io.kinematics_file import read_kinematics
+from drakecap.io.layout import SIMULATED_KINEMATICS_FILE, ProcessFolder
 from drakecap.io.opensim_files import R_GW, read_storage, read_trc
 from drakecap.io.outputs import check_output_file, write_text
 from drakecap.models.muscle_paths import MusclePaths
@@ -45,20 +46,16 @@ METRES_PER_BODY_WEIGHT = 1.0
 def _paths(folder: Path, stages: set[str] | None = None) -> dict:
     """The files a replay shows; `stages`, where given, the stages whose folders to read (a run
     stopped by --to leaves an earlier run's later stages in place)."""
-    folder = Path(folder)
+    out = ProcessFolder(folder)
 
     def found(path: Path) -> Path | None:
-        return path if path.is_file() and (stages is None or path.relative_to(folder).parts[0] in stages) else None
+        return path if path.is_file() and (stages is None or path.relative_to(out.root).parts[0] in stages) else None
 
-    ik = folder / "ik"
-    if not (ik / "model").is_dir() or not (ik / "kinematics.mot").is_file():
+    if not out.model.is_dir() or not out.kinematics.is_file():
         raise DrakecapError(f"{folder}: no ik/model and ik/kinematics.mot (run drakecap process first)")
-    simulated = found(folder / "dynamics" / "kinematics_sim.mot")
-    return {"model": ik / "model",
-            "kinematics": simulated or ik / "kinematics.mot",
-            "grf": found(folder / "dynamics" / "grf.mot"),
-            "activations": found(folder / "muscles" / "activations.sto") if simulated else None,
-            "markers": found(folder / "refine" / "markers.trc")}
+    simulated = found(out.simulated_kinematics)
+    return {"model": out.model, "kinematics": simulated or out.kinematics, "grf": found(out.grf),
+            "activations": found(out.activations) if simulated else None, "markers": found(out.markers)}
 
 
 def build_scene(folder, meshcat: Meshcat, stages: set[str] | None = None) -> float:
@@ -232,7 +229,7 @@ def _legend(paths: dict) -> str:
         bounds = (0.0, *ACTIVATION_BANDS, 1.0)
         items += [swatch(colour, f"muscle activation {low:g}-{high:g}", "0")
                   for colour, low, high in zip(ACTIVATION_COLOURS, bounds[:-1], bounds[1:])]
-    motion = "simulated motion (dynamics)" if paths["kinematics"].name == "kinematics_sim.mot" else \
+    motion = "simulated motion (dynamics)" if paths["kinematics"].name == SIMULATED_KINEMATICS_FILE else \
         "inverse kinematics of the video"
     return ("<div style='position:fixed;left:8px;bottom:8px;z-index:10;background:rgba(255,255,255,0.85);"
             "font:12px sans-serif;padding:6px 8px;border-radius:4px;pointer-events:none'>"

@@ -13,6 +13,7 @@ import pytest
 
 from drakecap.app.cli import main
 from drakecap.errors import DrakecapError
+from drakecap.io.layout import ProcessFolder
 from helpers import needs_blazepose
 
 
@@ -249,7 +250,6 @@ def test_on_ray_a_lost_worker_is_retried_and_a_rerun_does_nothing_new(clips, tmp
 
 def test_without_ray_or_a_cluster_ray_is_one_line(tmp_path, capsys):
     from drakecap import cluster
-    from drakecap.errors import DrakecapError
 
     try:
         import ray
@@ -329,7 +329,7 @@ def test_a_cohort_row_reads_the_outcomes_of_this_run_only(tmp_path):
                "outcomes": {"knee_adduction_moment_pct_bw_ht": {"r": {"first_peak": 2.5, "second_peak": 2.0}}},
                "muscles": {"peak_forces_bw": {"soleus_r": 2.4, "vasti_l": 1.1}, "reserves_share": 0.02}}
     write_json(tmp_path / "summary.json", summary)
-    row = cohort_row(tmp_path)
+    row = cohort_row(ProcessFolder(tmp_path))
     assert row["soleus_peak_r_bw"] == 2.4 and row["vasti_peak_l_bw"] == 1.1 and row["muscle_reserves_share"] == 0.02
     assert row["soleus_peak_l_bw"] is None and "iliopsoas_peak_r_bw" in row
     assert row["activity"] == "walking" and row["flags"] == "f1"
@@ -342,4 +342,4 @@ def test_a_cohort_row_reads_the_outcomes_of_this_run_only(tmp_path):
     # A run stopped before the dynamics: the files an earlier run left there are not its outcomes.
     summary["stages"]["dynamics"] = {"skipped": "after --to"}
     write_json(tmp_path / "summary.json", summary)
-    assert cohort_row(tmp_path)["vertical_grf_peak_r_bw"] is None
+    assert cohort_row(ProcessFolder(tmp_path))["vertical_grf_peak_r_bw"] is None

@@ -10,7 +10,8 @@ import pytest
 from helpers import needs_shared
 from drakecap.errors import DrakecapError
 from drakecap.io.kinematics_file import write_kinematics
-from drakecap.io.moments_file import MOMENTS_FILE, Kinetics
+from drakecap.io.layout import MOMENTS_FILE
+from drakecap.io.moments_file import Kinetics
 from drakecap.models.muscle_model import (
     active_force_length, fiber_state, force_velocity, passive_force_length, tendon_force_length, tendon_stretch)
 from drakecap.models.muscle_paths import MANDATORY_WRAP, NO_WRAP, MusclePaths, wrap_line

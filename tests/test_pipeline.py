@@ -11,6 +11,7 @@ import pytest
 from drakecap.app.cli import main
 from drakecap.pipeline import _selected
 from drakecap.errors import DrakecapError
+from drakecap.io.layout import ProcessFolder
 from helpers import needs_blazepose, needs_shared
 
 
@@ -176,7 +177,7 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     moments[:, 2] = 30.0
     moments[4, 2] = -90.0
     write_storage(tmp_path / "dynamics" / "joint_moments.sto", TimeSeries(t, moment_labels, moments, name="m"))
-    flags = quality_flags(tmp_path, every, 60.0)
+    flags = quality_flags(ProcessFolder(tmp_path), every, 60.0)
     assert {f["flag"] for f in flags} == {
         "large reprojection error", "person unusable in many of the frames they are in view",
         "detector turned the person round: left and right put back",
@@ -198,26 +199,27 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     usable[:45] = False
     Keypoints(np.arange(T) / 30, np.arange(T), np.zeros((T, 33, 5)), np.zeros((T, 33, 4)), np.zeros((T, 4)),
               np.ones(T), usable, np.where(usable, 0, 1)).save(tmp_path / "keypoints" / "keypoints.npz")
-    found = {f["flag"]: f for f in quality_flags(tmp_path, every, 60.0)}
+    found = {f["flag"]: f for f in quality_flags(ProcessFolder(tmp_path), every, 60.0)}
     assert "person unusable in many of the frames they are in view" not in found
     assert found["person not seen in part of the clip"]["spans_s"] == [[0.0, 1.5]]
     # The stages not of this run (a run stopped by --to) are not judged.
-    assert not quality_flags(tmp_path, {"keypoints"}, 60.0)
-    assert "IK marker error large" not in {f["flag"] for f in quality_flags(tmp_path, {"refine"}, 60.0)}
+    assert not quality_flags(ProcessFolder(tmp_path), {"keypoints"}, 60.0)
+    assert "IK marker error large" not in {f["flag"] for f in quality_flags(ProcessFolder(tmp_path), {"refine"}, 60.0)}
 
 
 def test_muscle_flags_bound_the_group_forces_by_activity(tmp_path):
     from drakecap.io.outputs import write_json
     from drakecap.quality import muscle_flags
 
-    write_json(tmp_path / "muscles_report.json", {
+    (tmp_path / "muscles").mkdir()
+    write_json(tmp_path / "muscles" / "muscles_report.json", {
         "peak_forces_bw": {"soleus_r": 3.6, "vasti_r": 2.0}, "reserve_flag": 0.05, "solver": {"converged": True},
         "flags": [{"flag": "reserves", "coordinate": "mtp_angle_r", "share": 0.89}]})
-    walking = {f["flag"]: f for f in muscle_flags(tmp_path, "walking")}
+    walking = {f["flag"]: f for f in muscle_flags(ProcessFolder(tmp_path), "walking")}
     assert walking["muscle force implausible"]["peak_bw"] == {"soleus_r": 3.6}
     assert walking["muscles need reserves"] == {**walking["muscles need reserves"], "limit": 0.05,
                                                 "share_of_peak_moment": {"mtp_angle_r": 0.89}}
-    assert "muscle force implausible" not in {f["flag"] for f in muscle_flags(tmp_path, "squats")}
+    assert "muscle force implausible" not in {f["flag"] for f in muscle_flags(ProcessFolder(tmp_path), "squats")}
 
 
 def test_the_report_plots_the_dynamics_outputs(tmp_path):
@@ -303,7 +305,7 @@ def test_each_repetition_reports_its_outcome_or_what_became_of_it(tmp_path):
     (dynamics / "repetition_2" / "dynamics_report.json").write_text(json.dumps(
         {"solver": {"converged": False, "iterations": 80}, "outcomes": {}}))
     windows = [[0.5, 2.0], [3.0, 4.5], [6.0, 7.5]]
-    rows = repetition_outcomes(dynamics, windows)
+    rows = repetition_outcomes(ProcessFolder(tmp_path), windows)
     assert [row["window_s"] for row in rows] == windows
     assert rows[0]["outcomes"] == rise
     assert "did not converge in 80" in rows[1]["error"] and "no result" in rows[2]["error"]

@@ -13,7 +13,6 @@ from drakecap.errors import DrakecapError
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.models.skeleton import Skeleton
 
-MOMENTS_FILE = "joint_moments.sto"
 
 
 @dataclass
