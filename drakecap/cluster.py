@@ -9,6 +9,7 @@ object-store URIs are not supported. Ray retries a task whose worker or node is 
 
 from __future__ import annotations
 
+import os
 import re
 import socket
 from pathlib import Path
@@ -38,6 +39,10 @@ def connect(address: str | None) -> None:
             socket.create_connection((host or address, int(port or 6379)), timeout=CONNECT_TIMEOUT_S).close()
         except (OSError, ValueError) as error:
             raise DrakecapError(f"no Ray cluster answers at {address} ({error})") from None
+    if address == "local":
+        # A Ray started here runs its workers at nice 15; the videos are this machine's work, and
+        # beside any other busy process such workers get about 3 % of a core.
+        os.environ.setdefault("RAY_worker_niceness", "0")
     try:
         ray.init(address=address, log_to_driver=False, logging_level="ERROR")
     except Exception as error:                        # Ray's own types vary between versions

@@ -103,7 +103,7 @@ def test_a_yaml_manifest_reads_as_the_csv_does(tmp_path):
     (tmp_path / "study.csv").write_text('id,video,height,mass,person,window\ns1,v.mp4,1.7,60,"400,300",1.5-3\n')
     tasks = read_manifest(tmp_path / "study.yaml")
     assert tasks == read_manifest(tmp_path / "study.csv")
-    assert tasks[0].person == (400.0, 300.0) and tasks[0].window == (1.5, 3.0)
+    assert tasks[0].options.person == (400.0, 300.0) and tasks[0].options.window == (1.5, 3.0)
     assert tasks[0].video == str((tmp_path / "v.mp4").resolve())
 
 
@@ -213,6 +213,9 @@ def local_ray(tmp_path, monkeypatch):
     # Ray's workers start where the driver stands; in the repository's root its drakecap/
     # folder would hide the installed package.
     monkeypatch.chdir(tmp_path)
+    # Ray runs its workers at nice 15: beside a busy process at the usual 0 they get about 3 %
+    # of a core (seen: the test 30x slower). The videos are the work here.
+    monkeypatch.setenv("RAY_worker_niceness", "0")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
