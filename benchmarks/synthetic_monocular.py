@@ -229,15 +229,30 @@ def align(ours: np.ndarray, truth: np.ndarray):
     return R, t
 
 
-def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path, condition: Condition,
-             rng) -> dict:
+@dataclass
+class MonocularRun:
+    """What `monocular_ik` made of one phone's view: the video's IK (its folder: out/ik), the
+    refinement's report and time, the frames, and the aligned virtual markers' error (m)."""
+
+    ik: object
+    report: dict
+    refine_s: float
+    frames: int
+    marker_error_m: float
+
+
+def monocular_ik(folder: Path, trial: str, refine: bool, height: float, out: Path, condition: Condition,
+                 rng) -> MonocularRun:
+    """The phone's keypoints of a lab trial under `condition`, then `refine` (or `--no-refine`)
+    and `ik --static-on-floor` as `process` runs them, into out/; the virtual markers are first
+    put on the lab's heading and origin on the floor (`align`), never its floor's height."""
     markers = resample(read_trc(folder / "MarkerData" / f"{trial}.trc"), RATE)
     keypoints, camera = phone(keypoints_from_markers(markers), condition, rng)
     keypoints.save(out / "keypoints.npz")
     camera.save(out / "camera.yaml")
     activity = next((v for k, v in ACTIVITY.items() if trial.lower().startswith(k)), "other")
     start = time.perf_counter()
-    report = run_refine(out / "keypoints.npz", out / "camera.yaml", reference["height"], out / "refine",
+    report = run_refine(out / "keypoints.npz", out / "camera.yaml", height, out / "refine",
                         activity=activity, refine=refine, progress=False).report
     refine_s = time.perf_counter() - start
     # The monocular world's heading and origin are its own: align the virtual markers with the
@@ -252,10 +267,18 @@ def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path,
     marker_error = np.linalg.norm(p_ours @ R.T + t - p_truth, axis=2).mean()
     aligned = (virtual.p_GM @ R_GW) @ R.T + t
     write_trc(out / "aligned.trc", MarkerData(virtual.time, virtual.names, aligned @ R_GW.T, virtual.rate))
-    ours = run_ik(markers_path=out / "aligned.trc", static_path=out / "refine" / "static.trc",
-                  mass=60.0, height=None, out_dir=out / "ik", static_on_floor=True, quiet=True).solution
+    ik = run_ik(markers_path=out / "aligned.trc", static_path=out / "refine" / "static.trc",
+                mass=60.0, height=height, out_dir=out / "ik", static_on_floor=True, quiet=True)
+    return MonocularRun(ik, report, refine_s, len(keypoints.times), float(marker_error))
+
+
+def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path, condition: Condition,
+             rng) -> dict:
+    run = monocular_ik(folder, trial, refine, reference["height"], out, condition, rng)
+    ours, report, refine_s, marker_error = run.ik.solution, run.report, run.refine_s, run.marker_error_m
+    n = len(ours.time)
     truth = reference["ik"].solution
-    n = min(n, len(ours.time), len(truth.time))
+    n = min(n, len(truth.time))
     col = lambda s, name: s.coordinates[:n, s.coordinate_names.index(name)]  # noqa: E731
     pelvis_ours = np.stack([col(ours, f"pelvis_t{a}") for a in "xyz"], 1)
     pelvis_truth = np.stack([col(truth, f"pelvis_t{a}") for a in "xyz"], 1)
@@ -270,18 +293,21 @@ def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path,
     return {"pelvis_cm": 100 * error.mean(), "vertical_cm": 100 * np.abs(offset[:, 1]).mean(),
             "drift_cm": 100 * drift, "marker_cm": 100 * marker_error,
             "dof_deg": float(np.mean(list(dof.values()))), "dofs": dof, "refine_s": refine_s,
-            "frames": len(keypoints.times), "reprojection_px": report["final"]["reprojection_px"]["mean"]}
+            "frames": run.frames, "reprojection_px": report["final"]["reprojection_px"]["mean"]}
 
 
 def reference_ik(folder: Path, trial: str, out: Path) -> dict:
+    """IK of the mocap markers (out/mocap_ik) and the stature the video routes are given, which
+    the mocap's scaled model takes too: the %BW*ht outcomes divide by it."""
     markers = resample(read_trc(folder / "MarkerData" / f"{trial}.trc"), RATE)
     write_trc(out / "mocap.trc", markers)
-    result = run_ik(markers_path=out / "mocap.trc", static_path=folder / "MarkerData" / "static1.trc",
-                    mass=60.0, height=None, out_dir=out / "mocap_ik", quiet=True)
     static = read_trc(folder / "MarkerData" / "static1.trc")
     c7 = static.p_GM[:, static.names.index("C7"), 1].mean()
     # Stature from the C7 marker's height (C7 at 0.845 of stature, Drillis & Contini).
-    return {"height": float(c7 / 0.845), "ik": result}
+    height = float(c7 / 0.845)
+    result = run_ik(markers_path=out / "mocap.trc", static_path=folder / "MarkerData" / "static1.trc",
+                    mass=60.0, height=height, out_dir=out / "mocap_ik", quiet=True)
+    return {"height": height, "ik": result}
 
 
 def main():

@@ -204,6 +204,7 @@ def _write_page(path: Path, title: str, sections: list[str]) -> Path:
             "body{font-family:sans-serif;max-width:1100px;margin:auto;padding:0 12px}"
             "td,th{padding:2px 8px;text-align:left;vertical-align:top}img{max-width:100%;height:auto}"
             ".flag{color:#b00}.note{color:#555}.wide{overflow-x:auto;font-size:85%}"
+            ".wide th{max-width:8em;vertical-align:bottom}"
             "@media print{.wide{overflow:visible;font-size:60%}video,iframe{display:none}}"
             "</style></head><body>" + "\n".join(sections) + "</body></html>\n")
     return write_text(path, page)

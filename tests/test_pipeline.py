@@ -235,9 +235,11 @@ def test_the_report_plots_the_dynamics_outputs(tmp_path):
     write_storage(tmp_path / "dynamics" / "joint_moments.sto",
                   TimeSeries(t, moment_labels, np.ones((11, 6)), name="moments"))
     summary = {"inputs": {"video": "v.mp4", "mass_kg": 60.0}, "activity": {"name": "walking", "evidence": "-"},
-               "stages": {"dynamics": {"signature": "s"}}, "flags": [], "outcomes": {}}
+               "stages": {"dynamics": {"signature": "s"}}, "flags": [],
+               "outcomes": {"knee_adduction_moment_pct_bw_ht": {"r": {"first_peak": 2.5, "whole_stance": True}}}}
     report = write_report(tmp_path, summary).read_text()
     assert "Vertical ground reaction force" in report
+    assert "knee adduction moment (%BW*ht), right</th><td>first peak: 2.5; whole stance: yes" in report
     assert report.count("<img") == 2 and "Joint moments" in report
     # Each plot fits the page (1100 px, read at 1280) and is titled with its unit.
     widths = [struct.unpack(">I", base64.b64decode(data)[16:20])[0]

@@ -1,0 +1,169 @@
+"""Kinetics from video, through the whole chain, against the force plates: what a user's phone
+clip of a lab trial would give, beside the same simulation of the mocap's own kinematics.
+
+    python benchmarks/kinetics_from_video.py [--data ../shared/data]
+        [--trials walking1 walkingTI2 walkingTO2 walkingTS2 squats1 STS1] [--conditions default "left 45"]
+
+For each trial with plates and each condition of the synthetic family (benchmarks/synthetic_monocular.py:
+the keypoints a phone would give, its noise and the network's 3D errors): `refine`, the virtual
+markers put on the lab's heading and origin on the floor (never its floor's height), `ik
+--static-on-floor` and `dynamics` over the windows `process` picks from the video (every squat or
+rise; the walks, 1.3-1.4 s, hold no whole gait cycle: the trial less 0.05 s at each end, a whole
+left stance and the right ones cut), no plates. The same windows are simulated from `ik` of the mocap markers.
+Scored against the plates (plate 1 under the right foot, plate 2 under the left): vertical,
+anteroposterior and mediolateral GRF MAE over each stance (%BW); the first and second peaks of
+the knee adduction moment of each stance the window holds whole, against the plates' on the
+mocap's kinematics (%BW*ht); and, per rise of sit-to-stand, the mean knee extension moment
+over the rise against `id` with the plates on the mocap's kinematics (Nm). Then the means per
+route. Walking's windows take minutes each on 2 cores: `--trials` and `--conditions` pick.
+Paper's figures from video: walking vertical GRF 9.7 %BW, KAM first peak 0.36 %BW*ht, STS knee
+extension moment 5.8 Nm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from common import DEFAULT_DATA
+from drakecap.activity import dynamics_windows
+from drakecap.config import load_config
+from drakecap.constants import GRAVITY
+from drakecap.filters import smooth_derivatives
+from drakecap.io.kinematics_file import read_kinematics
+from drakecap.io.layout import ProcessFolder
+from drakecap.io.opensim_files import read_storage
+from drakecap.kinetics import run_id
+from drakecap.models.library import load_model
+from drakecap.models.plant import build_plant
+from drakecap.simulation import knee_adduction_moment, rising_phase, run_dynamics, stance_peaks
+from dynamics_labvalidation import LAB_MASS, LAB_PLATES, Plates, _simulated_foot
+from synthetic_monocular import CONDITIONS, monocular_ik, reference_ik
+
+ACTIVITY = {"walking": "walking", "squats": "squats", "STS": "sts"}
+TRIALS = ("walking1", "walkingTI2", "walkingTO2", "walkingTS2", "squats1", "STS1")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--trials", nargs="+", default=list(TRIALS), choices=TRIALS)
+    parser.add_argument("--conditions", nargs="+", default=["default", "left 45", "noise 5 px"],
+                        choices=list(CONDITIONS), metavar="CONDITION")
+    args = parser.parse_args()
+    subject = args.data / "mocap" / "labvalidation_subject4"
+    if not subject.is_dir():
+        print(f"no lab-validation data at {subject}: nothing to benchmark")
+        return 1
+    scores = {}                                           # route -> list of per-window figures
+    with tempfile.TemporaryDirectory(prefix="kinetics_from_video_") as work:
+        work = Path(work)
+        for trial in args.trials:
+            activity = next(v for k, v in ACTIVITY.items() if trial.startswith(k))
+            plates = Plates(subject / f"ID/{trial}_grf.mot", subject / f"ID/{trial}_external_forces.xml", LAB_PLATES)
+            (work / trial).mkdir()
+            reference = reference_ik(subject, trial, work / trial)
+            mocap = work / trial / "mocap_ik"
+            truth = Truth(plates, mocap)
+            for condition in args.conditions:
+                out = work / trial / condition.replace(" ", "_")
+                out.mkdir(parents=True)
+                seed = [0, zlib.crc32(trial.encode()), zlib.crc32(condition.encode())]
+                monocular_ik(subject, trial, True, reference["height"], out, CONDITIONS[condition],
+                             np.random.default_rng(seed))
+                windows = ([[0.05, round(reference["ik"].solution.time[-1] - 0.05, 2)]] if activity == "walking"
+                           else dynamics_windows(ProcessFolder(out), activity))
+                for k, window in enumerate(windows, 1):
+                    for route, ik in (("video", out / "ik"), ("mocap", mocap)):
+                        if route == "mocap" and condition != args.conditions[0]:
+                            continue                      # the mocap's windows: simulated once
+                        figures = score(truth, ik, activity, out / f"{route}_{k}", window)
+                        scores.setdefault((route, activity), []).append(figures)
+                        print(f"{trial:10s} {condition:10s} {route:5s} {window[0]:.2f}-{window[1]:.2f} s: "
+                              + ", ".join(f"{name} {value}" for name, value in figures.items()), flush=True)
+    print()
+    for (route, activity), rows in scores.items():
+        print(f"{activity}, from the {route}'s kinematics: " + summary(rows))
+    return 0
+
+
+class Truth:
+    """What the plates say of a trial: each foot's load, and the knee moments with the plates
+    on the mocap's own kinematics (`mocap`: its ik folder) by `id`."""
+
+    def __init__(self, plates: Plates, mocap: Path):
+        self.plates, self.mocap = plates, mocap
+        self.skeleton = load_model(str(mocap / "model"))
+
+    def knee_adduction(self, time_s: np.ndarray, side: str, stance_s) -> dict:
+        """The KAM's peaks (%BW*ht) of one foot's stance that reaches into `stance_s` (s), from the
+        plates on the mocap's kinematics."""
+        sp = build_plant(self.skeleton)
+        time_ik, x_ik = read_kinematics(self.mocap / "kinematics.mot", self.skeleton)
+        x_ik, _, _ = smooth_derivatives(time_ik, x_ik, load_config("walking").dynamics.filter_hz)
+        x = np.column_stack([np.interp(time_s, time_ik, column) for column in x_ik.T])
+        force, cop, free = self.plates.feet(time_s)[side]
+        return stance_peaks(knee_adduction_moment(sp, x, force, cop, free, side), force[:, 2], time_s,
+                            tuple(stance_s))
+
+    def knee_moments(self, out: Path, window) -> object:
+        return run_id(kinematics_path=self.mocap / "kinematics.mot", model=str(self.mocap / "model"),
+                      grf_path=self.plates.grf, external_forces_path=self.plates.loads, out_dir=out,
+                      start=window[0], end=window[1], quiet=True, bodies=self.plates.bodies)
+
+
+def score(truth: Truth, ik: Path, activity: str, out: Path, window) -> dict:
+    """`dynamics` of `ik` over `window`, no plates; its figures against `truth`."""
+    began = time.perf_counter()
+    report = run_dynamics(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"), activity=activity,
+                          out_dir=out / "dynamics", start=window[0], end=window[1], quiet=True).report
+    figures = {"converged": report["solver"]["converged"], "wall_s": round(time.perf_counter() - began)}
+    grf = read_storage(out / "dynamics" / "grf.mot")
+    weight = LAB_MASS * GRAVITY
+    for side, (plate_W, _, _) in truth.plates.feet(grf.time).items():
+        stance = plate_W[:, 2] > 20.0
+        if stance.sum() >= 3:
+            mae = 100 * np.mean(np.abs(_simulated_foot(grf, side, grf.time)[0] - plate_W)[stance], axis=0) / weight
+            figures[f"vGRF_{side}"], figures[f"apGRF_{side}"], figures[f"mlGRF_{side}"] = (
+                round(float(mae[2]), 1), round(float(mae[0]), 1), round(float(mae[1]), 1))
+    if activity == "walking":
+        plate_time = read_storage(truth.plates.grf).time
+        for side in "rl":
+            simulated = report["outcomes"]["knee_adduction_moment_pct_bw_ht"][side]
+            if not simulated["whole_stance"]:
+                continue
+            measured = truth.knee_adduction(plate_time, side, simulated["stance_s"])
+            if measured["whole_stance"]:
+                for peak in ("first_peak", "second_peak"):
+                    figures[f"KAM_{peak.split('_')[0]}_{side}"] = round(simulated[peak] - measured[peak], 2)
+    if activity == "sts":
+        reference = truth.knee_moments(out / "id", window)
+        pelvis = read_storage(out / "dynamics" / "kinematics_sim.mot")
+        rise = rising_phase(np.gradient(np.interp(reference.time, pelvis.time, pelvis.column("pelvis_ty")),
+                                        reference.time))
+        for side in "rl":
+            measured = float(-reference.column(f"knee_angle_{side}")[rise].mean())
+            figures[f"KEM_{side}"] = round(report["outcomes"]["knee_extension_moment_mean_Nm"][side] - measured, 1)
+    return figures
+
+
+def summary(rows: list[dict]) -> str:
+    """The means over the windows: GRF MAE per direction, the KAM peaks' and the rise's knee
+    extension moments' mean absolute errors, and how many windows converged."""
+    def mean_abs(prefix: str) -> str:
+        values = [abs(v) for row in rows for k, v in row.items() if k.startswith(prefix)]
+        return f"{np.mean(values):.2f} (n={len(values)}, largest {np.max(values):.2f})" if values else "-"
+
+    converged = sum(bool(row["converged"]) for row in rows)
+    return (f"vertical GRF MAE {mean_abs('vGRF')} %BW, anteroposterior {mean_abs('apGRF')}, mediolateral "
+            f"{mean_abs('mlGRF')}; KAM first peak {mean_abs('KAM_first')} %BW*ht, second {mean_abs('KAM_second')}; "
+            f"STS knee extension moment {mean_abs('KEM')} Nm; {converged} of {len(rows)} windows converged")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
