@@ -125,6 +125,21 @@ def test_refinement_recovers_the_walk(scene, tmp_path):
     assert header.startswith("time,right_heel_probability")
 
 
+def test_a_landmark_left_out_of_usable_frames_is_bridged(scene, tmp_path):
+    """Another keypoint generator may leave a landmark of a usable frame out (NaN), in 2D or
+    3D: the refinement bridges it from the frames around, as it does a frame without anyone."""
+    folder, body, joints = scene
+    keypoints = Keypoints.load(folder / "keypoints.npz")
+    hip = LANDMARK_NAMES.index("left_hip")
+    keypoints.world[10:12, hip] = np.nan
+    keypoints.pixels[30, LANDMARK_NAMES.index("right_knee"), :2] = np.nan
+    keypoints.save(tmp_path / "gaps.npz")
+    report = run_refine(tmp_path / "gaps.npz", folder / "camera.yaml", 1.75, tmp_path / "out",
+                        activity="walking", progress=False, refine=False).report
+    assert np.isfinite(report["final"]["reprojection_px"]["mean"])
+    assert np.isfinite(np.load(tmp_path / "out" / "refined.npz")["joints"]).all()
+
+
 def test_no_refine_writes_the_initial_estimate(scene, tmp_path, capsys):
     folder, _, _ = scene
     out = tmp_path / "cv"

@@ -105,7 +105,7 @@ def side_swaps(world: np.ndarray, usable: np.ndarray) -> np.ndarray:
     for g, pair in enumerate((shoulders, hips)):
         across = world[:, pair[0]] - world[:, pair[1]]
         width = np.linalg.norm(across, axis=-1)
-        seen = usable & np.isfinite(width)
+        seen = usable & np.isfinite(width) & np.isfinite(up).all(-1)
         if seen.sum() < 2:
             continue
         wide[:, g] = seen & (width >= SWAP_MIN_ACROSS * np.median(width[seen]))
@@ -170,11 +170,11 @@ def observations(keypoints, camera, filter_hz: float, swaps: np.ndarray | None =
         for axis in (0, 1):
             uv[:, k, axis] = np.interp(frames, frames[ok], uv[ok, k, axis]) if ok.any() else 0.0
     confidence = np.where(seen, np.nan_to_num(pixels[:, :, 3]), 0.0) * KEYPOINT_WEIGHTS
-    world_ok = keypoints.usable & np.isfinite(world[:, 0, 0])
+    # Per landmark: a keypoint generator may leave one landmark of a usable frame out (NaN).
     for k in range(world.shape[1]):
+        ok = keypoints.usable & np.isfinite(world[:, k]).all(-1)
         for axis in range(3):
-            world[:, k, axis] = (np.interp(frames, frames[world_ok], world[world_ok, k, axis])
-                                 if world_ok.any() else 0.0)
+            world[:, k, axis] = np.interp(frames, frames[ok], world[ok, k, axis]) if ok.any() else 0.0
     # BlazePose's depth jitters from frame to frame; the 3D landmarks are filtered like the 2D.
     uv, world = (low_pass(x, filter_hz, rate) for x in (uv, world))
     return Observations(uv, confidence, world, camera.K.copy(), keypoints.times.copy(), rate)
