@@ -34,6 +34,7 @@ from common import DEFAULT_DATA
 from drakecap.activity import dynamics_windows
 from drakecap.config import load_config
 from drakecap.constants import GRAVITY
+from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.kinematics_file import read_kinematics
 from drakecap.io.layout import ProcessFolder
@@ -82,7 +83,10 @@ def main() -> int:
                     for route, ik in (("video", out / "ik"), ("mocap", mocap)):
                         if route == "mocap" and condition != args.conditions[0]:
                             continue                      # the mocap's windows: simulated once
-                        figures = score(truth, ik, activity, out / f"{route}_{k}", window)
+                        try:
+                            figures = score(truth, ik, activity, out / f"{route}_{k}", window)
+                        except DrakecapError as error:      # counted as not converged
+                            figures = {"converged": False, "error": str(error).split(";")[0]}
                         scores.setdefault((route, activity), []).append(figures)
                         print(f"{trial:10s} {condition:10s} {route:5s} {window[0]:.2f}-{window[1]:.2f} s: "
                               + ", ".join(f"{name} {value}" for name, value in figures.items()), flush=True)

@@ -101,9 +101,11 @@ def keypoints_from_markers(markers: MarkerData) -> np.ndarray:
 
 
 def resample(markers: MarkerData, rate: float) -> MarkerData:
+    """The markers at `rate`, their gaps (the mocap's, which a phone would not have) bridged."""
     grid = np.arange(markers.time[0], markers.time[-1], 1 / rate)
     flat = markers.p_GM.reshape(len(markers.time), -1)
-    values = np.stack([np.interp(grid, markers.time, c) for c in flat.T], 1).reshape(len(grid), -1, 3)
+    values = np.stack([np.interp(grid, markers.time[np.isfinite(c)], c[np.isfinite(c)]) if np.isfinite(c).any()
+                       else np.full(len(grid), np.nan) for c in flat.T], 1).reshape(len(grid), -1, 3)
     return MarkerData(grid - grid[0], markers.names, values, rate)
 
 
