@@ -15,7 +15,9 @@ anteroposterior and mediolateral GRF MAE over each stance (%BW); the first and s
 the knee adduction moment of each stance the window holds whole, against the plates' on the
 mocap's kinematics (%BW*ht); and, per rise of sit-to-stand, the mean knee extension moment
 over the rise against `id` with the plates on the mocap's kinematics (Nm). Then the means per
-route. Walking's windows take minutes each on 2 cores: `--trials` and `--conditions` pick.
+route. `--attribution`: where the loss enters; for the first condition, each of PIECES of the
+video's kinematics swapped for the mocap's in turn (the video's model kept), simulated and scored
+the same way. A walk's window takes 20-40 s on one core: `--trials` and `--conditions` pick.
 Paper's figures from video: walking vertical GRF 9.7 %BW, KAM first peak 0.36 %BW*ht, STS knee
 extension moment 5.8 Nm.
 """
@@ -36,7 +38,7 @@ from drakecap.config import load_config
 from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
-from drakecap.io.kinematics_file import read_kinematics
+from drakecap.io.kinematics_file import read_kinematics, write_kinematics
 from drakecap.io.layout import ProcessFolder
 from drakecap.io.opensim_files import read_storage
 from drakecap.kinetics import run_id
@@ -47,6 +49,15 @@ from dynamics_labvalidation import LAB_MASS, LAB_PLATES, Plates, _simulated_foot
 from synthetic_monocular import CONDITIONS, monocular_ik, reference_ik
 
 ACTIVITY = {"walking": "walking", "squats": "squats", "STS": "sts"}
+# What --attribution swaps, one piece at a time: the video's coordinates for the mocap's.
+PIECES = {"floor height": ["pelvis_ty"],
+          "pelvis path": ["pelvis_tx", "pelvis_ty", "pelvis_tz"],
+          "pelvis rotations": ["pelvis_tilt", "pelvis_list", "pelvis_rotation"],
+          "hips": [f"hip_{dof}_{side}" for dof in ("flexion", "adduction", "rotation") for side in "rl"],
+          "knees": ["knee_angle_r", "knee_angle_l"],
+          "ankles and subtalar": [f"{dof}_angle_{side}" for dof in ("ankle", "subtalar") for side in "rl"],
+          "lumbar": ["lumbar_extension", "lumbar_bending", "lumbar_rotation"],
+          "all": None}
 TRIALS = ("walking1", "walkingTI2", "walkingTO2", "walkingTS2", "squats1", "STS1")
 
 
@@ -56,6 +67,8 @@ def main() -> int:
     parser.add_argument("--trials", nargs="+", default=list(TRIALS), choices=TRIALS)
     parser.add_argument("--conditions", nargs="+", default=["default", "left 45", "noise 5 px"],
                         choices=list(CONDITIONS), metavar="CONDITION")
+    parser.add_argument("--attribution", action="store_true",
+                        help="swap each piece of the video's kinematics for the mocap's (first condition)")
     args = parser.parse_args()
     subject = args.data / "mocap" / "labvalidation_subject4"
     if not subject.is_dir():
@@ -79,16 +92,23 @@ def main() -> int:
                              np.random.default_rng(seed))
                 windows = ([[0.05, round(reference["ik"].solution.time[-1] - 0.05, 2)]] if activity == "walking"
                            else dynamics_windows(ProcessFolder(out), activity))
+                first = condition == args.conditions[0]
+                routes = {"video": out / "ik" / "kinematics.mot"}
+                if first:                                 # the mocap's windows: simulated once
+                    routes["mocap"] = mocap / "kinematics.mot"
+                if first and args.attribution:
+                    routes.update({f"video, mocap's {piece}": swapped(out / "ik", mocap, names, out / "swaps" / piece)
+                                   for piece, names in PIECES.items()})
                 for k, window in enumerate(windows, 1):
-                    for route, ik in (("video", out / "ik"), ("mocap", mocap)):
-                        if route == "mocap" and condition != args.conditions[0]:
-                            continue                      # the mocap's windows: simulated once
+                    for route, kinematics in routes.items():
+                        model = mocap / "model" if route == "mocap" else out / "ik" / "model"
                         try:
-                            figures = score(truth, ik, activity, out / f"{route}_{k}", window)
+                            figures = score(truth, kinematics, model, activity, out / route.replace(" ", "_") / str(k),
+                                            window)
                         except DrakecapError as error:      # counted as not converged
                             figures = {"converged": False, "error": str(error).split(";")[0]}
                         scores.setdefault((route, activity), []).append(figures)
-                        print(f"{trial:10s} {condition:10s} {route:5s} {window[0]:.2f}-{window[1]:.2f} s: "
+                        print(f"{trial:10s} {condition:10s} {route:28s} {window[0]:.2f}-{window[1]:.2f} s: "
                               + ", ".join(f"{name} {value}" for name, value in figures.items()), flush=True)
     print()
     for (route, activity), rows in scores.items():
@@ -121,10 +141,26 @@ class Truth:
                       start=window[0], end=window[1], quiet=True, bodies=self.plates.bodies)
 
 
-def score(truth: Truth, ik: Path, activity: str, out: Path, window) -> dict:
-    """`dynamics` of `ik` over `window`, no plates; its figures against `truth`."""
+def swapped(video: Path, mocap: Path, names: list[str] | None, out: Path) -> Path:
+    """The video's kinematics (its ik folder) with the coordinates `names` (None: all) taken from
+    the mocap's (resampled onto the video's times), as out/kinematics.mot in the video model's terms."""
+    skeleton = load_model(str(video / "model"))
+    time_s, x = read_kinematics(video / "kinematics.mot", skeleton)
+    mocap_skeleton = load_model(str(mocap / "model"))
+    time_m, x_m = read_kinematics(mocap / "kinematics.mot", mocap_skeleton)
+    theirs = [c.name for c in mocap_skeleton.coordinates]
+    for i, coordinate in enumerate(skeleton.coordinates):
+        if names is None or coordinate.name in names:
+            x[:, i] = np.interp(time_s, time_m, x_m[:, theirs.index(coordinate.name)])
+    out.mkdir(parents=True)
+    write_kinematics(out / "kinematics.mot", skeleton, time_s, x)
+    return out / "kinematics.mot"
+
+
+def score(truth: Truth, kinematics: Path, model: Path, activity: str, out: Path, window) -> dict:
+    """`dynamics` of `kinematics` (on `model`) over `window`, no plates; its figures against `truth`."""
     began = time.perf_counter()
-    report = run_dynamics(kinematics_path=ik / "kinematics.mot", model=str(ik / "model"), activity=activity,
+    report = run_dynamics(kinematics_path=kinematics, model=str(model), activity=activity,
                           out_dir=out / "dynamics", start=window[0], end=window[1], quiet=True).report
     figures = {"converged": report["solver"]["converged"], "wall_s": round(time.perf_counter() - began)}
     grf = read_storage(out / "dynamics" / "grf.mot")
