@@ -38,8 +38,8 @@ import yaml
 from drakecap import __version__, threads as thread_settings
 from drakecap.config import ACTIVITIES, STAGES
 from drakecap.errors import DrakecapError
-from drakecap.io.outputs import check_output_folder, write_json, write_text
 from drakecap.io.layout import ProcessFolder
+from drakecap.io.outputs import check_output_folder, write_json, write_text
 from drakecap.options import ProcessOptions
 from drakecap.pipeline import STAMP, file_hash, pending_stage
 from drakecap.solvers.scaling import check_subject

@@ -31,7 +31,6 @@ from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.ik import IKSolution, marker_targets, solve_trial
 from drakecap.solvers.scaling import ScalingReport, check_subject, scale_to_subject
 
-REPORT_FILE = IK_REPORT
 # Fewer frames are no movement to speak of: velocities and the later stages' 6 Hz low-pass
 # need a tenth of a second at 100 Hz.
 MIN_TRIAL_FRAMES = 10
@@ -50,7 +49,7 @@ class KinematicsResult:
         self.skeleton.save(out_dir / MODEL_DIR)
         write_kinematics(out_dir / KINEMATICS_FILE, self.skeleton, self.solution.time,
                          self.solution.coordinates)
-        write_json(out_dir / REPORT_FILE, self.report)
+        write_json(out_dir / IK_REPORT, self.report)
 
     @classmethod
     def load(cls, out_dir: str | Path) -> "KinematicsResult":
@@ -58,7 +57,7 @@ class KinematicsResult:
         out_dir = Path(out_dir)
         skeleton = Skeleton.load(out_dir / MODEL_DIR)
         time_s, coordinates = read_kinematics(out_dir / KINEMATICS_FILE, skeleton)
-        report = json.loads((out_dir / REPORT_FILE).read_text())
+        report = json.loads((out_dir / IK_REPORT).read_text())
         solution = IKSolution(time_s, [c.name for c in skeleton.coordinates], coordinates,
                               list(report["markers"]), np.full((len(time_s), 0), np.nan))
         return cls(skeleton, solution, report)

@@ -24,8 +24,8 @@ from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.kinematics_file import check_ranges, read_kinematics
-from drakecap.io.layout import (ACTIVATIONS_FILE, DYNAMICS_REPORT, FORCES_FILE, ID_REPORT, MOMENTS_FILE, MUSCLES_REPORT,
-                                RESERVES_FILE, SIMULATED_KINEMATICS_FILE)
+from drakecap.io.layout import (ACTIVATIONS_FILE, DYNAMICS_REPORT, FORCES_FILE, ID_REPORT, MOMENTS_FILE,
+                                MUSCLES_REPORT, RESERVES_FILE, SIMULATED_KINEMATICS_FILE)
 from drakecap.io.moments_file import Kinetics
 from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.io.outputs import check_output_folder, staged_output, write_json
@@ -37,7 +37,6 @@ from drakecap.models.plant import build_plant
 from drakecap.models.skeleton import Skeleton
 from drakecap.solvers.muscle_redundancy import RedundancyGoals, RedundancyProblem, solve_redundancy
 
-REPORT_FILE = MUSCLES_REPORT
 # A coordinate is muscle-actuated where some muscle's moment arm about it exceeds this (m);
 # the pelvis' six are the body's, not a joint's.
 _ACTUATED_ARM = 1e-3
@@ -70,18 +69,18 @@ class MusclesResult:
                                                         name="Muscle forces (N)"))
         write_storage(out_dir / RESERVES_FILE, TimeSeries(self.time, [f"{c}_reserve" for c in self.coordinates],
                                                           self.reserves, name="Reserve actuators (Nm)"))
-        write_json(out_dir / REPORT_FILE, self.report)
+        write_json(out_dir / MUSCLES_REPORT, self.report)
 
     @classmethod
     def load(cls, out_dir) -> "MusclesResult":
         out_dir = Path(out_dir)
-        if not (out_dir / REPORT_FILE).is_file():
-            raise DrakecapError(f"{out_dir}: no {REPORT_FILE} (drakecap muscles writes one)")
+        if not (out_dir / MUSCLES_REPORT).is_file():
+            raise DrakecapError(f"{out_dir}: no {MUSCLES_REPORT} (drakecap muscles writes one)")
         activations, forces = read_storage(out_dir / ACTIVATIONS_FILE), read_storage(out_dir / FORCES_FILE)
         reserves = read_storage(out_dir / RESERVES_FILE)
         return cls(activations.time, activations.labels, activations.values, forces.values,
                    [label.removesuffix("_reserve") for label in reserves.labels], reserves.values,
-                   json.loads((out_dir / REPORT_FILE).read_text()))
+                   json.loads((out_dir / MUSCLES_REPORT).read_text()))
 
 
 @dataclasses.dataclass

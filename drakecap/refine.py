@@ -73,7 +73,6 @@ TOLERANCE = 1e-6
 
 
 REFINED_FORMAT = "drakecap.refined/1"
-REPORT_FILE = REFINE_REPORT
 
 
 @dataclass
@@ -123,16 +122,16 @@ class RefineResult:
         _write_markers(out_dir / MARKERS_FILE, body, self.refined)
         _write_static(out_dir / STATIC_FILE, body, self.refined, rate)
         _write_contacts(out_dir / CONTACTS_FILE, self.refined, fit.contact_bouts(self.refined.contact))
-        write_json(out_dir / REPORT_FILE, self.report)
+        write_json(out_dir / REFINE_REPORT, self.report)
 
     @classmethod
     def load(cls, out_dir) -> "RefineResult":
         out_dir = Path(out_dir)
         refined = Refined.load(out_dir / REFINED_FILE)
         try:
-            report = json.loads((out_dir / REPORT_FILE).read_text())
+            report = json.loads((out_dir / REFINE_REPORT).read_text())
         except (OSError, ValueError):
-            raise DrakecapError(f"{out_dir}: no readable {REPORT_FILE} (drakecap refine writes one)") from None
+            raise DrakecapError(f"{out_dir}: no readable {REFINE_REPORT} (drakecap refine writes one)") from None
         return cls(refined, report)
 
 

@@ -34,7 +34,6 @@ from drakecap.solvers.dynamics import (
     DynamicsSolution, SolverOptions, TrackingProblem, TrackingWeights, lift_toes, settle_on_floor,
     solve)
 
-REPORT_FILE = DYNAMICS_REPORT
 STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
 MIN_STANCE_S = 0.1           # shorter loaded bouts are touches, not stances (seen: 0.06 s in a swing)
 MIN_SWING_S = 0.1            # unloaded before and after a stance that a simulation holds whole
@@ -59,7 +58,7 @@ class DynamicsResult:
         write_storage(out_dir / GRF_FILE, self.grf)
         self.kinetics.save(out_dir / MOMENTS_FILE, self.skeleton.height)
         write_kinematics(out_dir / SIMULATED_KINEMATICS_FILE, self.skeleton, self.time, self.coordinates)
-        write_json(out_dir / REPORT_FILE, self.report)
+        write_json(out_dir / DYNAMICS_REPORT, self.report)
 
     @classmethod
     def load(cls, out_dir, skeleton: Skeleton) -> "DynamicsResult":
@@ -69,7 +68,7 @@ class DynamicsResult:
             raise DrakecapError(f"{out_dir}: no {GRF_FILE} (a converged drakecap dynamics writes one)")
         time_s, coordinates = read_kinematics(out_dir / SIMULATED_KINEMATICS_FILE, skeleton)
         return cls(skeleton, read_storage(out_dir / GRF_FILE), Kinetics.load(out_dir / MOMENTS_FILE, skeleton),
-                   time_s, coordinates, json.loads((out_dir / REPORT_FILE).read_text()))
+                   time_s, coordinates, json.loads((out_dir / DYNAMICS_REPORT).read_text()))
 
 
 def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_dir: str | Path,
@@ -139,11 +138,11 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     if not solution.converged:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        write_json(out / REPORT_FILE, report)
+        write_json(out / DYNAMICS_REPORT, report)
         raise DrakecapError(f"the tracking problem did not converge in {config.max_iterations} "
                             f"iterations (constraint violation "
                             f"{solution.history[-1]['violation']:.1e}); no results written, "
-                            f"see {out / REPORT_FILE}")
+                            f"see {out / DYNAMICS_REPORT}")
     result = DynamicsResult(skeleton, ground_reactions(solution, [s.body for s in skeleton.contact.spheres]),
                             _kinetics(problem, solution), solution.time, solution.x, report)
     with staged_output(out_dir) as staging:

@@ -14,7 +14,6 @@ from drakecap.io.opensim_files import TimeSeries, read_storage, write_storage
 from drakecap.models.skeleton import Skeleton
 
 
-
 @dataclass
 class Kinetics:
     """Generalized forces: time (T,), forces (T, N) in skeleton order (Nm, N)."""

@@ -103,6 +103,9 @@ def _plain(value):
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
+LOCK_FILE = ".drakecap.lock"
+
+
 @contextlib.contextmanager
 def folder_lock(out_dir: str | Path):
     """Holds OUT/.drakecap.lock for one process: a second `process` into the same folder
@@ -130,5 +133,3 @@ def folder_lock(out_dir: str | Path):
         path.unlink(missing_ok=True)
         handle.close()
 
-
-LOCK_FILE = ".drakecap.lock"

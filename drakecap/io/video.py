@@ -2,8 +2,9 @@
 
 Phones store portrait clips as landscape frames plus a rotation tag; OpenCV's FFmpeg
 backend applies that tag, so frames come out as the user saw them, and `rotation`
-records what was applied (the size is read from a decoded frame, which has it applied). Variable-frame-rate files (most phone clips) get each
-frame's own time stamp rather than index / fps.
+records what was applied (the size is read from a decoded frame, which has it applied).
+Variable-frame-rate files (most phone clips) get each frame's own time stamp rather than
+index / fps.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ class VideoInfo:
     codec: str
 
 
-def open_video(path) -> tuple[cv2.VideoCapture, VideoInfo]:
+def open_video(path) -> tuple[cv2.VideoCapture, float]:
+    """The capture of a readable video file, and its frame rate."""
     path = Path(path)
     if not path.exists():
         raise DrakecapError(f"{path}: no such file")
@@ -47,32 +49,11 @@ def open_video(path) -> tuple[cv2.VideoCapture, VideoInfo]:
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise DrakecapError(f"{path}: not a video OpenCV can read")
-    fourcc = int(capture.get(cv2.CAP_PROP_FOURCC))
-    info = VideoInfo(
-        path=path,
-        width=int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
-        height=int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
-        fps=float(capture.get(cv2.CAP_PROP_FPS)),
-        frame_count=int(capture.get(cv2.CAP_PROP_FRAME_COUNT)),
-        rotation=int(capture.get(cv2.CAP_PROP_ORIENTATION_META)),
-        codec="".join(chr((fourcc >> 8 * i) & 0xFF) for i in range(4)).strip("\0"),
-    )
-    if not np.isfinite(info.fps) or info.fps <= 0:
-        raise DrakecapError(f"{path}: no video stream (size {info.width}x{info.height}, {info.fps} fps)")
-    # The size as delivered comes from a decoded frame: whether the reported size has the
-    # rotation applied differs between OpenCV versions (4.14 applies it, older ones did not).
-    probe = cv2.VideoCapture(str(path))
-    ok, frame = probe.read()
-    second = ok and probe.grab()
-    probe.release()
-    if not ok:
+    fps = float(capture.get(cv2.CAP_PROP_FPS))
+    if not np.isfinite(fps) or fps <= 0:
         capture.release()
-        raise DrakecapError(f"{path}: the video has no frames that can be decoded")
-    if not second:
-        capture.release()
-        raise DrakecapError(f"{path}: a single image, not a video")
-    info.height, info.width = frame.shape[:2]
-    return capture, info
+        raise DrakecapError(f"{path}: no video stream ({fps} fps)")
+    return capture, fps
 
 
 def check_person(person: tuple[float, float] | None, info: VideoInfo) -> None:
@@ -83,9 +64,25 @@ def check_person(person: tuple[float, float] | None, info: VideoInfo) -> None:
 
 
 def video_info(path) -> VideoInfo:
-    capture, info = open_video(path)
-    capture.release()
-    return info
+    """What the container says, the size from its first decoded frame: whether the reported
+    size has the rotation applied differs between OpenCV versions (4.14 applies it, older
+    ones did not). A file of one frame (a still image) is refused."""
+    path = Path(path)
+    capture, fps = open_video(path)
+    try:
+        fourcc = int(capture.get(cv2.CAP_PROP_FOURCC))
+        frame_count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        rotation = int(capture.get(cv2.CAP_PROP_ORIENTATION_META))
+        ok, frame = capture.read()
+        if not ok:
+            raise DrakecapError(f"{path}: the video has no frames that can be decoded")
+        if not capture.grab():
+            raise DrakecapError(f"{path}: a single image, not a video")
+    finally:
+        capture.release()
+    height, width = frame.shape[:2]
+    return VideoInfo(path=path, width=width, height=height, fps=fps, frame_count=frame_count, rotation=rotation,
+                     codec="".join(chr((fourcc >> 8 * i) & 0xFF) for i in range(4)).strip("\0"))
 
 
 def frames(path, every: int = 1, prefetch: int = 0, start: int = 0, prepare: Callable | None = None,
@@ -103,7 +100,7 @@ def frames(path, every: int = 1, prefetch: int = 0, start: int = 0, prepare: Cal
         return
     if prepare is not None:
         raise ValueError("prepare runs in the decoding thread: give prefetch > 0")
-    capture, info = open_video(path)
+    capture, fps = open_video(path)
     wanted = wanted or (lambda index: index % every == 0)
     index = 0
     previous_time = -np.inf
@@ -111,13 +108,13 @@ def frames(path, every: int = 1, prefetch: int = 0, start: int = 0, prepare: Cal
         while capture.grab():
             time = capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
             if not np.isfinite(time) or time <= previous_time:
-                time = index / info.fps                     # containers without usable stamps
+                time = index / fps                          # containers without usable stamps
             previous_time = time
             if index >= start:
                 if wanted(index):
                     ok, frame = capture.retrieve()
                     if not ok:
-                        raise DrakecapError(f"{info.path}: frame {index} could not be decoded")
+                        raise DrakecapError(f"{path}: frame {index} could not be decoded")
                     yield index, time, cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
                 else:
                     yield index, time, None
@@ -125,7 +122,7 @@ def frames(path, every: int = 1, prefetch: int = 0, start: int = 0, prepare: Cal
     finally:
         capture.release()
     if index == 0:
-        raise DrakecapError(f"{info.path}: the video has no frames that can be decoded")
+        raise DrakecapError(f"{path}: the video has no frames that can be decoded")
 
 
 def _prefetched(path, every: int, depth: int, start: int, prepare: Callable | None,
