@@ -46,8 +46,11 @@ from drakecap.io.layout import CONTACTS_FILE, MARKERS_FILE, REFINE_REPORT, REFIN
 from drakecap.io.npz import read_npz
 from drakecap.io.opensim_files import R_GW, MarkerData, write_trc
 from drakecap.io.outputs import check_output_folder, staged_output, write_json, write_text
+from drakecap.io.keypoints_file import LANDMARK_NAMES
 from drakecap.solvers.least_squares import LeastSquares, Linearized, solve
+from drakecap.sync import parse_offsets, synchronise
 from drakecap.threads import set_threads
+from drakecap.triangulation import MIN_CONFIDENCE, triangulate
 
 MIN_HEIGHT, MAX_HEIGHT = 0.5, 2.5
 MIN_USABLE_FRAMES = 10
@@ -55,6 +58,9 @@ MIN_USABLE_FRAMES = 10
 # taken for a floor's normal (a world set up on a wall, or z down).
 MAX_CALIBRATION_TILT_DEG = 30.0
 HEELS = [0, 2]                   # right_heel, left_heel in FOOT_POINTS
+# The limbs' keypoints, whose views the report counts.
+LIMBS = [i for i, n in enumerate(LANDMARK_NAMES) if n.split("_", 1)[-1] in
+         ("shoulder", "elbow", "wrist", "hip", "knee", "ankle", "heel", "foot_index")]
 STATIC_FRAMES = 10
 # Where a term starts near zero, it is divided by this instead (its units).
 FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "keypoint_shift": 0.02 ** 2, "camera": 0.05 ** 2,
@@ -72,14 +78,15 @@ PRIOR_NEUTRAL = {"hip_r": [2], "hip_l": [2], "lumbar": [0, 2]}
 TOLERANCE = 1e-6
 
 
-REFINED_FORMAT = "drakecap.refined/1"
+REFINED_FORMAT = "drakecap.refined/2"
 
 
 @dataclass
 class Refined:
     """The refined body. log_scale (G,); root_rotation, root_position (T, 3) in W;
-    rotations (T, J-1, 3); joints (T, J, 3) and points (T, P, 3) in W; the camera's
-    R_CW (3, 3), p_CW (3,) and K (3, 3); contact probabilities (T, 4)."""
+    rotations (T, J-1, 3); joints (T, J, 3) and points (T, P, 3) in W; the V cameras'
+    R_CW (V, 3, 3), p_CW (V, 3) and K (V, 3, 3), in the order of the videos; contact
+    probabilities (T, 4)."""
 
     times: np.ndarray
     log_scale: np.ndarray
@@ -137,94 +144,191 @@ class RefineResult:
 
 def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: str = "other",
                config_path=None, refine: bool = True, progress: bool = True,
-               threads: int | None = None, extrinsics: bool = True) -> RefineResult:
+               threads: int | None = None, extrinsics: bool = True, offsets: list[str] | None = None,
+               sync_auto: bool = False, refine_extrinsics: bool = False) -> RefineResult:
     """Writes OUT/refined.npz, markers.trc, static.trc, contacts.csv, refine_report.json and
-    the settings it ran with; returns the result. `threads`: see drakecap.threads;
-    `extrinsics`: take the floor, the vertical and the camera's pose from the camera file's
-    extrinsics where it has them (held through the refinement), else from the body."""
+    the settings it ran with; returns the result. `keypoints_path`, `camera_path`: one video's
+    files, or lists of several videos' (one camera file each, with a calibration's extrinsics;
+    on one clock by `offsets` or `sync_auto`, see drakecap.sync). `threads`: see
+    drakecap.threads; `extrinsics`: take the floor and the vertical (and one camera's pose)
+    from the camera files' extrinsics where they have them, else from the body;
+    `refine_extrinsics`: let calibrated cameras move a little with the body (held otherwise)."""
     set_threads(threads)
     check_output_folder(out_dir)
     if not MIN_HEIGHT <= height <= MAX_HEIGHT:
         raise DrakecapError(f"height {height:g} m is outside {MIN_HEIGHT}-{MAX_HEIGHT} m (give it in metres)")
+    keypoints_paths, camera_paths = _listed(keypoints_path), _listed(camera_path)
+    if len(keypoints_paths) != len(camera_paths):
+        raise DrakecapError(f"{len(keypoints_paths)} keypoints files but {len(camera_paths)} camera files: "
+                            "give one camera file per video")
+    if len(keypoints_paths) == 1 and (offsets is not None or sync_auto):
+        raise DrakecapError("--offsets and --sync are for several keypoints files of one take")
+    if offsets is not None:
+        if sync_auto:
+            raise DrakecapError("--offsets and --sync auto: give one or the other")
+        offsets = parse_offsets(offsets, len(keypoints_paths))
     settings = load_config(config_path or activity).refine
-    keypoints = Keypoints.load(keypoints_path)
-    camera = Camera.load(camera_path)
-    if (camera.width, camera.height) != (keypoints.width, keypoints.height):
-        raise DrakecapError(f"the keypoints are for {keypoints.width}x{keypoints.height} frames, the "
-                            f"camera for {camera.width}x{camera.height}: not the same video")
-    if keypoints.usable.sum() < MIN_USABLE_FRAMES:
-        raise DrakecapError(f"{keypoints_path}: only {int(keypoints.usable.sum())} usable frames, "
-                            f"at least {MIN_USABLE_FRAMES} are needed")
+    keypoints = [Keypoints.load(path) for path in keypoints_paths]
+    cameras = [Camera.load(path) for path in camera_paths]
+    for path, k, camera in zip(keypoints_paths, keypoints, cameras):
+        if (camera.width, camera.height) != (k.width, k.height):
+            raise DrakecapError(f"the keypoints are for {k.width}x{k.height} frames, the "
+                                f"camera for {camera.width}x{camera.height}: not the same video ({path})")
+        if len(cameras) > 1 and camera.R_CW is None:
+            raise DrakecapError(f"{path}: its camera has no extrinsics (R_CW, p_CW); several videos need a "
+                                "calibration of where each camera stands")
+    sync = synchronise(keypoints, offsets, sync_auto) if len(keypoints) > 1 else None
+    if sync is not None:
+        keypoints = sync.keypoints
+    for path, k in zip(keypoints_paths, keypoints):
+        if k.usable.sum() < MIN_USABLE_FRAMES:
+            raise DrakecapError(f"{path}: only {int(k.usable.sum())} usable frames, "
+                                f"at least {MIN_USABLE_FRAMES} are needed")
 
     start = time.perf_counter()
     body = BodyModel()
-    swaps = fit.side_swaps(keypoints.world, keypoints.usable) if settings.unswap_sides else None
-    obs = fit.observations(keypoints, camera, settings.filter_hz, swaps)
-    state = _initial_estimate(body, obs, height, settings, camera if extrinsics else None)
+    swaps = [fit.side_swaps(k.world, k.usable) if settings.unswap_sides else None for k in keypoints]
+    views = [fit.observations(k, camera, settings.filter_hz, s) for k, camera, s in zip(keypoints, cameras, swaps)]
     report = {"activity": activity if config_path is None else str(config_path), "height_m": height,
-              "frames": len(obs.times), "usable_frames": int(keypoints.usable.sum()),
-              "floor_from": state.pop("floor_from"), "stages": {},
-              "sides_swapped_frames": {part: int(swaps[:, g].sum()) if swaps is not None else 0
+              "frames": len(views[0].times), "usable_frames": int(np.all([k.usable for k in keypoints], 0).sum()),
+              "stages": {},
+              "sides_swapped_frames": {part: sum(int(s[:, g].sum()) for s in swaps if s is not None)
                                        for g, part in enumerate(("upper_body", "legs"))}}
-    report["initial"] = _figures(body, state, obs)
+    if len(views) > 1:
+        state, seen_by = _initial_from_views(body, views, cameras, height, settings, extrinsics)
+        report.update(seen_by)
+        for entry, path in zip(report["views"], keypoints_paths):
+            entry["keypoints"] = str(path)
+        report["sync"] = {"offsets_s": sync.offsets_s, "how": sync.how, "correlation": sync.correlation}
+    else:
+        state = _initial_estimate(body, views[0], height, settings, cameras[0] if extrinsics else None)
+    state["camera_free"] |= refine_extrinsics
+    report["floor_from"] = state.pop("floor_from")
+    report["initial"] = _figures(body, state, views)
     if refine:
-        report["stages"]["shape_and_camera"] = _stage1(body, state, obs, height, settings.stage1,
+        report["stages"]["shape_and_camera"] = _stage1(body, state, views, height, settings.stage1,
                                                        settings, progress)
-        report["stages"]["pose"] = _stage2(body, state, obs, settings, progress)
-    # A calibrated floor stays where it is; an estimated one goes where the heels stand.
-    report["floor_moved_m"] = 0.0 if state["camera_known"] else _stand_on_floor(body, state, obs, settings.filter_hz)
-    report["final"] = _figures(body, state, obs)
+        report["stages"]["pose"] = _stage2(body, state, views, settings, progress)
+    # The floor goes where the heels stand, a calibrated one too (its vertical kept): a
+    # calibration's z = 0 is where its target lay, and the keypoints' heels are not the model's
+    # (the synthetic rigs' heel keypoints, on the mocap's heel markers, stood the body 4 cm
+    # above the lab's floor, its feet clear of it for the dynamics).
+    report["floor_moved_m"] = _stand_on_floor(body, state, views, settings.filter_hz)
+    report["final"] = _figures(body, state, views)
     report["refined"] = refine
     report["wall_time_s"] = round(time.perf_counter() - start, 2)
-    refined = _result(body, state, obs)
+    refined = _result(body, state, views)
     report["height_of_body_m"] = round(refined.height, 4)
     result = RefineResult(refined, report)
     with staged_output(out_dir) as staging:
-        result.save(staging, body, obs.rate)
+        result.save(staging, body, views[0].rate)
         write_settings(staging / SETTINGS_FILE, "refine", settings)
     return result
 
 
+def _listed(paths) -> list:
+    return list(paths) if isinstance(paths, (list, tuple)) else [paths]
+
+
 def _initial_estimate(body: BodyModel, obs: Observations, height: float, settings: RefineConfig,
                       camera: Camera | None = None) -> dict:
-    """The first body; the floor and the vertical from `camera`'s extrinsics where it has
-    them (a lab calibration: world z up, the floor at z = 0), else from the body."""
+    """The first body seen by one camera: posed on BlazePose's 3D landmarks (in the camera's
+    axes), placed by the 2D keypoints; the floor and the vertical from `camera`'s extrinsics
+    where it has them (a lab calibration: world z up, the floor at z = 0), else from the body."""
     log_scale = fit.initial_shape(body, obs.world, obs.confidence, height)
-    posed = fit.fit_to_world_landmarks(body, log_scale, obs)
-    t_C = fit.translations_from_pixels(posed["points_C"], body.keypoint_index, obs, settings.filter_hz)
-    R_C = Rotation.from_rotvec(posed["root_rotation"])
-    up_C = fit.standing_up(posed["points_C"], body.keypoint_index)
-    foot_C = posed["points_C"][:, body.foot_index] + t_C[:, None]
-    R_CW, p_CW, how = fit.floor_frame(foot_C, up_C, t_C)
-    known = camera is not None and camera.R_CW is not None
+    posed = fit.fit_to_world_landmarks(body, log_scale, obs.world, obs.confidence)
+    calibrated = None if camera is None or camera.R_CW is None else (np.asarray(camera.R_CW, float),
+                                                                     np.asarray(camera.p_CW, float))
+    return _placed(body, [obs], log_scale, posed, np.eye(3)[None], np.zeros((1, 3)), calibrated, settings)
+
+
+def _initial_from_views(body: BodyModel, views: list[Observations], cameras: list[Camera], height: float,
+                        settings: RefineConfig, extrinsics: bool) -> tuple[dict, list]:
+    """The first body seen by several calibrated cameras: posed on the triangulation of their
+    keypoints (drakecap/triangulation.py) in the calibration's world, BlazePose's 3D landmarks
+    (of the most confident view, turned into the world) only where no two views saw a landmark;
+    a view that the triangulation found to be an outlier for a keypoint is left out of the
+    refinement there. -> the state, and a report of each view."""
+    R = np.stack([np.asarray(c.R_CW, float) for c in cameras])
+    p = np.stack([np.asarray(c.p_CW, float) for c in cameras])
+    uv = np.stack([v.uv for v in views])
+    seen = np.stack([v.confidence for v in views]) / fit.KEYPOINT_WEIGHTS
+    triangulation = triangulate(uv, seen, np.stack([v.K for v in views]), R, p)
+    outlier = (seen > MIN_CONFIDENCE) & ~triangulation.used & (triangulation.views >= 2)[None]
+    for v, obs in enumerate(views):
+        obs.confidence[outlier[v]] = 0.0
+    points = triangulation.points.copy()
+    best = np.argmax(seen, axis=0)                                         # (T, K) the most confident view
+    landmarks_W = np.einsum("vji,vtkj->vtki", R, np.stack([v.world for v in views]))  # C axes -> W axes
+    frames = np.arange(len(points))
+    for k in range(points.shape[1]):
+        ok = np.isfinite(points[:, k, 0])
+        if ok.sum() >= 2:
+            for axis in range(3):
+                points[:, k, axis] = np.interp(frames, frames[ok], points[ok, k, axis])
+    hips = [LANDMARK_NAMES.index("left_hip"), LANDMARK_NAMES.index("right_hip")]
+    centred = points - points[:, hips].mean(1, keepdims=True)
+    missing = ~np.isfinite(centred[..., 0])
+    guessed = np.take_along_axis(landmarks_W, best[None, ..., None], 0)[0]
+    centred[missing] = guessed[missing]
+    confidence = np.where(triangulation.views >= 2, 1.0, 0.0)
+    log_scale = fit.initial_shape(body, centred, confidence, height)
+    posed = fit.fit_to_world_landmarks(body, log_scale, centred, confidence)
+    state = _placed(body, views, log_scale, posed, R, p, (np.eye(3), np.zeros(3)) if extrinsics else None,
+                    settings)
+    fewer = (triangulation.views[:, LIMBS] < 2).any(1)
+    report = {"views": [{"camera": c.source, "outlier_keypoints": int(outlier[v].sum())}
+                        for v, c in enumerate(cameras)],
+              "frames_with_a_limb_in_fewer_than_two_views": _spans(fewer, views[0].times)}
+    return state, report
+
+
+def _spans(flags: np.ndarray, times: np.ndarray) -> list[list[float]]:
+    """[[start, end], ...] s of the runs of frames where `flags` (T,) holds."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(int), [0]])))
+    return [[round(float(times[a]), 3), round(float(times[b - 1]), 3)] for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _placed(body, views, log_scale, posed, R_CR, p_CR, calibrated, settings) -> dict:
+    """The posed body (in a reference frame R's axes: the one camera's, or the calibration's
+    world) placed by the keypoints of the views (cameras at R_CR, p_CR in R), and the world
+    (z up, the floor at z = 0): `calibrated`'s (R_RW, p_RW: where the world is in R) where its
+    z axis is the body's vertical, else the floor and vertical the body shows."""
+    t_R = fit.translations_from_pixels(posed["points_C"], body.keypoint_index, views, R_CR, p_CR, settings.filter_hz)
+    R_root = Rotation.from_rotvec(posed["root_rotation"])
+    up_R = fit.standing_up(posed["points_C"], body.keypoint_index)
+    foot_R = posed["points_C"][:, body.foot_index] + t_R[:, None]
+    R_RW, p_RW, how = fit.floor_frame(foot_R, up_R, t_R, R_CR[0][2])
+    known = calibrated is not None
     if known:
-        tilt = float(np.degrees(np.arccos(np.clip(camera.R_CW[:, 2] @ up_C, -1.0, 1.0))))
+        tilt = float(np.degrees(np.arccos(np.clip(calibrated[0][:, 2] @ up_R, -1.0, 1.0))))
         if tilt <= MAX_CALIBRATION_TILT_DEG:
-            R_CW, p_CW = np.asarray(camera.R_CW, float), np.asarray(camera.p_CW, float)
+            R_RW, p_RW = calibrated
             how = f"the calibration's extrinsics (world z up, the floor z = 0; {tilt:.0f} deg from the body's vertical)"
         else:
             known = False
             how += (f" (the calibration's world z axis is {tilt:.0f} deg from the body's vertical: "
                     f"not a floor's normal, not used)")
-    root_rotation = (Rotation.from_matrix(R_CW.T) * R_C).as_rotvec()
-    root_position = (t_C - p_CW) @ R_CW                      # R_CW^T (p_C - p_CW), row-wise
+    root_rotation = (Rotation.from_matrix(R_RW.T) * R_root).as_rotvec()
+    root_position = (t_R - p_RW) @ R_RW                      # R_RW^T (p_R - p_RW), row-wise
     state = {
         "log_scale": torch.tensor(log_scale),
         "root_rotation": torch.tensor(root_rotation),
         "root_position": torch.tensor(root_position),
         "rotations": torch.tensor(posed["rotations"]),
-        "camera_rotvec": torch.zeros(3, dtype=torch.float64),
+        "camera_rotvec": torch.zeros(len(views), 3, dtype=torch.float64),
         "keypoint_shift": torch.zeros(33, 3, dtype=torch.float64),
-        "R_CW0": torch.tensor(R_CW),
-        "p_CW": torch.tensor(p_CW),
+        "R_CW0": torch.tensor(R_CR @ R_RW),
+        "p_CW": torch.tensor(R_CR @ p_RW + p_CR),
         "floor_from": how,
         "camera_known": known,
+        "camera_free": not known,
     }
-    _set_contacts(body, state, obs, settings.filter_hz)
+    _set_contacts(body, state, views, settings.filter_hz)
     return state
 
 
-def _stand_on_floor(body, state, obs, filter_hz) -> float:
+def _stand_on_floor(body, state, views, filter_hz) -> float:
     """Moves the floor (z = 0) to where the feet stand: the median over the
     frames of the lower heel above its rest height (not the toes: the
     template's rigid foot dips its toe tip below its rest height when the
@@ -239,19 +343,20 @@ def _stand_on_floor(body, state, obs, filter_hz) -> float:
     lift = float(np.median(above_rest[:, HEELS].min(axis=1)))
     R_CW = fit.axis_angle_to_matrix(state["camera_rotvec"]) @ state["R_CW0"]
     state["root_position"] = state["root_position"] - torch.tensor([0.0, 0.0, lift], dtype=torch.float64)
-    state["p_CW"] = state["p_CW"] + lift * R_CW[:, 2]
-    _set_contacts(body, state, obs, filter_hz)
+    state["p_CW"] = state["p_CW"] + lift * R_CW[..., 2]
+    _set_contacts(body, state, views, filter_hz)
     return round(lift, 4)
 
 
-def _set_contacts(body, state, obs, filter_hz):
+def _set_contacts(body, state, views, filter_hz):
     with torch.no_grad():
         _, points = _pose(body, state)
         rest = body.rest(state["log_scale"])[1][0, body.foot_index, 2]
     foot = points[:, body.foot_index].numpy()
     state["rest_height"] = rest
-    state["contact"] = fit.contact_probabilities(foot, rest.numpy(), fit.foot_image_speed(obs),
-                                                 obs.rate, filter_hz)
+    # A swinging foot moves in every view (but one it swings towards); a standing one in none.
+    speed = np.mean([fit.foot_image_speed(obs) for obs in views], axis=0)
+    state["contact"] = fit.contact_probabilities(foot, rest.numpy(), speed, views[0].rate, filter_hz)
     state["bouts"] = fit.contact_bouts(state["contact"])
 
 
@@ -297,8 +402,8 @@ class _Problem:
     frames: "_FrameLayout | None" = None
 
 
-def _stage1(body, state, obs, height, weights, settings, progress) -> dict:
-    problem = _shape_problem(body, state, obs, height)
+def _stage1(body, state, views, height, weights, settings, progress) -> dict:
+    problem = _shape_problem(body, state, views, height)
     _, g, report = _minimise(problem, {"reprojection": weights.reprojection, "height": weights.height,
                                        "shape": weights.shape, "keypoint_shift": weights.keypoint_shift},
                              settings, "refine: shape and camera", progress)
@@ -306,9 +411,9 @@ def _stage1(body, state, obs, height, weights, settings, progress) -> dict:
     return report
 
 
-def _shape_problem(body, state, obs, height) -> _Problem:
-    """Shape, keypoint shifts and camera, the pose held: every unknown is global."""
-    uv, confidence, K = _observed(obs)
+def _shape_problem(body, state, views, height) -> _Problem:
+    """Shape, keypoint shifts and cameras, the pose held: every unknown is global."""
+    uv, confidence, K = _observed(views)
     camera_names = _camera_unknowns(state)
     layout = _Layout(state, ("log_scale", "keypoint_shift") + camera_names)
     g0 = layout.pack(state)
@@ -361,19 +466,20 @@ def _shape_problem(body, state, obs, height) -> _Problem:
     return _Problem(terms, linearize, torch.zeros(0, 0, dtype=torch.float64), g0, layout)
 
 
-def _stage2(body, state, obs, settings: RefineConfig, progress) -> dict:
-    _set_contacts(body, state, obs, settings.filter_hz)
-    problem = _pose_problem(body, state, obs)
+def _stage2(body, state, views, settings: RefineConfig, progress) -> dict:
+    _set_contacts(body, state, views, settings.filter_hz)
+    problem = _pose_problem(body, state, views)
     X, g, report = _minimise(problem, settings.stage2.__dict__, settings, "refine: pose", progress)
     state.update(problem.globals.unpack(g))
     state["root_rotation"], state["root_position"], state["rotations"] = problem.frames.unpack(X)
-    _set_contacts(body, state, obs, settings.filter_hz)
+    _set_contacts(body, state, views, settings.filter_hz)
     return report
 
 
-def _pose_problem(body, state, obs) -> _Problem:
-    """Pose and root per frame; camera, contact-bout centres and the floor's level global."""
-    uv, confidence, K = _observed(obs)
+def _pose_problem(body, state, views) -> _Problem:
+    """Pose and root per frame; cameras, contact-bout centres and the floor's level global."""
+    uv, confidence, K = _observed(views)
+    obs = views[0]                              # the clock, which every view shares
     probability = torch.tensor(state["contact"])
     camera1 = (state["camera_rotvec"].clone(), state["p_CW"].clone())
     rotations1, prior = _prior_reference(body, state["rotations"])
@@ -404,7 +510,8 @@ def _pose_problem(body, state, obs) -> _Problem:
         camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
         return {
             "reprojection": (fit.reprojection(points[:, body.keypoint_index], camera, uv, confidence), 1),
-            "camera": (torch.cat([v["camera_rotvec"] - camera1[0], (v["p_CW"] - camera1[1]) / 0.1]), 0),
+            "camera": (torch.cat([(v["camera_rotvec"] - camera1[0]).reshape(-1),
+                                  ((v["p_CW"] - camera1[1]) / 0.1).reshape(-1)]), 0),
             "foot_velocity": (fit.foot_velocity(foot, probability, obs.rate), 2),
             "foot_slide": (fit.foot_slide(foot, bout, v["bout_centres"]), 1),
             "flat_floor": (fit.flat_floor(foot, probability, state["rest_height"], v["floor_level"]), 1),
@@ -443,11 +550,12 @@ def _pose_problem(body, state, obs) -> _Problem:
         camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
         J_X, J_camera = fit.reprojection_jacobian(points[:, body.keypoint_index],
                                                   d_points[:, :len(body.keypoint_index)], camera, confidence)
-        free = len(camera_columns)              # 0 where the calibration holds the camera
+        free, V = len(camera_columns), len(views)              # free: 0 where the calibration holds the cameras
         out = {"reprojection": Linearized(r["reprojection"], 1, J_X[..., None, :], camera_columns,
                                           J_camera[..., :free]),
                "camera": Linearized(r["camera"], 0, None, camera_columns,
-                                    torch.diag(torch.tensor([1.0] * 3 + [10.0] * 3, dtype=X.dtype))[None, :, :free])}
+                                    torch.diag(torch.tensor([1.0] * 3 * V + [10.0] * 3 * V, dtype=X.dtype))
+                                    [None, :, :free])}
         # Differences of neighbouring frames: -/+ the frames' derivatives.
         for name, scale, d_values in (
                 ("foot_velocity", fit.foot_velocity_scale(probability, obs.rate)[..., None, None], d_foot),
@@ -478,8 +586,8 @@ def _pose_problem(body, state, obs) -> _Problem:
 
 
 def _camera_unknowns(state) -> tuple[str, ...]:
-    """The camera's pose is solved for, unless a calibration holds it."""
-    return () if state["camera_known"] else ("camera_rotvec", "p_CW")
+    """The cameras' poses are solved for, unless a calibration holds them."""
+    return ("camera_rotvec", "p_CW") if state["camera_free"] else ()
 
 
 def _prior_reference(body, rotations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -538,32 +646,42 @@ class _FrameLayout:
         return X[:, :3], X[:, 3:6], X[:, 6:].reshape(len(X), self.joints, 3)
 
 
-def _observed(obs: Observations):
-    return (torch.tensor(obs.uv), torch.tensor(obs.confidence), torch.tensor(obs.K))
+def _observed(views: list[Observations]):
+    """uv (V, T, K, 2), confidence (V, T, K), K (V, 3, 3) of the views, as tensors."""
+    return tuple(torch.tensor(np.stack([getattr(obs, name) for obs in views])) for name in ("uv", "confidence", "K"))
 
 
-def _figures(body, state, obs) -> dict:
-    """Reprojection error (px) of the current body, over the confident keypoints."""
-    uv, confidence, K = _observed(obs)
+def _figures(body, state, views) -> dict:
+    """Reprojection error (px) of the current body, over the confident keypoints: of all views,
+    and of each where there are several."""
+    uv, confidence, K = _observed(views)
     with torch.no_grad():
         _, points = _pose(body, state)
         camera = (state["camera_rotvec"], state["R_CW0"], state["p_CW"], K)
         error = torch.linalg.norm(fit.project(points[:, body.keypoint_index], *camera) - uv, dim=-1)
     mask = confidence > 0.5
-    values = error[mask].numpy()
-    return {"reprojection_px": {"mean": round(float(values.mean()), 2),
-                                "median": round(float(np.median(values)), 2),
-                                "p95": round(float(np.percentile(values, 95)), 2)}}
+
+    def figures(values):
+        values = values.numpy()
+        return {"mean": round(float(values.mean()), 2), "median": round(float(np.median(values)), 2),
+                "p95": round(float(np.percentile(values, 95)), 2)}
+
+    result = {"reprojection_px": figures(error[mask])}
+    if len(views) > 1:
+        result["reprojection_px_by_view"] = [figures(error[v][mask[v]]) for v in range(len(views))]
+    return result
 
 
-def _result(body, state, obs) -> Refined:
+def _result(body, state, views) -> Refined:
     with torch.no_grad():
         joints, points = _pose(body, state)
         R_CW = fit.axis_angle_to_matrix(state["camera_rotvec"]) @ state["R_CW0"]
         height = float(body.height(state["log_scale"]))
+    obs = views[0]
     return Refined(obs.times, state["log_scale"].numpy(), height, state["root_rotation"].numpy(),
                    state["root_position"].numpy(), state["rotations"].numpy(), joints.numpy(),
-                   points.numpy(), R_CW.numpy(), state["p_CW"].numpy(), obs.K, state["contact"])
+                   points.numpy(), R_CW.numpy(), state["p_CW"].numpy(), np.stack([v.K for v in views]),
+                   state["contact"])
 
 
 def _uniform(times: np.ndarray, values: np.ndarray, rate: float):

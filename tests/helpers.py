@@ -7,6 +7,8 @@ import pytest
 
 from drakecap.io.opensim_files import MarkerData
 
+RATE = 30.0                     # the synthetic walker's frames per second
+
 SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 MODELS = SHARED / "models"
 SUBJECT4 = SHARED / "mocap" / "labvalidation_subject4"
@@ -96,3 +98,59 @@ def walker_clip(path, upright: bool = True):
     if not upright:
         tag_rotation(path, 90)
     return Path(path)
+
+
+def synthetic_walk(body, T: int, height: float):
+    """A body walking 1 m/s along x, legs swinging; -> (shape, joints, points) in W."""
+    import torch
+
+    from drakecap.body.model import GROUPS
+
+    t = np.arange(T) / RATE
+    shape = torch.full((len(GROUPS),), np.log(height / body.template_height), dtype=torch.float64)
+    rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64)
+    phase = 2 * np.pi * 0.9 * t
+    index = {name: k - 1 for k, name in enumerate(body.joint_names)}
+    rotations[:, index["hip_r"], 1] = torch.tensor(-0.4 * np.sin(phase))
+    rotations[:, index["hip_l"], 1] = torch.tensor(0.4 * np.sin(phase))
+    rotations[:, index["knee_r"], 1] = torch.tensor(0.5 * (1 + np.cos(phase)))
+    rotations[:, index["knee_l"], 1] = torch.tensor(0.5 * (1 - np.cos(phase)))
+    rotations[:, index["shoulder_r"], 1] = torch.tensor(0.3 * np.sin(phase))
+    rotations[:, index["shoulder_l"], 1] = torch.tensor(-0.3 * np.sin(phase))
+    pelvis = torch.tensor(np.column_stack([1.0 * t - 1.0, 0.2 * np.ones(T),
+                                           0.93 * height / 1.705 + 0.01 * np.cos(2 * phase)]))
+    with torch.no_grad():
+        joints, points = body(shape, torch.zeros(T, 3, dtype=torch.float64), pelvis, rotations)
+    # On the floor: the lower heel at its rest height in the median frame, as a walker's
+    # stance heel is for most of a gait cycle (where the refinement puts the floor).
+    rest = body.rest(shape)[1][0, body.foot_index, 2]
+    floor = (points[:, body.foot_index, 2] - rest)[:, [0, 2]].min(dim=1).values.median()
+    lift = torch.tensor([0.0, 0.0, float(floor)], dtype=torch.float64)
+    return shape, (joints - lift).numpy(), (points - lift).numpy()
+
+
+def synthetic_phone(body, points, rng, width=1080, height=1920, eye=(2.83, 2.83 + 0.2, 1.3)):
+    """A camera 4 m away at 45 deg, 1.3 m high (or at `eye`, looking at the same place);
+    keypoints as BlazePose would give them; -> (Keypoints, Camera with its extrinsics)."""
+    from drakecap.camera import Camera
+    from drakecap.io.keypoints_file import Keypoints
+
+    f = 1440.0
+    K = np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1.0]])
+    eye = np.asarray(eye, float)
+    z = np.array([0.0, 0.2, 0.9]) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0, 0, 1.0])
+    x /= np.linalg.norm(x)
+    R_CW = np.stack([x, np.cross(z, x), z])
+    kp = points[:, body.keypoint_index]
+    p_C = (kp - eye) @ R_CW.T
+    uv = p_C[..., :2] / p_C[..., 2:] * f + K[:2, 2] + rng.normal(0, 1.0, p_C[..., :2].shape)
+    T = len(uv)
+    world = p_C - p_C[:, [23, 24]].mean(1, keepdims=True) + rng.normal(0, 0.01, p_C.shape)
+    world[..., 2] *= 0.9
+    pixels = np.concatenate([uv, np.zeros((T, 33, 1)), np.full((T, 33, 1), 0.9), np.ones((T, 33, 1))], 2)
+    box = np.column_stack([uv[..., 0].min(1), uv[..., 1].min(1), uv[..., 0].max(1), uv[..., 1].max(1)])
+    keypoints = Keypoints(np.arange(T) / RATE, np.arange(T), pixels, world, box, np.ones(T),
+                          np.ones(T, bool), np.zeros(T, np.int8), {"width": width, "height": height})
+    return keypoints, Camera(width, height, K, np.zeros(5), "test camera", R_CW, -R_CW @ eye)

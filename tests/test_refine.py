@@ -15,64 +15,16 @@ from drakecap.camera import Camera
 from drakecap.io.keypoints_file import LANDMARK_NAMES, Keypoints
 from drakecap.io.opensim_files import read_trc
 from drakecap.refine import RefineResult, run_refine
+from helpers import RATE, synthetic_phone, synthetic_walk
 
-RATE = 30.0
-
-
-def _walk(body: BodyModel, T: int, height: float):
-    """A body walking 1 m/s along x, legs swinging; -> (shape, joints, points) in W."""
-    t = np.arange(T) / RATE
-    shape = torch.full((len(GROUPS),), np.log(height / body.template_height), dtype=torch.float64)
-    rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64)
-    phase = 2 * np.pi * 0.9 * t
-    index = {name: k - 1 for k, name in enumerate(body.joint_names)}
-    rotations[:, index["hip_r"], 1] = torch.tensor(-0.4 * np.sin(phase))
-    rotations[:, index["hip_l"], 1] = torch.tensor(0.4 * np.sin(phase))
-    rotations[:, index["knee_r"], 1] = torch.tensor(0.5 * (1 + np.cos(phase)))
-    rotations[:, index["knee_l"], 1] = torch.tensor(0.5 * (1 - np.cos(phase)))
-    rotations[:, index["shoulder_r"], 1] = torch.tensor(0.3 * np.sin(phase))
-    rotations[:, index["shoulder_l"], 1] = torch.tensor(-0.3 * np.sin(phase))
-    pelvis = torch.tensor(np.column_stack([1.0 * t - 1.0, 0.2 * np.ones(T),
-                                           0.93 * height / 1.705 + 0.01 * np.cos(2 * phase)]))
-    with torch.no_grad():
-        joints, points = body(shape, torch.zeros(T, 3, dtype=torch.float64), pelvis, rotations)
-    # On the floor: the lower heel at its rest height in the median frame, as a walker's
-    # stance heel is for most of a gait cycle (where the refinement puts the floor).
-    rest = body.rest(shape)[1][0, body.foot_index, 2]
-    floor = (points[:, body.foot_index, 2] - rest)[:, [0, 2]].min(dim=1).values.median()
-    lift = torch.tensor([0.0, 0.0, float(floor)], dtype=torch.float64)
-    return shape, (joints - lift).numpy(), (points - lift).numpy()
-
-
-def _phone(body, points, rng, width=1080, height=1920):
-    """A camera 4 m away at 45 deg, 1.3 m high; keypoints as BlazePose would give them."""
-    f = 1440.0
-    K = np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1.0]])
-    eye = np.array([2.83, 2.83 + 0.2, 1.3])
-    z = np.array([0.0, 0.2, 0.9]) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0, 0, 1.0])
-    x /= np.linalg.norm(x)
-    R_CW = np.stack([x, np.cross(z, x), z])
-    kp = points[:, body.keypoint_index]
-    p_C = (kp - eye) @ R_CW.T
-    uv = p_C[..., :2] / p_C[..., 2:] * f + K[:2, 2] + rng.normal(0, 1.0, p_C[..., :2].shape)
-    T = len(uv)
-    world = p_C - p_C[:, [23, 24]].mean(1, keepdims=True) + rng.normal(0, 0.01, p_C.shape)
-    world[..., 2] *= 0.9
-    pixels = np.concatenate([uv, np.zeros((T, 33, 1)), np.full((T, 33, 1), 0.9), np.ones((T, 33, 1))], 2)
-    box = np.column_stack([uv[..., 0].min(1), uv[..., 1].min(1), uv[..., 0].max(1), uv[..., 1].max(1)])
-    keypoints = Keypoints(np.arange(T) / RATE, np.arange(T), pixels, world, box, np.ones(T),
-                          np.ones(T, bool), np.zeros(T, np.int8), {"width": width, "height": height})
-    return keypoints, Camera(width, height, K, np.zeros(5), "test camera", R_CW, -R_CW @ eye)
 
 
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     folder = tmp_path_factory.mktemp("scene")
     body = BodyModel()
-    shape, joints, points = _walk(body, 75, 1.75)
-    keypoints, camera = _phone(body, points, np.random.default_rng(0))
+    shape, joints, points = synthetic_walk(body, 75, 1.75)
+    keypoints, camera = synthetic_phone(body, points, np.random.default_rng(0))
     keypoints.save(folder / "keypoints.npz")
     # The phone's intrinsics only, as a phone gives them; camera_calibrated.yaml has the
     # extrinsics too, as a lab's calibration would.
@@ -91,7 +43,7 @@ def _aligned_error(ours: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a @ R.T - b, axis=1)
 
 
-def test_refinement_recovers_the_walk(scene, tmp_path):
+def test_refinement_recovers_thesynthetic_walk(scene, tmp_path):
     folder, body, joints = scene
     report = run_refine(folder / "keypoints.npz", folder / "camera.yaml", 1.75, tmp_path / "out",
                         activity="walking", progress=False).report
@@ -253,7 +205,7 @@ def test_a_hidden_limb_is_posed_from_the_networks_guess():
     world-landmark fit follows them rather than leaving the knee near the straight rest pose."""
     body = BodyModel()
     T = 60
-    _, _, points = _walk(body, T, 1.75)
+    _, _, points = synthetic_walk(body, T, 1.75)
     R_CW = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])   # looking along x
     p_C = points[:, body.keypoint_index] @ R_CW.T
     world = p_C - p_C[:, [23, 24]].mean(1, keepdims=True)
@@ -262,7 +214,8 @@ def test_a_hidden_limb_is_posed_from_the_networks_guess():
                 any(k in n for k in ("knee", "ankle", "heel", "foot"))]
     confidence[:, left_leg] *= 0.2
     obs = fit.Observations(np.zeros((T, 33, 2)), confidence, world, np.eye(3), np.arange(T) / RATE, RATE)
-    posed = fit.fit_to_world_landmarks(body, np.full(len(GROUPS), np.log(1.75 / body.template_height)), obs)
+    posed = fit.fit_to_world_landmarks(body, np.full(len(GROUPS), np.log(1.75 / body.template_height)),
+                                       obs.world, obs.confidence)
     knee = body.joint_names.index("knee_l") - 1
     phase = 2 * np.pi * 0.9 * np.arange(T) / RATE
     error = np.degrees(np.abs(posed["rotations"][:, knee, 1] - 0.5 * (1 - np.cos(phase))))
@@ -309,7 +262,7 @@ def test_the_stages_derivatives_are_those_of_their_terms(scene, calibrated):
     body, state, obs, _, refine = _stage_problems(scene, calibrated)
     assert state["camera_known"] == calibrated
     generator = torch.Generator().manual_seed(3)
-    for problem in (refine._shape_problem(body, state, obs, 1.75), refine._pose_problem(body, state, obs)):
+    for problem in (refine._shape_problem(body, state, [obs], 1.75), refine._pose_problem(body, state, [obs])):
         X = problem.X + 0.05 * torch.randn(problem.X.shape, generator=generator, dtype=torch.float64)
         g = problem.g + 0.01 * torch.randn(problem.g.shape, generator=generator, dtype=torch.float64)
         names = problem.terms(X, g)
@@ -339,7 +292,7 @@ def test_keypoint_shifts_do_not_take_up_the_held_poses_error(scene):
 
     def shifts(trial_state, observations, weight):
         trial = {k: (v.clone() if isinstance(v, torch.Tensor) else v) for k, v in trial_state.items()}
-        problem = refine._shape_problem(body, trial, observations, 1.75)
+        problem = refine._shape_problem(body, trial, [observations], 1.75)
         _, g, _ = refine._minimise(problem, dict(settings.stage1.__dict__, keypoint_shift=weight), settings,
                                    "test", False)
         return problem.globals.unpack(g)["keypoint_shift"]
@@ -376,7 +329,7 @@ def test_the_pose_prior_holds_what_2d_sees_least_near_the_3d_fit_or_neutral(scen
     moved = {}
     for weight in (0.0, 1000.0):
         trial = {k: (v.clone() if isinstance(v, torch.Tensor) else v) for k, v in state.items()}
-        problem = refine._pose_problem(body, trial, obs)
+        problem = refine._pose_problem(body, trial, [obs])
         X, _, _ = refine._minimise(problem, dict(settings.stage2.__dict__, pose_prior=weight), settings,
                                    "test", False)
         rotations = problem.frames.unpack(X)[2]
@@ -390,8 +343,10 @@ def test_the_pose_prior_holds_what_2d_sees_least_near_the_3d_fit_or_neutral(scen
 
 
 def test_a_calibrations_floor_and_camera_are_used_and_ignored_on_request(scene, tmp_path):
-    """With extrinsics, the world is the calibration's (its floor, its vertical, the camera
-    held where it is); --ignore-extrinsics estimates them from the body as without."""
+    """With extrinsics, the world is the calibration's (its vertical, the camera held where it
+    is, the floor's level where the heels stand: the walker's floor is the calibration's, so
+    it moves less than a centimetre); --ignore-extrinsics estimates them from the body as
+    without."""
     folder, body, joints = scene
     calibrated = Camera.load(folder / "camera_calibrated.yaml")
     out = {}
@@ -401,14 +356,16 @@ def test_a_calibrations_floor_and_camera_are_used_and_ignored_on_request(scene, 
         out[name] = (np.load(tmp_path / name / "refined.npz"),
                      json.loads((tmp_path / name / "refine_report.json").read_text()))
     refined, report = out["used"]
-    assert "calibration's extrinsics" in report["floor_from"] and report["floor_moved_m"] == 0.0
-    np.testing.assert_allclose(refined["R_CW"], calibrated.R_CW, atol=1e-9)
-    np.testing.assert_allclose(refined["p_CW"], calibrated.p_CW, atol=1e-9)
+    assert "calibration's extrinsics" in report["floor_from"] and abs(report["floor_moved_m"]) < 0.01
+    np.testing.assert_allclose(refined["R_CW"][0], calibrated.R_CW, atol=1e-9)
+    # Moved only along the world's vertical, by the floor's lift.
+    np.testing.assert_allclose(refined["p_CW"][0], calibrated.p_CW + report["floor_moved_m"] * calibrated.R_CW[:, 2],
+                               atol=1e-4)
     # The calibration's world is the truth's: the pelvis is where it was, not only up to a turn.
     assert np.linalg.norm(refined["root_position"] - joints[:, 0], axis=1).mean() < 0.05
     refined, report = out["ignored"]
     assert "calibration" not in report["floor_from"]
-    assert np.abs(refined["R_CW"] - calibrated.R_CW).max() > 1e-3
+    assert np.abs(refined["R_CW"][0] - calibrated.R_CW).max() > 1e-3
 
 
 def _swapped(keypoints: Keypoints, rows: slice) -> Keypoints:
@@ -459,5 +416,5 @@ def test_a_person_turning_round_keeps_their_sides():
     pelvis = torch.tensor([[0.0, 0.2, 0.93]]).double().expand(T, 3)
     with torch.no_grad():
         _, points = body(shape, root, pelvis, torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64))
-    keypoints, _ = _phone(body, points.numpy(), np.random.default_rng(1))
+    keypoints, _ = synthetic_phone(body, points.numpy(), np.random.default_rng(1))
     assert not fit.side_swaps(keypoints.world, keypoints.usable).any()

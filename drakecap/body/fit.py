@@ -227,25 +227,26 @@ def torso_frames(world: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(np.stack([x, y, z], axis=-1)).as_rotvec()
 
 
-def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, obs: Observations,
+def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, world: np.ndarray, confidence: np.ndarray,
                            iterations: int = 60) -> dict:
-    """Per-frame pose in C fitted to BlazePose's world landmarks (scaled to the body),
-    the whole sequence at once: root_rotation (T, 3), rotations (T, J-1, 3), and the
-    hip-centred points."""
-    T = len(obs.uv)
+    """Per-frame pose fitted to 3D landmarks world (T, K, 3), hip-centred (BlazePose's, in C
+    axes; or a triangulation's, in W axes), scaled to the body, the whole sequence at once, in
+    the landmarks' axes: root_rotation (T, 3), rotations (T, J-1, 3), and the points
+    ("points_C", the root at the origin). confidence (T, K): 0 where a landmark is unseen."""
+    T = len(world)
     shape = torch.tensor(log_scale)
     with torch.no_grad():
         rest = body.rest(shape)[1][0].numpy()[body.keypoint_index]
     legs = [(N.index(a), N.index(b)) for a, b in SEGMENTS["thigh"] + SEGMENTS["shank"]]
     body_length = np.mean([np.linalg.norm(rest[i] - rest[j]) for i, j in legs])
-    landmark_length = np.median([np.linalg.norm(obs.world[:, i] - obs.world[:, j], axis=1) for i, j in legs])
-    target = torch.tensor(obs.world * body_length / landmark_length)
+    landmark_length = np.median([np.linalg.norm(world[:, i] - world[:, j], axis=1) for i, j in legs])
+    target = torch.tensor(world * body_length / landmark_length)
     # Per keypoint, not per visibility: a hidden limb's landmarks are the network's guess,
     # and weighted down they only slow the fit, which stops with the limb near the straight
     # rest pose (seen: STS1's far knee 4-9 deg too straight, the pelvis 1-2 cm off).
-    weight = torch.tensor(np.clip(np.where(obs.confidence > 0, KEYPOINT_WEIGHTS, 0.0), 0.05, 1.0))[..., None]
+    weight = torch.tensor(np.clip(np.where(confidence > 0, KEYPOINT_WEIGHTS, 0.0), 0.05, 1.0))[..., None]
     n = body.n_joints - 1
-    start = np.concatenate([torso_frames(obs.world), np.zeros((T, 3 + 3 * n))], axis=1).ravel()
+    start = np.concatenate([torso_frames(world), np.zeros((T, 3 + 3 * n))], axis=1).ravel()
     # L-BFGS from the rest pose, stopped early: what it leaves near the rest pose is what the
     # landmarks hardly fix (a thigh's twist). Run to convergence (Gauss-Newton), the fit
     # follows the landmarks' noise there, and the refinement starts further off (walking1
@@ -275,32 +276,37 @@ def fit_to_world_landmarks(body: BodyModel, log_scale: np.ndarray, obs: Observat
             "points_C": points.numpy()}
 
 
-def translations_from_pixels(points_C: np.ndarray, keypoint_index: list[int], obs: Observations,
-                             filter_hz: float) -> np.ndarray:
-    """(T, 3) pelvis positions in C such that the posed body projects onto the keypoints:
-    with the body's orientation known, projection is linear in the translation, solved
-    per frame by weighted least squares; frames without keypoints are interpolated, and
-    the whole low-pass filtered."""
-    fx, fy, cx, cy = obs.K[0, 0], obs.K[1, 1], obs.K[0, 2], obs.K[1, 2]
-    X = points_C[:, keypoint_index]
+def translations_from_pixels(points_R: np.ndarray, keypoint_index: list[int], views: list[Observations],
+                             R_CR: np.ndarray, p_CR: np.ndarray, filter_hz: float) -> np.ndarray:
+    """(T, 3) pelvis positions in a reference frame R such that the posed body (points_R:
+    (T, P, 3) in R's axes, the pelvis at the origin) projects onto every view's keypoints:
+    with the body's orientation known, projection is linear in the translation, solved per
+    frame by weighted least squares over all views. R_CR (V, 3, 3), p_CR (V, 3): each
+    camera's pose in R (one camera: R its own frame, the identity and zero). Frames without
+    keypoints are interpolated, and the whole low-pass filtered."""
+    X = points_R[:, keypoint_index]
     T = len(X)
     t = np.full((T, 3), np.nan)
     for k in range(T):
-        w = obs.confidence[k]
-        if (w > 0.3).sum() < 6:
+        A, b, w = [], [], []
+        for obs, R, p in zip(views, R_CR, p_CR):
+            fx, fy, cx, cy = obs.K[0, 0], obs.K[1, 1], obs.K[0, 2], obs.K[1, 2]
+            # p_C = R (x + t) + p = a + R t; fx X_C - du Z_C = 0 and fy Y_C - dv Z_C = 0.
+            a = X[k] @ R.T + p
+            for axis, f, d in ((0, fx, obs.uv[k, :, 0] - cx), (1, fy, obs.uv[k, :, 1] - cy)):
+                A.append(f * R[axis][None] - d[:, None] * R[2][None])
+                b.append(d * a[:, 2] - f * a[:, axis])
+                w.append(obs.confidence[k])
+        w = np.concatenate(w)
+        if (w > 0.3).sum() < 12:
             continue
-        du, dv = obs.uv[k, :, 0] - cx, obs.uv[k, :, 1] - cy
-        zero = np.zeros_like(du)
-        A = np.concatenate([np.stack([np.full_like(du, fx), zero, -du], 1),
-                            np.stack([zero, np.full_like(dv, fy), -dv], 1)])
-        b = np.concatenate([du * X[k, :, 2] - fx * X[k, :, 0], dv * X[k, :, 2] - fy * X[k, :, 1]])
-        sw = np.sqrt(np.concatenate([w, w]))
-        t[k] = np.linalg.lstsq(A * sw[:, None], b * sw, rcond=None)[0]
+        sw = np.sqrt(w)
+        t[k] = np.linalg.lstsq(np.concatenate(A) * sw[:, None], np.concatenate(b) * sw, rcond=None)[0]
     found = np.isfinite(t[:, 0])
     frames = np.arange(T)
     for axis in range(3):
         t[:, axis] = np.interp(frames, frames[found], t[found, axis])
-    return low_pass(t, filter_hz, obs.rate)
+    return low_pass(t, filter_hz, views[0].rate)
 
 
 def standing_up(points_C: np.ndarray, keypoint_index: list[int]) -> np.ndarray:
@@ -316,10 +322,12 @@ def standing_up(points_C: np.ndarray, keypoint_index: list[int]) -> np.ndarray:
     return up / np.linalg.norm(up)
 
 
-def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray):
+def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray,
+                optical_axis: np.ndarray = np.array([0.0, 0.0, 1.0])):
     """The world frame from the feet: (R_CW, p_CW, how).
 
-    foot_C: (T, F, 3) heel and toe positions in C; up_C: (3,) the vertical the body
+    foot_C: (T, F, 3) heel and toe positions in C (or any frame the body is posed in, with
+    the camera's optical axis `optical_axis` in it); up_C: (3,) the vertical the body
     shows (standing_up). Where the feet travel over the floor (footprints along a path, as in
     walking: the body's vertical is a few degrees off there, as legs swing) the floor contains
     the path's direction through the lowest foot positions and is otherwise the body's
@@ -346,7 +354,7 @@ def floor_frame(foot_C: np.ndarray, up_C: np.ndarray, pelvis_C: np.ndarray):
             normal /= np.linalg.norm(normal)
             how = "the body's vertical across the walking path, the pelvis's path along it"
     level = np.percentile(points @ normal, 5)
-    view = np.array([0.0, 0.0, 1.0]) - normal[2] * normal      # the optical axis, made horizontal
+    view = optical_axis - (optical_axis @ normal) * normal      # the optical axis, made horizontal
     x = view / np.linalg.norm(view)
     y = np.cross(normal, x)
     R_CW = np.stack([x, y, normal], axis=1)
@@ -406,11 +414,24 @@ def contact_bouts(probability: np.ndarray) -> list[list[tuple[int, int]]]:
 
 def project(points_W: torch.Tensor, rotvec_CW: torch.Tensor, R_CW0: torch.Tensor,
             p_CW: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
-    """(T, P, 3) world points -> (T, P, 2) pixels; the camera is R_CW = Rot(rotvec) R_CW0."""
-    R_CW = axis_angle_to_matrix(rotvec_CW) @ R_CW0
-    p_C = points_W @ R_CW.T + p_CW
+    """(T, P, 3) world points -> (V, T, P, 2) pixels in each of V cameras: camera v is
+    R_CW = Rot(rotvec_CW[v]) R_CW0[v], p_CW[v], intrinsics K[v] (shapes (V, 3), (V, 3, 3),
+    (V, 3), (V, 3, 3))."""
+    p_C = _in_cameras(points_W, rotvec_CW, R_CW0, p_CW)[1]
     z = p_C[..., 2:].clamp(min=0.05)
-    return (p_C[..., :2] / z) * torch.stack([K[0, 0], K[1, 1]]) + torch.stack([K[0, 2], K[1, 2]])
+    return (p_C[..., :2] / z) * _focal(K) + K[:, None, None, :2, 2]
+
+
+def _in_cameras(points_W, rotvec_CW, R_CW0, p_CW):
+    """The cameras' R_CW (V, 3, 3), and the points (T, P, 3) in each camera's axes (V, T, P, 3):
+    turned only (p_WC) and placed (p_C)."""
+    R_CW = axis_angle_to_matrix(rotvec_CW) @ R_CW0
+    p_WC = torch.einsum("vij,tpj->vtpi", R_CW, points_W)
+    return R_CW, p_WC + p_CW[:, None, None], p_WC
+
+
+def _focal(K: torch.Tensor) -> torch.Tensor:
+    return torch.stack([K[:, 0, 0], K[:, 1, 1]], -1)[:, None, None]      # (V, 1, 1, 2)
 
 
 def share(weight: torch.Tensor) -> torch.Tensor:
@@ -423,29 +444,43 @@ def share(weight: torch.Tensor) -> torch.Tensor:
 # of each frame-wise term is its frame (of its first frame, for differences).
 
 def reprojection(points_W, camera, obs_uv: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
-    """Confidence-weighted mean squared pixel error: (T, K, 2) px."""
-    return share(confidence)[..., None] * (project(points_W, *camera) - obs_uv)
+    """Confidence-weighted mean squared pixel error over every view: (T, V K, 2) px, view by
+    view along the keypoints. camera: (rotvec_CW, R_CW0, p_CW, K) as `project` takes them;
+    obs_uv (V, T, K, 2), confidence (V, T, K)."""
+    r = share(confidence)[..., None] * (project(points_W, *camera) - obs_uv)
+    return _views_along_keypoints(r)
+
+
+def _views_along_keypoints(values: torch.Tensor) -> torch.Tensor:
+    """(V, T, K, ...) -> (T, V K, ...): a frame's residuals of every view in one block."""
+    moved = values.movedim(0, 1)
+    return moved.reshape(moved.shape[0], -1, *moved.shape[3:])
 
 
 def reprojection_jacobian(points_W, dpoints_W, camera, confidence: torch.Tensor):
-    """`reprojection`'s residuals by the frame's unknowns, (T, K, 2, n), from the points'
-    derivatives dpoints_W (T, K, 3, n); and by the camera's rotation vector and p_CW,
-    (T, K, 2, 6)."""
+    """`reprojection`'s residuals by the frame's unknowns, (T, V K, 2, n), from the points'
+    derivatives dpoints_W (T, K, 3, n); and by the cameras' rotation vectors and p_CW,
+    (T, V K, 2, 6 V): columns as the cameras' unknowns are laid out, every view's rotation
+    vector, then every view's p_CW."""
     rotvec_CW, R_CW0, p_CW, K = camera
-    R_CW = axis_angle_to_matrix(rotvec_CW) @ R_CW0
-    p_WC = points_W @ R_CW.T                                          # the points turned into C axes
-    p_C = p_WC + p_CW
+    R_CW, p_C, p_WC = _in_cameras(points_W, rotvec_CW, R_CW0, p_CW)
+    V = len(R_CW)
     z = p_C[..., 2].clamp(min=0.05)
-    f = torch.stack([K[0, 0], K[1, 1]])
-    # d pixel / d p_C (T, K, 2, 3): f / z on the image axes, - f p / z^2 along the optical axis.
+    f = _focal(K)                                                     # (V, 1, 1, 2)
+    # d pixel / d p_C (V, T, K, 2, 3): f / z on the image axes, - f p / z^2 along the optical axis.
     d_pC = torch.zeros(p_C.shape[:-1] + (2, 3), dtype=p_C.dtype)
-    d_pC[..., 0, 0], d_pC[..., 1, 1] = f[0] / z, f[1] / z
+    d_pC[..., 0, 0], d_pC[..., 1, 1] = f[..., 0] / z, f[..., 1] / z
     d_pC[..., :, 2] = -f * p_C[..., :2] / z[..., None] ** 2
     d_pC = share(confidence)[..., None, None] * d_pC
-    J_X = d_pC @ R_CW @ dpoints_W
+    J_X = d_pC @ R_CW[:, None, None] @ dpoints_W
     # A change d of the rotation vector turns p_WC by J_l(rotvec) d (world-frame turn).
-    d_rotvec = -d_pC @ skew(p_WC) @ left_jacobian(rotvec_CW)
-    return J_X, torch.cat([d_rotvec, d_pC], -1)
+    d_rotvec = -d_pC @ skew(p_WC) @ left_jacobian(rotvec_CW)[:, None, None]
+    # Each view's rows move with its own camera only.
+    J_camera = p_C.new_zeros(p_C.shape[:-1] + (2, 2, V, 3))
+    for v in range(V):
+        J_camera[v, ..., 0, v, :] = d_rotvec[v]
+        J_camera[v, ..., 1, v, :] = d_pC[v]
+    return _views_along_keypoints(J_X), _views_along_keypoints(J_camera.flatten(-3))
 
 
 def foot_velocity(foot_W: torch.Tensor, probability: torch.Tensor, rate: float) -> torch.Tensor:

@@ -1,0 +1,168 @@
+"""Several videos' keypoints on one clock: offsets given or estimated, the overlap, one rate.
+
+A video's offset is how much later in it the same moment comes than in the first video, in
+seconds: an offset of 0.2 s means its frame at 0.2 s shows what the first video shows at
+0 s. Videos of the same length and frame rate, with no offsets, are taken as synchronised.
+The estimate (the approach Pose2Sim documents) cross-correlates the keypoints' vertical speeds
+in the image, which a person's steps, squats and rises make alike in every view of an upright
+camera. All views are then resampled onto the slowest one's frames within their overlap.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from drakecap.errors import DrakecapError
+from drakecap.io.keypoints_file import LANDMARK_NAMES as N
+from drakecap.io.keypoints_file import Keypoints
+
+MIN_OVERLAP_FRAMES = 10
+# The estimate searches offsets up to this share of the shorter clip: beyond it too little of
+# the motion overlaps for a correlation to mean anything.
+MAX_LAG_SHARE = 0.5
+# Correlations this close to the best count as equally good (see _best_lag).
+SAME_PEAK = 0.05
+# The landmarks whose vertical speed is compared: the trunk and legs (hands wave on their own).
+MOVING = [N.index(f"{side}_{part}") for side in ("left", "right")
+          for part in ("shoulder", "hip", "knee", "ankle", "heel")]
+
+
+@dataclass
+class Synchronised:
+    """The views on the first video's clock: keypoints (V, each on the same times), offsets_s (V,)
+    as defined above, how ("equal length and rate", "given", "estimated") and, where estimated,
+    each offset's correlation (V,)."""
+
+    keypoints: list
+    offsets_s: list
+    how: str
+    correlation: list | None = None
+
+
+def parse_offsets(values: list[str], count: int) -> list[str]:
+    """--offsets as given: one per video, frames (an integer) or seconds (a number ending in s)."""
+    if len(values) != count:
+        raise DrakecapError(f"--offsets gives {len(values)} values for {count} videos: give one per video")
+    for value in values:
+        try:
+            float(value[:-1] if value.endswith("s") else value)
+        except ValueError:
+            raise DrakecapError(f"--offsets {value!r}: give frames (12) or seconds (0.2s)") from None
+    return list(values)
+
+
+def synchronise(views: list[Keypoints], offsets: list[str] | None = None, auto: bool = False) -> Synchronised:
+    """The views (each a video's keypoints) on one clock and at one rate; `offsets` as
+    parse_offsets checks them, or `auto` to estimate them."""
+    rates = [_rate(k) for k in views]
+    if offsets is not None:
+        offsets_s = [float(o[:-1]) if o.endswith("s") else float(o) / rate for o, rate in zip(offsets, rates)]
+        offsets_s = [o - offsets_s[0] for o in offsets_s]
+        how, correlation = "given", None
+    elif auto:
+        offsets_s, correlation = estimate_offsets(views)
+        how = "estimated from the keypoints' vertical speeds"
+    else:
+        if len({len(k.times) for k in views}) > 1 or max(rates) - min(rates) > 0.01 * max(rates):
+            raise DrakecapError("the videos differ in length or frame rate ("
+                                + ", ".join(f"{len(k.times)} frames at {r:.2f} fps" for k, r in zip(views, rates))
+                                + "): give --offsets, or --sync auto to estimate them")
+        offsets_s, how, correlation = [0.0] * len(views), "equal length and frame rate", None
+    starts = [k.times[0] - o for k, o in zip(views, offsets_s)]
+    ends = [k.times[-1] - o for k, o in zip(views, offsets_s)]
+    slowest = int(np.argmin(rates))
+    grid = views[slowest].times - offsets_s[slowest]
+    half_frame = 0.5 / max(rates)
+    grid = grid[(grid >= max(starts) - half_frame) & (grid <= min(ends) + half_frame)]
+    if len(grid) < MIN_OVERLAP_FRAMES:
+        raise DrakecapError(f"the videos overlap in {len(grid)} frames with these offsets "
+                            f"({', '.join(f'{o:+.2f} s' for o in offsets_s)}): at least {MIN_OVERLAP_FRAMES} "
+                            "are needed; check that they film the same take")
+    resampled = [_resample(k, grid + o, grid) for k, o in zip(views, offsets_s)]
+    return Synchronised(resampled, [round(o, 4) for o in offsets_s], how, correlation)
+
+
+def estimate_offsets(views: list[Keypoints]) -> tuple[list[float], list[float]]:
+    """Each view's offset (s) against the first, and the correlation it reached (1 for the first)."""
+    rate = min(_rate(k) for k in views)
+    signals = [_vertical_speed(k, rate) for k in views]
+    offsets, correlations = [0.0], [1.0]
+    for keypoints, signal in zip(views[1:], signals[1:]):
+        lag, r = _best_lag(signals[0], signal, int(MAX_LAG_SHARE * min(len(signals[0]), len(signal))))
+        # The signals start at each clip's first frame.
+        offsets.append(lag / rate + float(keypoints.times[0] - views[0].times[0]))
+        correlations.append(round(r, 3))
+    return offsets, correlations
+
+
+def _vertical_speed(keypoints: Keypoints, rate: float) -> np.ndarray:
+    """(n,) the mean vertical image speed of MOVING on a grid at `rate` from the clip's first
+    frame, in body heights (the landmarks' box) per second; 0 where no person was seen."""
+    grid = keypoints.times[0] + np.arange(int((keypoints.times[-1] - keypoints.times[0]) * rate) + 1) / rate
+    y = keypoints.pixels[:, MOVING, 1].astype(float)
+    seen = keypoints.usable[:, None] & np.isfinite(y)
+    size = np.nanmedian(keypoints.box[keypoints.usable, 3] - keypoints.box[keypoints.usable, 1]) \
+        if keypoints.usable.any() else 1.0
+    columns = []
+    for j in range(len(MOVING)):
+        ok = seen[:, j]
+        columns.append(np.interp(grid, keypoints.times[ok], y[ok, j]) if ok.sum() >= 2 else np.zeros(len(grid)))
+    speed = np.gradient(np.mean(columns, axis=0)) * rate / max(size, 1.0)
+    near_seen = np.interp(grid, keypoints.times, keypoints.usable.astype(float)) > 0.5
+    return np.where(near_seen, speed, 0.0)
+
+
+def _best_lag(a: np.ndarray, b: np.ndarray, max_lag: int) -> tuple[int, float]:
+    """The lag L (samples) with b[i + L] most like a[i], and the normalised correlation there:
+    of lags that correlate about as well as the best (within SAME_PEAK), the smallest, since a
+    periodic motion (steps, repeated squats) correlates at every period, and videos of one take
+    start close together."""
+    lags, values = [], []
+    for lag in range(-max_lag, max_lag + 1):
+        i0, i1 = max(0, -lag), min(len(a), len(b) - lag)
+        if i1 - i0 < MIN_OVERLAP_FRAMES:
+            continue
+        x, y = a[i0:i1] - a[i0:i1].mean(), b[i0 + lag:i1 + lag] - b[i0 + lag:i1 + lag].mean()
+        denominator = np.sqrt((x * x).sum() * (y * y).sum())
+        lags.append(lag)
+        values.append(float((x * y).sum() / denominator) if denominator > 0 else -1.0)
+    if not lags:
+        return 0, 0.0
+    lags, values = np.array(lags), np.array(values)
+    near = np.flatnonzero(values >= values.max() - SAME_PEAK)
+    # Peaks only: a lag next to the best correlates nearly as well without being another period.
+    peaks = [i for i in near if (i == 0 or values[i] >= values[i - 1]) and (i == len(values) - 1
+                                                                          or values[i] >= values[i + 1])]
+    chosen = min(peaks, key=lambda i: abs(lags[i]))
+    return int(lags[chosen]), float(values[chosen])
+
+
+def _rate(keypoints: Keypoints) -> float:
+    return 1.0 / float(np.median(np.diff(keypoints.times))) if len(keypoints.times) > 1 else 30.0
+
+
+def _resample(keypoints: Keypoints, at: np.ndarray, times: np.ndarray) -> Keypoints:
+    """keypoints at its own times `at`, given the common `times`: landmarks interpolated
+    between the frames either side, usable where both are."""
+    source = keypoints.times
+    after = np.searchsorted(source, at).clip(1, len(source) - 1)
+    before = after - 1
+    share = np.clip((at - source[before]) / np.maximum(source[after] - source[before], 1e-9), 0.0, 1.0)
+    # Within a thousandth of a frame of one: that frame alone (same-rate videos stay exact).
+    share = np.where(share < 1e-3, 0.0, np.where(share > 1 - 1e-3, 1.0, share))
+
+    def mix(values):
+        w = share.reshape((-1,) + (1,) * (values.ndim - 1))
+        lower, upper = values[before].astype(float), values[after].astype(float)
+        return np.where(w == 0, lower, np.where(w == 1, upper, (1 - w) * lower + w * upper))
+
+    usable = np.where(share == 0, keypoints.usable[before], np.where(
+        share == 1, keypoints.usable[after], keypoints.usable[before] & keypoints.usable[after]))
+    nearest = np.where(share < 0.5, before, after)
+    return dataclasses.replace(keypoints, times=times.copy(), frame_index=keypoints.frame_index[nearest],
+                               pixels=mix(keypoints.pixels), world=mix(keypoints.world), box=mix(keypoints.box),
+                               presence=mix(keypoints.presence), usable=usable,
+                               reason=keypoints.reason[nearest])
