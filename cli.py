@@ -95,13 +95,17 @@ def _refine(args) -> None:
 
     report = run_refine(args.keypoints, args.camera, args.height, args.out, activity=args.activity,
                         config_path=args.config, refine=not args.no_refine, progress=not args.quiet,
-                        threads=args.threads, extrinsics=not args.ignore_extrinsics).report
+                        threads=args.threads, extrinsics=not args.ignore_extrinsics, offsets=args.offsets,
+                        sync_auto=args.sync == "auto", refine_extrinsics=args.refine_extrinsics).report
     error = report["final"]["reprojection_px"]
     what = "refined" if report["refined"] else "initial estimate (--no-refine)"
     swapped = report["sides_swapped_frames"]
     swaps = (f"; left and right put back in {swapped['upper_body']} frames (upper body) and "
              f"{swapped['legs']} (legs), where the detector had turned the person round"
              if any(swapped.values()) else "")
+    if "sync" in report:
+        print(f"{len(report['views'])} views; offsets {', '.join(f'{o:+.3f}' for o in report['sync']['offsets_s'])} s "
+              f"({report['sync']['how']})")
     print(f"{what}: {report['frames']} frames, reprojection error {error['mean']:.1f} px mean "
           f"(initial {report['initial']['reprojection_px']['mean']:.1f}), {report['wall_time_s']:.1f} s{swaps}; "
           f"results in {args.out}")
@@ -119,7 +123,7 @@ def _process(args) -> None:
         elif not args.quiet:
             print(message, flush=True)
 
-    summary = run_process(args.video, args.out, process_options(args),
+    summary = run_process(args.video if len(args.video) > 1 else args.video[0], args.out, process_options(args),
                           progress=not (args.quiet or args.log_json), log=log)
     flags = "; ".join(f["flag"] for f in summary["flags"]) or "none"
     log(f"activity {summary['activity']['name']}; quality flags: {flags}; summary in "
@@ -135,7 +139,8 @@ def process_options(args):
                           window=tuple(args.window) if args.window else None,
                           extrinsics=not args.ignore_extrinsics, dynamics=not args.no_dynamics,
                           muscles=not args.no_muscles, first=args.first, last=args.last, force=args.force,
-                          threads=args.threads)
+                          threads=args.threads, offsets=tuple(args.offsets) if args.offsets else None,
+                          sync_auto=args.sync == "auto", refine_extrinsics=args.refine_extrinsics)
 
 
 def _batch(args) -> int:
@@ -223,6 +228,19 @@ TORCH_THREADS = "Torch and OpenCV"
 ALL_THREADS = "Torch, OpenCV and NumPy's BLAS, in every stage"
 
 
+def _sync_options(command: argparse.ArgumentParser) -> None:
+    """The options of several cameras, which `refine` and `process` share."""
+    command.add_argument("--offsets", nargs="+", metavar="OFFSET",
+                         help="several videos: per video, how much later in it the same moment comes than in "
+                              "the first, in frames (12) or seconds (0.2s); default: none, for videos of equal "
+                              "length and frame rate")
+    command.add_argument("--sync", choices=["auto"],
+                         help="several videos: estimate the offsets from the keypoints' vertical speeds")
+    command.add_argument("--refine-extrinsics", action="store_true",
+                         help="let calibrated cameras move a little with the body (held at the calibration "
+                              "otherwise)")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="drakecap", description="3D biomechanics from one smartphone video: joint angles, ground "
@@ -301,8 +319,10 @@ def _parser() -> argparse.ArgumentParser:
     _outputs(keypoints, _keypoints, TORCH_THREADS)
 
     refine = commands.add_parser("refine", help="keypoints -> refined 3D body and virtual markers")
-    refine.add_argument("keypoints", help="drakecap keypoints' OUT/keypoints.npz")
-    refine.add_argument("--camera", required=True, help="drakecap keypoints' OUT/camera.yaml")
+    refine.add_argument("keypoints", nargs="+", help="drakecap keypoints' OUT/keypoints.npz; several, one per "
+                        "calibrated camera, to refine from all views")
+    refine.add_argument("--camera", required=True, nargs="+",
+                        help="drakecap keypoints' OUT/camera.yaml, one per keypoints file, in their order")
     refine.add_argument("--height", type=float, required=True, help="subject height (m)")
     refine.add_argument("--activity", default="other", choices=ACTIVITIES,
                         help="selects the weights in configs/ (default other)")
@@ -312,15 +332,19 @@ def _parser() -> argparse.ArgumentParser:
     refine.add_argument("--ignore-extrinsics", action="store_true",
                         help="estimate the floor and the vertical from the body even where the camera file "
                              "has a calibration's extrinsics")
+    _sync_options(refine)
     _outputs(refine, _refine, TORCH_THREADS)
 
     process = commands.add_parser("process", help="video -> kinematics and kinetics, every stage")
-    process.add_argument("video", help="the video")
+    process.add_argument("video", nargs="+", help="the video; or several, of one take by calibrated cameras "
+                         "(with --calibration)")
     process.add_argument("--height", type=float, required=True, help="subject height (m)")
     process.add_argument("--mass", type=float, required=True, help="subject mass (kg)")
     process.add_argument("--activity", choices=ACTIVITIES,
                          help="default: detected from the motion")
-    process.add_argument("--intrinsics", help="camera calibration file (see drakecap keypoints)")
+    process.add_argument("--intrinsics", "--calibration", dest="intrinsics",
+                         help="camera calibration file (see drakecap keypoints); several videos: one file with "
+                              "every camera, matched to the videos by name, else by order")
     process.add_argument("--device", help="phone model for intrinsics, e.g. iPhone13,3")
     process.add_argument("--person", metavar="X,Y", help="follow the person nearest this pixel")
     process.add_argument("--ignore-extrinsics", action="store_true",
@@ -336,6 +360,7 @@ def _parser() -> argparse.ArgumentParser:
                          help="stop after this stage")
     process.add_argument("--force", action="store_true", help="rerun stages even if up to date")
     process.add_argument("--log-json", action="store_true", help="log lines as JSON, no progress bars")
+    _sync_options(process)
     _outputs(process, _process, ALL_THREADS)
 
     batch = commands.add_parser("batch", help="a study: every video of a manifest through process")

@@ -45,7 +45,7 @@ from drakecap.pipeline import STAMP, file_hash, pending_stage
 from drakecap.solvers.scaling import check_subject
 
 COLUMNS = ("id", "video", "height", "mass", "activity", "intrinsics", "device", "person", "window",
-           "ignore_extrinsics")
+           "ignore_extrinsics", "calibration", "offsets", "sync", "refine_extrinsics")
 # A yes/no column's words, either case.
 YES, NO = ("yes", "true", "1"), ("no", "false", "0", "")
 REQUIRED = COLUMNS[:4]
@@ -66,19 +66,24 @@ _STOP = threading.Event()
 
 @dataclass(frozen=True)
 class Task:
-    """One manifest row: a video (its path absolute) and how to process it (its calibration's
-    path absolute)."""
+    """One manifest row: a video, or several of one take (their paths absolute), and how to
+    process them (their calibration's path absolute)."""
 
     id: str
-    video: str
+    videos: tuple[str, ...]
     options: ProcessOptions
+
+    @property
+    def video(self):
+        """What `run_process` takes: the one video's path, or the list of several."""
+        return self.videos[0] if len(self.videos) == 1 else list(self.videos)
 
     def for_batch(self, batch: "BatchOptions") -> ProcessOptions:
         """The row's options with the batch's stage selection."""
         return replace(self.options, last=batch.last, dynamics=batch.dynamics, muscles=batch.muscles)
 
     def command(self, folder: Path, batch: "BatchOptions") -> list[str]:
-        return [sys.executable, "-m", "drakecap.app.cli", "process", self.video, *self.for_batch(batch).arguments(),
+        return [sys.executable, "-m", "drakecap.app.cli", "process", *self.videos, *self.for_batch(batch).arguments(),
                 "-o", str(folder), "--log-json"]
 
 
@@ -178,19 +183,37 @@ def _task(row: dict, folder: Path) -> tuple[Task | None, list[str]]:
     values = {key: (str(value).strip() if value is not None else "") for key, value in row.items() if key}
     if isinstance(row.get("person"), list):
         values["person"] = ",".join(str(v) for v in row["person"])
-    if isinstance(row.get("window"), list):
-        values["window"] = " ".join(str(v) for v in row["window"])
-    problems = [f"no {name}" for name in REQUIRED if not values.get(name)]
+    for name, joint in (("window", " "), ("video", ";"), ("offsets", " ")):
+        if isinstance(row.get(name), list):
+            values[name] = joint.join(str(v) for v in row[name])
+    if values.get("calibration") and values.get("intrinsics"):
+        problems = ["give intrinsics or calibration, not both"]
+    else:
+        problems = []
+    values["intrinsics"] = values.get("intrinsics") or values.get("calibration", "")
+    problems += [f"no {name}" for name in REQUIRED if not values.get(name)]
     identifier = values.get("id", "")
     if identifier and (not ID_PATTERN.fullmatch(identifier) or identifier in RESERVED):
         problems.append(f"id {identifier!r} cannot name a folder (letters, digits, '.', '_', '-')")
     files = {}
+    videos = []
     for name in ("video", "intrinsics"):
-        if values.get(name):
-            file = (folder / values[name]).resolve()
+        # Several videos of one take: their paths separated by ';' (a list in YAML).
+        for given in (re.split(r"\s*;\s*", values[name]) if name == "video" else [values[name]]) \
+                if values.get(name) else []:
+            file = (folder / given).resolve()
             if not file.is_file():
-                problems.append(f"{name} {values[name]}: no such file")
+                problems.append(f"{name} {given}: no such file")
             files[name] = str(file)
+            if name == "video":
+                videos.append(str(file))
+    if len(videos) > 1 and not values.get("intrinsics"):
+        problems.append(f"{len(videos)} videos need a calibration (with every camera)")
+    offsets = re.split(r"[\s;,]+", values["offsets"]) if values.get("offsets") else None
+    if offsets is not None and len(offsets) != len(videos):
+        problems.append(f"offsets {values['offsets']!r}: give one per video")
+    if values.get("sync", "") not in ("", "auto"):
+        problems.append(f"sync {values['sync']!r}: the only estimate is auto")
     numbers = {}
     for name in ("height", "mass"):
         try:
@@ -218,14 +241,22 @@ def _task(row: dict, folder: Path) -> tuple[Task | None, list[str]]:
             assert len(window) == 2 and 0 <= window[0] < window[1]
         except (ValueError, AssertionError):
             problems.append(f"window {values['window']!r}: give START-END in seconds, END after START")
-    ignore = values.get("ignore_extrinsics", "").lower()
-    if ignore not in YES + NO:
-        problems.append(f"ignore_extrinsics {values['ignore_extrinsics']!r}: give yes or no")
+    flags = {}
+    for name in ("ignore_extrinsics", "refine_extrinsics"):
+        flags[name] = values.get(name, "").lower()
+        if flags[name] not in YES + NO:
+            problems.append(f"{name} {values[name]!r}: give yes or no")
     if problems:
         return None, problems
-    return Task(id=identifier, video=files["video"], options=ProcessOptions(
-        height=numbers["height"], mass=numbers["mass"], activity=activity, calibration=files.get("intrinsics"),
-        device=values.get("device") or None, person=person, window=window, extrinsics=ignore not in YES)), []
+    try:
+        options = ProcessOptions(
+            height=numbers["height"], mass=numbers["mass"], activity=activity, calibration=files.get("intrinsics"),
+            device=values.get("device") or None, person=person, window=window,
+            extrinsics=flags["ignore_extrinsics"] not in YES, offsets=tuple(offsets) if offsets else None,
+            sync_auto=values.get("sync") == "auto", refine_extrinsics=flags["refine_extrinsics"] in YES)
+    except DrakecapError as error:
+        return None, [str(error)]
+    return Task(id=identifier, videos=tuple(videos), options=options), []
 
 
 def run_batch(manifest, out_dir, *, workers: int | None = None, options: BatchOptions = BatchOptions(),
@@ -381,7 +412,7 @@ def _skipped(task: Task, folder: Path, options: BatchOptions) -> Result | None:
 
 def _signature(task: Task, options: BatchOptions) -> str:
     """Of everything a video's result depends on: the row, its files' contents, the version."""
-    inputs = [__version__, asdict(task), file_hash(task.video), file_hash(task.options.calibration),
+    inputs = [__version__, asdict(task), [file_hash(v) for v in task.videos], file_hash(task.options.calibration),
               options.last, options.dynamics, options.muscles]
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 

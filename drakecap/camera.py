@@ -177,6 +177,38 @@ def read_calibration(path, name: str | None = None) -> Camera:
         raise DrakecapError(f"{path}: not a calibration drakecap can read ({_reason(error)})") from None
 
 
+def calibration_names(path) -> list[str]:
+    """The names of the cameras a calibration file holds, in its order (one unnamed camera: [""])."""
+    path = Path(path)
+    if not path.is_file():
+        raise DrakecapError(f"{path}: no such calibration file")
+    suffixes = "".join(path.suffixes).lower()
+    text = path.read_text(errors="replace")
+    try:
+        if suffixes.endswith(".toml"):
+            return list(_toml_cameras(tomllib.loads(text)))
+        if ".qca" in suffixes or "<calibration" in text[:500]:
+            return [c.get("serial") for c in parse_xml(path).iter("camera")]
+    except (tomllib.TOMLDecodeError, ValueError) as error:
+        raise DrakecapError(f"{path}: not a calibration drakecap can read ({_reason(error)})") from None
+    return [""]
+
+
+def match_cameras(path, videos) -> tuple[list[str], str]:
+    """Each video's camera in a calibration of several: by name where every video's file name
+    names a camera of its own (as `_pick` matches them), else by order. -> the names, and how."""
+    names = calibration_names(path)
+    if len(names) < len(videos):
+        raise DrakecapError(f"{path} holds {len(names)} camera{'s' * (len(names) != 1)} "
+                            f"({', '.join(n for n in names if n) or 'unnamed'}) for {len(videos)} videos: "
+                            "a camera is missing")
+    by_name = [next((n for n in names if n and (n.lower() == Path(v).stem.lower()
+                                                 or n.lower() in Path(v).stem.lower())), None) for v in videos]
+    if None not in by_name and len(set(by_name)) == len(by_name):
+        return by_name, "by name"
+    return names[:len(videos)], "by order (" + ", ".join(f"{Path(v).name}: {n}" for v, n in zip(videos, names)) + ")"
+
+
 def _reason(error: Exception) -> str:
     """One line of a parser's complaint: YAML's and OpenCV's run over several lines."""
     if isinstance(error, yaml.MarkedYAMLError) and error.problem_mark is not None:
@@ -197,8 +229,12 @@ def _pick(cameras: dict, name: str | None, path: Path):
     raise DrakecapError(f"{path} holds cameras {', '.join(cameras)}; say which with --camera-name")
 
 
+def _toml_cameras(data: dict) -> dict:
+    return {v.get("name", k): v for k, v in data.items() if isinstance(v, dict) and "matrix" in v}
+
+
 def _from_toml(data: dict, name: str | None, path: Path) -> Camera:
-    cameras = {v.get("name", k): v for k, v in data.items() if isinstance(v, dict) and "matrix" in v}
+    cameras = _toml_cameras(data)
     key, cam = _pick(cameras, name, path)
     width, height = (int(v) for v in cam["size"])
     distortion = np.zeros(5)

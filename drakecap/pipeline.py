@@ -27,9 +27,11 @@ from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, folder_lock, write_json
 from drakecap.io.video import check_person, video_info
 from drakecap.options import ProcessOptions
-from drakecap.io.layout import PAGES, ProcessFolder
+from drakecap.camera import match_cameras
+from drakecap.sync import MIN_OVERLAP_FRAMES, parse_offsets
+from drakecap.io.layout import PAGES, VIEWS_FILE, ProcessFolder
 from drakecap.models.skeleton import SKELETON_FILE
-from drakecap.quality import current_stages, flag, muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
+from drakecap.quality import camera_views, current_stages, flag, muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
 from drakecap.solvers.scaling import check_subject
 
 STAMP = "stage.json"
@@ -37,7 +39,8 @@ STAMP = "stage.json"
 
 def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = True, log=print,
                 dry_run: bool = False) -> dict:
-    """Runs the stages of `options` (ProcessOptions: from `first` to `last`, default all);
+    """Runs the stages of `options` (ProcessOptions: from `first` to `last`, default all) on
+    `video` (a path, or a list of several calibrated, synchronised videos of one take);
     returns the summary. Its `window` (s from the video's first frame) is what the dynamics
     simulates, else it is chosen. `dry_run` runs nothing and writes nothing: it raises
     WouldRun at the first stage that would run (see pending_stage)."""
@@ -52,15 +55,19 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
     height, mass, window = options.height, options.mass, options.window
     check_subject(mass, height)
     check_output_folder(out_dir)
-    video, out = Path(video), Path(out_dir)
+    videos = [Path(v) for v in (video if isinstance(video, (list, tuple)) else [video])]
+    out = Path(out_dir)
     stages = _selected(options.first, options.last, options.dynamics, options.muscles)
+    views = _views(videos, options)
     # Before any stage: a folder, a file that is not a video, a still image, a window past the end.
-    info = video_info(video)
-    last_frame_s = (info.frame_count - 1) / info.fps
-    if window is not None and info.frame_count > 0 and window[1] > last_frame_s + 0.5 / info.fps:
-        raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s ends after the video's last frame "
-                            f"(at {last_frame_s:.2f} s)")
-    check_person(options.person, info)
+    infos = [video_info(path) for path in videos]
+    _check_overlap(videos, infos, options)
+    for path, info in zip(videos, infos):
+        last_frame_s = (info.frame_count - 1) / info.fps
+        if window is not None and info.frame_count > 0 and window[1] > last_frame_s + 0.5 / info.fps:
+            raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s ends after the video's last frame "
+                                f"(at {last_frame_s:.2f} s{f', {path.name}' if len(videos) > 1 else ''})")
+        check_person(options.person, info)
     # A stage after --to is not reached; one before --from is read from its stamp.
     reached = {name: name in STAGES[:STAGES.index(stages[-1]) + 1] for name in ("dynamics", "muscles")}
     wanted = {"dynamics": options.dynamics, "muscles": options.dynamics and options.muscles}
@@ -76,7 +83,7 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
         if not dry_run:
             lock.enter_context(folder_lock(out))
         calibration, device, person = options.calibration, options.device, options.person
-        summary = {"inputs": {"video": str(video.resolve()), "height_m": height, "mass_kg": mass,
+        summary = {"inputs": {"video": str(videos[0].resolve()), "height_m": height, "mass_kg": mass,
                               "calibration": str(calibration) if calibration else None, "device": device,
                               "activity": options.activity},
                    "versions": _versions(), "stages": {}, "flags": []}
@@ -111,21 +118,40 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
             for page in PAGES:
                 (out / page).unlink(missing_ok=True)
 
-        stage("keypoints", {"video": file_hash(video), "calibration": file_hash(calibration),
-                            "device": device, "person": person},
-              lambda folder: run_keypoints(video, folder, calibration=calibration, device=device,
-                                           person=person, overlay=True, progress=progress,
-                                           threads=options.threads))
+        if len(videos) > 1:
+            summary["inputs"]["videos"] = [str(v.resolve()) for v in videos]
+            summary["inputs"]["cameras"] = {"names": [name for name, _ in views], "matched": views.how}
+
+        def keypoints(folder):
+            # Several videos: each its own folder, named after its camera, in the videos' order.
+            from drakecap.pose.blazepose import BlazePose
+
+            model = BlazePose()                           # built once, for every video
+            for path, (name, subfolder) in zip(videos, views):
+                run_keypoints(path, folder / subfolder if subfolder else folder, calibration=calibration,
+                              device=device, camera_name=name, person=person, overlay=True,
+                              progress=progress, threads=options.threads, model=model)
+            if len(videos) > 1:
+                write_json(folder / VIEWS_FILE, [subfolder for _, subfolder in views])
+
+        stage("keypoints", {"video": [file_hash(v) for v in videos] if len(videos) > 1 else file_hash(videos[0]),
+                            "calibration": file_hash(calibration), "device": device, "person": person,
+                            **({"cameras": [name for name, _ in views]} if len(videos) > 1 else {})}, keypoints)
         layout = ProcessFolder(out)
         chosen, evidence = detect_activity(layout.keypoints, options.activity)
         summary["activity"] = {"name": chosen, "evidence": evidence}
         log(f"activity: {chosen} ({evidence})")
-        stage("refine", {"keypoints": file_hash(layout.keypoints), "camera": file_hash(layout.camera),
+        one = len(videos) == 1
+        stage("refine", {"keypoints": file_hash(layout.keypoints) if one else [file_hash(k) for k in layout.view_keypoints],
+                         "camera": file_hash(layout.camera) if one else [file_hash(c) for c in layout.view_cameras],
                          "height": height, "activity": chosen, "config": _config_hash(chosen, "refine"),
-                         "extrinsics": options.extrinsics},
-              lambda folder: run_refine(layout.keypoints, layout.camera, height,
+                         "extrinsics": options.extrinsics,
+                         **({} if one else {"offsets": options.offsets, "sync_auto": options.sync_auto,
+                                            "refine_extrinsics": options.refine_extrinsics})},
+              lambda folder: run_refine(layout.view_keypoints, layout.view_cameras, height,
                                         folder, activity=chosen, progress=progress, threads=options.threads,
-                                        extrinsics=options.extrinsics))
+                                        extrinsics=options.extrinsics, offsets=options.offsets,
+                                        sync_auto=options.sync_auto, refine_extrinsics=options.refine_extrinsics))
         # The height given is the model's stature, which the %BW*ht outcomes divide by.
         stage("ik", {"markers": file_hash(layout.markers), "static": file_hash(layout.static),
                      "mass": mass, "height": height},
@@ -194,6 +220,8 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
         if failure is not None:
             failed = "muscles" if "error" in summary["stages"].get("muscles", {}) else "dynamics"
             summary["flags"].append(flag(f"{failed} failed", error=str(failure)))
+        if "refine" in current_stages(summary) and camera_views(layout):
+            summary["cameras"] = camera_views(layout)
         summary["outcomes"] = outcomes(layout, dynamics and failure is None)
         if muscles and failure is None:
             summary["muscles"] = muscle_outcomes(layout)
@@ -214,6 +242,65 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
         raise
     finally:
         lock.close()
+
+
+class _Views(list):
+    """Several videos' (camera name, keypoints subfolder) in their order, and how the cameras
+    were matched to them; one video's [(None, "")]."""
+
+    how: str = ""
+
+
+def _views(videos: list[Path], options: ProcessOptions) -> _Views:
+    """Checked before any stage: several videos need one calibration with a camera (and its
+    extrinsics) for each, and a readable file each."""
+    from drakecap.camera import read_calibration
+
+    views = _Views()
+    if len(videos) == 1:
+        if options.offsets is not None or options.sync_auto:
+            raise DrakecapError("--offsets and --sync are for several videos of one take")
+        views.append((None, ""))
+        return views
+    if options.calibration is None:
+        raise DrakecapError(f"{len(videos)} videos need --calibration: a file with every camera's "
+                            "intrinsics and extrinsics")
+    if options.offsets is not None:
+        parse_offsets(list(options.offsets), len(videos))
+    names, views.how = match_cameras(options.calibration, videos)
+    for path, name in zip(videos, names):
+        if read_calibration(options.calibration, name).R_CW is None:
+            raise DrakecapError(f"{options.calibration}: camera {name or path.name} has no extrinsics; several "
+                                "videos need where each camera stands")
+    used = set()
+    for path, name in zip(videos, names):
+        subfolder = name or path.stem
+        while subfolder in used:
+            subfolder += "_"
+        used.add(subfolder)
+        views.append((name, subfolder))
+    return views
+
+
+def _check_overlap(videos: list[Path], infos, options: ProcessOptions) -> None:
+    """Several videos, before any stage: without offsets they must be of one length and rate
+    (as drakecap.sync takes them), with offsets they must overlap."""
+    if len(videos) == 1 or options.sync_auto:
+        return
+    if options.offsets is None:
+        if len({i.frame_count for i in infos}) > 1 or max(i.fps for i in infos) - min(i.fps for i in infos) \
+                > 0.01 * max(i.fps for i in infos):
+            raise DrakecapError("the videos differ in length or frame rate (" + ", ".join(
+                f"{p.name}: {i.frame_count} frames at {i.fps:.2f} fps" for p, i in zip(videos, infos))
+                + "): give --offsets, or --sync auto to estimate them")
+        return
+    offsets = [float(o[:-1]) if o.endswith("s") else float(o) / i.fps for o, i in zip(options.offsets, infos)]
+    starts = [-(o - offsets[0]) for o in offsets]
+    ends = [s + (i.frame_count - 1) / i.fps for s, i in zip(starts, infos)]
+    overlap = min(ends) - max(starts)
+    if overlap * min(i.fps for i in infos) < MIN_OVERLAP_FRAMES - 1:
+        raise DrakecapError(f"with --offsets {' '.join(options.offsets)} the videos overlap "
+                            f"{max(overlap, 0.0):.2f} s: check that they film the same take")
 
 
 def replace_stage(out: Path, name: str, run, retire_pages, reported: bool = False) -> None:

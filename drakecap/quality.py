@@ -140,6 +140,23 @@ def unseen_spans(keypoints: Path, shortest_s: float = MIN_UNSEEN_S) -> list[list
     return spans
 
 
+def camera_views(out: ProcessFolder) -> dict | None:
+    """Several cameras: each view's reprojection error (px, mean), the offsets (s) that put
+    them on one clock and how they were found, and the spans (s) where a limb's keypoint had
+    fewer than two views; None for one camera (or no refinement yet)."""
+    if not out.refine_report.is_file():
+        return None
+    report = json.loads(out.refine_report.read_text())
+    if "views" not in report:
+        return None
+    errors = report["final"].get("reprojection_px_by_view", [])
+    return {"views": [{"camera": view["camera"], "reprojection_px": error["mean"],
+                       "keypoints_dropped_as_outliers": view["outlier_keypoints"]}
+                      for view, error in zip(report["views"], errors)],
+            "offsets_s": report["sync"]["offsets_s"], "synchronised": report["sync"]["how"],
+            "limb_in_fewer_than_two_views_s": report["frames_with_a_limb_in_fewer_than_two_views"]}
+
+
 def current_stages(summary: dict) -> set[str]:
     """The stages whose folders hold this run's results (run, or up to date): a stage after
     --to keeps what an earlier run left, which this run's flags and pages must not show."""

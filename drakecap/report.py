@@ -66,6 +66,14 @@ def write_report(out_dir, summary: dict) -> Path:
             f"{html.escape(_plain({k: v for k, v in f.items() if k not in ('flag', 'meaning')}))}</td>"
             f"<td class='note'>{html.escape(f.get('meaning', ''))}</td></tr>" for f in flags)
         + "</table>" if flags else "<p>none</p>"))
+    if summary.get("cameras"):
+        cameras = summary["cameras"]
+        sections.append(_table(f"Cameras ({len(cameras['views'])}, refined together)", {
+            **{f"view {k}: {view['camera']}": f"reprojection {view['reprojection_px']:.1f} px, offset "
+               f"{offset:+.3f} s, {view['keypoints_dropped_as_outliers']} keypoints dropped as outliers"
+               for k, (view, offset) in enumerate(zip(cameras["views"], cameras["offsets_s"]), 1)},
+            "synchronised": cameras["synchronised"],
+            "a limb seen by fewer than two views (s)": _plain(cameras["limb_in_fewer_than_two_views_s"]) or "never"}))
     if summary.get("outcomes"):
         sections.append(_table("Outcomes", _rows(summary["outcomes"])))
     if summary.get("repetitions"):

@@ -33,6 +33,8 @@ from drakecap.models.skeleton import Skeleton
 MARKER_COLOUR = Rgba(0.1, 0.6, 1.0, 1.0)
 GRF_COLOUR = Rgba(0.9, 0.2, 0.1, 0.9)
 SPHERE_COLOUR = Rgba(0.2, 0.8, 0.3, 0.6)
+CAMERA_COLOUR = Rgba(0.3, 0.3, 0.3, 1.0)
+FRUSTUM_DEPTH = 0.4            # m: each camera drawn as a pyramid this deep
 # Activation bands, each its own colour: Meshcat animates transforms and visibility, so a
 # muscle segment is drawn once per band and the band of its activation is the one shown.
 ACTIVATION_BANDS = (0.1, 0.3, 0.6)
@@ -55,7 +57,8 @@ def _paths(folder: Path, stages: set[str] | None = None) -> dict:
         raise DrakecapError(f"{folder}: no ik/model and ik/kinematics.mot (run drakecap process first)")
     simulated = found(out.simulated_kinematics)
     return {"model": out.model, "kinematics": simulated or out.kinematics, "grf": found(out.grf),
-            "activations": found(out.activations) if simulated else None, "markers": found(out.markers)}
+            "activations": found(out.activations) if simulated else None, "markers": found(out.markers),
+            "refined": found(out.refined)}
 
 
 def build_scene(folder, meshcat: Meshcat, stages: set[str] | None = None) -> float:
@@ -96,6 +99,8 @@ def build_scene(folder, meshcat: Meshcat, stages: set[str] | None = None) -> flo
         meshcat.SetProperty(default, "visible", False)
     for sphere in skeleton.contact.spheres:
         meshcat.SetObject(f"/drakecap/contact/{sphere.name}", Sphere(sphere.radius), SPHERE_COLOUR)
+    if paths["refined"]:
+        _camera_frustums(meshcat, paths["refined"])
     markers = read_trc(paths["markers"]) if paths["markers"] else None
     # The marker sample nearest each time, whichever way the two clocks round.
     marker_half_step = 0.5 * float(np.median(np.diff(markers.time))) if markers is not None and \
@@ -142,6 +147,24 @@ def build_scene(folder, meshcat: Meshcat, stages: set[str] | None = None) -> flo
     meshcat.StopRecording()
     meshcat.PublishRecording()
     return float(times[-1])
+
+
+def _camera_frustums(meshcat, refined_path: Path) -> None:
+    """Each camera of the refinement (refined.npz: R_CW, p_CW, K per camera) as a pyramid of
+    lines from its centre to its image's corners FRUSTUM_DEPTH away."""
+    with np.load(refined_path) as refined:
+        R_CW, p_CW, K = (refined["R_CW"].reshape(-1, 3, 3), refined["p_CW"].reshape(-1, 3),
+                         refined["K"].reshape(-1, 3, 3))
+    for v, (R, p, intrinsics) in enumerate(zip(R_CW, p_CW, K)):
+        centre = -R.T @ p
+        # The image's corners (the principal point at its middle), at the depth along the axis.
+        half = intrinsics[:2, 2] / intrinsics[[0, 1], [0, 1]]
+        corners_C = np.array([[sx * half[0], sy * half[1], 1.0] for sx, sy in
+                              ((-1, -1), (1, -1), (1, 1), (-1, 1))]) * FRUSTUM_DEPTH
+        corners_W = corners_C @ R + centre                     # R^T p_C, row-wise
+        start = np.vstack([np.tile(centre, (4, 1)), corners_W])
+        end = np.vstack([corners_W, np.roll(corners_W, -1, axis=0)])
+        meshcat.SetLineSegments(f"/drakecap/cameras/{v + 1}", start.T, end.T, 2.0, CAMERA_COLOUR)
 
 
 def _set_arrow(animation, frame, side, grf, t, weight):
@@ -222,6 +245,10 @@ def _legend(paths: dict) -> str:
     items = [swatch(SPHERE_COLOUR, "foot contact spheres")]
     if paths["markers"]:
         items.append(swatch(MARKER_COLOUR, "virtual markers from the video"))
+    if paths["refined"]:
+        with np.load(paths["refined"]) as refined:
+            count = len(refined["p_CW"].reshape(-1, 3))
+        items.append(swatch(CAMERA_COLOUR, f"the camera{'s' * (count > 1)}, {FRUSTUM_DEPTH:g} m deep", "0"))
     if paths["grf"]:
         items.append(swatch(GRF_COLOUR, f"ground reaction force per foot, from its centre of pressure "
                                         f"({METRES_PER_BODY_WEIGHT:g} m per body weight)", "0"))

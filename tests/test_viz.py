@@ -46,6 +46,30 @@ def test_export_html_writes_one_self_contained_file(processed, tmp_path, capsys)
     assert "ground reaction force" not in legend and "muscle activation" not in legend
 
 
+def test_each_camera_is_drawn_where_the_refinement_put_it(processed, tmp_path):
+    """Two cameras of a refined.npz, each a pyramid of lines from its centre (-R_CW^T p_CW)."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(processed, out)
+    R = np.stack([np.eye(3), np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])])
+    centres = np.array([[0.0, 0.0, -4.0], [-3.0, 0.5, 1.2]])
+    K = np.array([[1400.0, 0, 540], [0, 1400.0, 960], [0, 0, 1]])
+    np.savez(out / "refine" / "refined.npz", R_CW=R, p_CW=-np.einsum("vij,vj->vi", R, centres),
+             K=np.stack([K, K]))
+    assert main(["export-html", str(out), str(tmp_path / "viz.html")]) == 0
+    assert "the cameras, 0.4 m deep" in (tmp_path / "viz.html").read_text()
+    drawn = {c["path"]: c for c in _commands(tmp_path / "viz.html") if "/drakecap/cameras/" in str(c.get("path"))}
+    assert sorted(drawn) == ["/drakecap/cameras/1", "/drakecap/cameras/2"]
+    for v, path in enumerate(sorted(drawn)):
+        vertices = np.frombuffer(drawn[path]["object"]["geometries"][0]["data"]["attributes"]["position"]["array"].data,
+                                 np.float32).reshape(-1, 3)
+        # The first four segments start at the camera's centre.
+        np.testing.assert_allclose(vertices[0], centres[v], atol=1e-5)
+        depth = (vertices[1] - centres[v]) @ R[v][2]
+        assert depth == pytest.approx(0.4, abs=1e-5)
+
+
 def _commands(html_path) -> list[dict]:
     """The Meshcat commands a static export carries (base64 msgpack in data: URLs)."""
     import msgpack

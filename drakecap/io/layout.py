@@ -4,10 +4,12 @@ activity's windows) finds them through `ProcessFolder`."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 KEYPOINTS_FILE, CAMERA_FILE = "keypoints.npz", "camera.yaml"
 KEYPOINTS_REPORT, OVERLAY_FILE = "keypoints_report.json", "overlay.webm"
+VIEWS_FILE = "views.json"             # several videos: keypoints/<view>/ each, in the order this lists
 REFINED_FILE, MARKERS_FILE, STATIC_FILE = "refined.npz", "markers.trc", "static.trc"
 CONTACTS_FILE, REFINE_REPORT = "contacts.csv", "refine_report.json"
 MODEL_DIR, KINEMATICS_FILE, IK_REPORT = "model", "kinematics.mot", "ik_report.json"
@@ -38,22 +40,40 @@ class ProcessFolder:
     def window(self, repetition: int) -> "ProcessFolder":
         return ProcessFolder(self.root, repetition)
 
-    # keypoints/
+    # keypoints/: one video's files, or keypoints/<view>/ for each of several videos
+    @property
+    def views(self) -> list[Path]:
+        """Each video's keypoints folder, in the order of the videos."""
+        folder = self.stage("keypoints")
+        listed = folder / VIEWS_FILE
+        if listed.is_file():
+            return [folder / name for name in json.loads(listed.read_text())]
+        return [folder]
+
+    @property
+    def view_keypoints(self) -> list[Path]:
+        return [view / KEYPOINTS_FILE for view in self.views]
+
+    @property
+    def view_cameras(self) -> list[Path]:
+        return [view / CAMERA_FILE for view in self.views]
+
+    # The first (or only) video's: what the activity, the flags and the report look at.
     @property
     def keypoints(self) -> Path:
-        return self.stage("keypoints") / KEYPOINTS_FILE
+        return self.views[0] / KEYPOINTS_FILE
 
     @property
     def keypoints_report(self) -> Path:
-        return self.stage("keypoints") / KEYPOINTS_REPORT
+        return self.views[0] / KEYPOINTS_REPORT
 
     @property
     def camera(self) -> Path:
-        return self.stage("keypoints") / CAMERA_FILE
+        return self.views[0] / CAMERA_FILE
 
     @property
     def overlay(self) -> Path:
-        return self.stage("keypoints") / OVERLAY_FILE
+        return self.views[0] / OVERLAY_FILE
 
     # refine/
     @property
