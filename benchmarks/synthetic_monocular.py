@@ -38,7 +38,7 @@ import argparse
 import tempfile
 import time
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -154,7 +154,8 @@ OFFSET_LANDMARKS = [f"{side}_{part}" for side in ("left", "right") for part in (
 
 
 def phone(points_W: np.ndarray, condition: Condition, rng) -> tuple[Keypoints, Camera]:
-    """What the virtual phone sees: keypoints and the camera they were made with."""
+    """What the virtual phone sees: keypoints and the camera they were made with (its pose in
+    the lab's world too, as a calibration would give it)."""
     T = len(points_W)
     hips = points_W[:, [23, 24]]
     pelvis = hips.mean(1)
@@ -211,7 +212,7 @@ def phone(points_W: np.ndarray, condition: Condition, rng) -> tuple[Keypoints, C
     keypoints = Keypoints(np.arange(T) / RATE, np.arange(T), pixels, world, box, np.ones(T),
                           np.ones(T, bool), np.zeros(T, np.int8),
                           {"width": WIDTH, "height": HEIGHT, "fps": RATE})
-    return keypoints, Camera(WIDTH, HEIGHT, K, np.zeros(5), "virtual phone")
+    return keypoints, Camera(WIDTH, HEIGHT, K, np.zeros(5), "virtual phone", R_CW, -R_CW @ eye)
 
 
 def align(ours: np.ndarray, truth: np.ndarray):
@@ -244,17 +245,31 @@ class MonocularRun:
 
 
 def monocular_ik(folder: Path, trial: str, refine: bool, height: float, out: Path, condition: Condition,
-                 rng) -> MonocularRun:
+                 rng, azimuths: tuple[float, ...] | None = None) -> MonocularRun:
     """The phone's keypoints of a lab trial under `condition`, then `refine` (or `--no-refine`)
     and `ik --static-on-floor` as `process` runs them, into out/; the virtual markers are first
-    put on the lab's heading and origin on the floor (`align`), never its floor's height."""
+    put on the lab's heading and origin on the floor (`align`), never its floor's height.
+    `azimuths`: several calibrated phones at these azimuths (deg, as Condition's), each under
+    the rest of `condition` with noise of its own, refined together (their extrinsics given,
+    as a calibration would); the one phone gives its intrinsics only."""
     markers = resample(read_trc(folder / "MarkerData" / f"{trial}.trc"), RATE)
-    keypoints, camera = phone(keypoints_from_markers(markers), condition, rng)
-    keypoints.save(out / "keypoints.npz")
-    camera.save(out / "camera.yaml")
+    points = keypoints_from_markers(markers)
+    if azimuths is None:
+        keypoints, camera = phone(points, condition, rng)
+        keypoints.save(out / "keypoints.npz")
+        replace(camera, R_CW=None, p_CW=None).save(out / "camera.yaml")
+        keypoints_paths, camera_paths = out / "keypoints.npz", out / "camera.yaml"
+    else:
+        keypoints_paths, camera_paths = [], []
+        for k, azimuth in enumerate(azimuths):
+            keypoints, camera = phone(points, replace(condition, azimuth_deg=azimuth), rng)
+            keypoints_paths.append(out / f"keypoints_{k}.npz")
+            camera_paths.append(out / f"camera_{k}.yaml")
+            keypoints.save(keypoints_paths[-1])
+            camera.save(camera_paths[-1])
     activity = next((v for k, v in ACTIVITY.items() if trial.lower().startswith(k)), "other")
     start = time.perf_counter()
-    report = run_refine(out / "keypoints.npz", out / "camera.yaml", height, out / "refine",
+    report = run_refine(keypoints_paths, camera_paths, height, out / "refine",
                         activity=activity, refine=refine, progress=False).report
     refine_s = time.perf_counter() - start
     # The monocular world's heading and origin are its own: align the virtual markers with the
@@ -275,8 +290,8 @@ def monocular_ik(folder: Path, trial: str, refine: bool, height: float, out: Pat
 
 
 def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path, condition: Condition,
-             rng) -> dict:
-    run = monocular_ik(folder, trial, refine, reference["height"], out, condition, rng)
+             rng, azimuths: tuple[float, ...] | None = None) -> dict:
+    run = monocular_ik(folder, trial, refine, reference["height"], out, condition, rng, azimuths)
     ours, report, refine_s, marker_error = run.ik.solution, run.report, run.refine_s, run.marker_error_m
     n = len(ours.time)
     truth = reference["ik"].solution
@@ -312,77 +327,95 @@ def reference_ik(folder: Path, trial: str, out: Path) -> dict:
     return {"height": height, "ik": result}
 
 
+# Several calibrated phones (azimuths, deg, as Condition's): each under a condition's other
+# settings (distance, height, noise, outliers, offsets, depth), with noise of its own.
+RIGS = {"two 45": (45.0, -45.0), "front side": (0.0, 90.0), "three": (-45.0, 0.0, 45.0)}
+# A rig's conditions: the family less the ones that only turn the one phone (a rig sets its azimuths).
+RIG_CONDITIONS = [c for c, v in CONDITIONS.items() if c == "default" or v.azimuth_deg == Condition().azimuth_deg]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trial", type=Path, default=DEFAULT_DATA / "mocap" / "labvalidation_subject4",
                         help="a folder in the lab-validation layout (MarkerData/NAME.trc, static1.trc)")
     parser.add_argument("--name", nargs="+", default=["walking1", "squats1", "STS1"])
-    parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS), choices=list(CONDITIONS),
-                        metavar="CONDITION", help=f"default: all ({', '.join(CONDITIONS)})")
+    parser.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), metavar="CONDITION",
+                        help=f"default: all ({', '.join(CONDITIONS)}); with --rig, those that do not turn the "
+                             f"phone ({', '.join(RIG_CONDITIONS)})")
+    parser.add_argument("--rig", choices=list(RIGS), help="several calibrated phones ("
+                        + "; ".join(f"{k}: {', '.join(f'{a:g}' for a in v)} deg" for k, v in RIGS.items())
+                        + "), against the one phone of the same condition")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--video", type=Path, default=DEFAULT_DATA / "video" / "pose2sim_single_person",
                         help="the 4-camera clip (videos/cam01-04.mp4, calibration/Calib.qca.txt)")
     parser.add_argument("--no-video", action="store_true", help="skip the 4-camera clip")
     args = parser.parse_args()
-    if (args.video / "videos").is_dir() and not args.no_video:
+    conditions = args.conditions or (RIG_CONDITIONS if args.rig else list(CONDITIONS))
+    if (args.video / "videos").is_dir() and not args.no_video and not args.rig:
         multicamera(args.video)
     if not (args.trial / "MarkerData").is_dir():
         print(f"no lab-validation data at {args.trial}: nothing to benchmark")
         return
-    labels = {True: "refined", False: "CV+IK"}
-    results = {}                                    # (condition, trial, refined) -> figures
+    # (label, refine, azimuths): the first is scored against the second.
+    methods = ([(args.rig, True, RIGS[args.rig]), ("one view", True, None)] if args.rig
+               else [("refined", True, None), ("CV+IK", False, None)])
+    results = {}                                    # (condition, trial, label) -> figures
     for trial in args.name:
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             reference = reference_ik(args.trial, trial, tmp)
-            for condition in args.conditions:
-                for refine in (True, False):
-                    out = tmp / f"{condition}-{labels[refine]}".replace(" ", "_")
+            for condition in conditions:
+                for label, refine, azimuths in methods:
+                    out = tmp / f"{condition}-{label}".replace(" ", "_")
                     out.mkdir()
                     # Each condition and trial its own fixed seed, whichever others run: the same
                     # noise for both methods, and for a trial run alone.
                     seed = [args.seed, zlib.crc32(trial.encode()), zlib.crc32(condition.encode())]
                     r = evaluate(args.trial, trial, refine, reference, out, CONDITIONS[condition],
-                                 np.random.default_rng(seed))
-                    results[condition, trial, refine] = r
+                                 np.random.default_rng(seed), azimuths)
+                    results[condition, trial, label] = r
                     per_10s = r["refine_s"] * 10 * RATE / r["frames"]
                     worst = sorted(r["dofs"].items(), key=lambda kv: -kv[1])[:3]
-                    print(f"{trial:9s} {condition:12s} {labels[refine]:7s}: {r['dof_deg']:4.1f} deg, pelvis "
+                    print(f"{trial:9s} {condition:12s} {label:9s}: {r['dof_deg']:4.1f} deg, pelvis "
                           f"{r['pelvis_cm']:4.1f} cm (vertical {r['vertical_cm']:.1f}), drift {r['drift_cm']:.1f} cm, "
                           f"reprojection {r['reprojection_px']:.1f} px, {per_10s:.1f} s per 10 s; largest "
                           + ", ".join(f"{k} {v:.0f}" for k, v in worst), flush=True)
-    table(results, args.conditions, args.name)
+    table(results, conditions, args.name, [m[0] for m in methods])
 
 
-def table(results: dict, conditions: list[str], trials: list[str]) -> None:
-    """Condition x trial: refined / CV+IK rotational MAE (deg) and pelvis MAE (cm, vertical); the
-    means over all, and the figures the refinement is held to."""
+def table(results: dict, conditions: list[str], trials: list[str], labels: list[str]) -> None:
+    """Condition x trial: the first method's / the second's rotational MAE (deg) and pelvis MAE
+    (cm, vertical); the means over all, and the figures the refinement is held to."""
+    first, second = labels
     print()
     print(f"{'condition':14s}" + "".join(f"{t:>30s}" for t in trials) + f"{'mean':>30s}")
-    print(f"{'':14s}" + f"{'deg: refined / CV+IK, pelvis cm (vertical)':>30s}".rjust(30 * (len(trials) + 1)))
+    print(f"{'':14s}" + f"{f'deg: {first} / {second}, pelvis cm (vertical)':>30s}".rjust(30 * (len(trials) + 1)))
     for condition in conditions:
         cells = []
         for trial in [*trials, None]:
-            rows = [(results[condition, t, True], results[condition, t, False])
+            rows = [(results[condition, t, first], results[condition, t, second])
                     for t in ([trial] if trial else trials)]
-            mean = lambda refine, key: np.mean([r[0 if refine else 1][key] for r in rows])  # noqa: E731
-            cells.append(f"{mean(True, 'dof_deg'):4.1f}/{mean(False, 'dof_deg'):4.1f} "
-                         f"{mean(True, 'pelvis_cm'):4.1f}({mean(True, 'vertical_cm'):3.1f})/"
-                         f"{mean(False, 'pelvis_cm'):4.1f}({mean(False, 'vertical_cm'):3.1f})")
+            mean = lambda which, key: np.mean([r[which][key] for r in rows])  # noqa: E731
+            cells.append(f"{mean(0, 'dof_deg'):4.1f}/{mean(1, 'dof_deg'):4.1f} "
+                         f"{mean(0, 'pelvis_cm'):4.1f}({mean(0, 'vertical_cm'):3.1f})/"
+                         f"{mean(1, 'pelvis_cm'):4.1f}({mean(1, 'vertical_cm'):3.1f})")
         print(f"{condition:14s}" + "".join(f"{c:>30s}" for c in cells))
-    every = lambda refine, key: [results[c, t, refine][key] for c in conditions for t in trials]  # noqa: E731
-    deg, deg0 = np.mean(every(True, "dof_deg")), np.mean(every(False, "dof_deg"))
-    cm, cm0 = np.mean(every(True, "pelvis_cm")), np.mean(every(False, "pelvis_cm"))
-    worst = max(((c, t) for c in conditions for t in trials), key=lambda ct: results[ct[0], ct[1], True]["dof_deg"])
-    print(f"\nover {len(conditions)} conditions x {len(trials)} trials: refined {deg:.2f} deg, pelvis {cm:.2f} cm "
-          f"(vertical {np.mean(every(True, 'vertical_cm')):.2f}); CV+IK {deg0:.2f} deg, {cm0:.2f} cm (vertical "
-          f"{np.mean(every(False, 'vertical_cm')):.2f}); refined better by {100 * (1 - deg / deg0):.0f}% in "
-          f"rotation, {100 * (1 - cm / cm0):.0f}% in pelvis translation; worst: {worst[1]} {worst[0]} "
-          f"{results[worst[0], worst[1], True]['dof_deg']:.1f} deg (paper: 4.8 deg, 3.4 cm refined; 9.3 deg, "
-          f"11.0 cm CV+IK)")
-    per_10s = {t: [results[c, t, True]["refine_s"] * 10 * RATE / results[c, t, True]["frames"] for c in conditions]
+    every = lambda label, key: [results[c, t, label][key] for c in conditions for t in trials]  # noqa: E731
+    deg, deg0 = np.mean(every(first, "dof_deg")), np.mean(every(second, "dof_deg"))
+    cm, cm0 = np.mean(every(first, "pelvis_cm")), np.mean(every(second, "pelvis_cm"))
+    runs = [(c, t) for c in conditions for t in trials]
+    worst = max(runs, key=lambda ct: results[ct[0], ct[1], first]["dof_deg"])
+    better = sum(results[c, t, first]["dof_deg"] < results[c, t, second]["dof_deg"] for c, t in runs)
+    print(f"\nover {len(conditions)} conditions x {len(trials)} trials: {first} {deg:.2f} deg, pelvis {cm:.2f} cm "
+          f"(vertical {np.mean(every(first, 'vertical_cm')):.2f}); {second} {deg0:.2f} deg, {cm0:.2f} cm (vertical "
+          f"{np.mean(every(second, 'vertical_cm')):.2f}); {first} better by {100 * (1 - deg / deg0):.0f}% in "
+          f"rotation, {100 * (1 - cm / cm0):.0f}% in pelvis translation, in {better} of {len(runs)} runs; worst: "
+          f"{worst[1]} {worst[0]} {results[worst[0], worst[1], first]['dof_deg']:.1f} deg, largest pelvis "
+          f"{max(every(first, 'pelvis_cm')):.2f} cm (vertical {max(every(first, 'vertical_cm')):.2f}) "
+          f"(paper: 4.8 deg, 3.4 cm refined; 9.3 deg, 11.0 cm CV+IK)")
+    per_10s = {t: [results[c, t, first]["refine_s"] * 10 * RATE / results[c, t, first]["frames"] for c in conditions]
                for t in trials}
-    print("refine time per 10 s of 60 fps video: "
+    print(f"{first}: refine time per 10 s of 60 fps video: "
           + ", ".join(f"{t} {min(v):.1f}-{max(v):.1f} s" for t, v in per_10s.items()))
 
 
