@@ -135,7 +135,8 @@ def process_options(args):
     from drakecap.options import ProcessOptions
 
     return ProcessOptions(height=args.height, mass=args.mass, activity=args.activity,
-                          calibration=args.intrinsics, device=args.device, person=_point(args.person),
+                          calibration=args.intrinsics, device=args.device,
+                          person=tuple(_point(p) for p in args.person) if args.person else None,
                           window=tuple(args.window) if args.window else None,
                           extrinsics=not args.ignore_extrinsics, dynamics=not args.no_dynamics,
                           muscles=not args.no_muscles, first=args.first, last=args.last, force=args.force,
@@ -346,7 +347,8 @@ def _parser() -> argparse.ArgumentParser:
                          help="camera calibration file (see drakecap keypoints); several videos: one file with "
                               "every camera, matched to the videos by name, else by order")
     process.add_argument("--device", help="phone model for intrinsics, e.g. iPhone13,3")
-    process.add_argument("--person", metavar="X,Y", help="follow the person nearest this pixel")
+    process.add_argument("--person", metavar="X,Y", nargs="+",
+                         help="follow the person nearest this pixel; several videos: one X,Y per video")
     process.add_argument("--ignore-extrinsics", action="store_true",
                          help="estimate the floor and the vertical from the body even where --intrinsics "
                               "has the camera's extrinsics")

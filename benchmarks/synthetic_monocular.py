@@ -242,6 +242,7 @@ class MonocularRun:
     refine_s: float
     frames: int
     marker_error_m: float
+    legs_error_m: float
 
 
 def monocular_ik(folder: Path, trial: str, refine: bool, height: float, out: Path, condition: Condition,
@@ -286,7 +287,22 @@ def monocular_ik(folder: Path, trial: str, refine: bool, height: float, out: Pat
     write_trc(out / "aligned.trc", MarkerData(virtual.time, virtual.names, aligned @ R_GW.T, virtual.rate))
     ik = run_ik(markers_path=out / "aligned.trc", static_path=out / "refine" / "static.trc",
                 mass=60.0, height=height, out_dir=out / "ik", static_on_floor=True, quiet=True)
-    return MonocularRun(ik, report, refine_s, len(keypoints.times), float(marker_error))
+    return MonocularRun(ik, report, refine_s, len(keypoints.times), float(marker_error),
+                        _legs_error(out / "refine" / "refined.npz", points))
+
+
+def _legs_error(refined_path: Path, points: np.ndarray) -> float:
+    """m: the refined body's hip, knee and ankle keypoints against the generator's (noise and
+    offsets aside), after the best turn about the vertical and shift (the vertical one too:
+    the floor goes where the heels stand, and the generator's heels are the mocap's heel
+    markers, 4 cm up): what the cameras see of the legs in 3D, before IK's segment frames."""
+    legs = [LANDMARK_NAMES.index(f"{side}_{part}") for side in ("left", "right") for part in ("hip", "knee", "ankle")]
+    ours = np.load(refined_path)["points"][:, BodyModel().keypoint_index][:, legs]
+    n = min(len(ours), len(points))
+    a, b = ours[:n].reshape(-1, 3), points[:n, legs].reshape(-1, 3)
+    R, t = align(a, b)
+    moved = a @ R.T + t
+    return float(np.linalg.norm(moved + (b - moved).mean(0) - b, axis=1).mean())
 
 
 def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path, condition: Condition,
@@ -308,7 +324,7 @@ def evaluate(folder: Path, trial: str, refine: bool, reference: dict, out: Path,
         dof[name] = np.degrees(np.abs(np.angle(np.exp(1j * difference))).mean())
     # OpenSim's pelvis_ty is the vertical.
     return {"pelvis_cm": 100 * error.mean(), "vertical_cm": 100 * np.abs(offset[:, 1]).mean(),
-            "drift_cm": 100 * drift, "marker_cm": 100 * marker_error,
+            "drift_cm": 100 * drift, "marker_cm": 100 * marker_error, "legs_cm": 100 * run.legs_error_m,
             "dof_deg": float(np.mean(list(dof.values()))), "dofs": dof, "refine_s": refine_s,
             "frames": run.frames, "reprojection_px": report["final"]["reprojection_px"]["mean"]}
 
@@ -378,6 +394,7 @@ def main():
                     worst = sorted(r["dofs"].items(), key=lambda kv: -kv[1])[:3]
                     print(f"{trial:9s} {condition:12s} {label:9s}: {r['dof_deg']:4.1f} deg, pelvis "
                           f"{r['pelvis_cm']:4.1f} cm (vertical {r['vertical_cm']:.1f}), drift {r['drift_cm']:.1f} cm, "
+                          f"legs' keypoints {r['legs_cm']:.1f} cm, "
                           f"reprojection {r['reprojection_px']:.1f} px, {per_10s:.1f} s per 10 s; largest "
                           + ", ".join(f"{k} {v:.0f}" for k, v in worst), flush=True)
     table(results, conditions, args.name, [m[0] for m in methods])
@@ -413,6 +430,8 @@ def table(results: dict, conditions: list[str], trials: list[str], labels: list[
           f"{worst[1]} {worst[0]} {results[worst[0], worst[1], first]['dof_deg']:.1f} deg, largest pelvis "
           f"{max(every(first, 'pelvis_cm')):.2f} cm (vertical {max(every(first, 'vertical_cm')):.2f}) "
           f"(paper: 4.8 deg, 3.4 cm refined; 9.3 deg, 11.0 cm CV+IK)")
+    print(f"legs' keypoints in 3D (hips, knees, ankles): {first} {np.mean(every(first, 'legs_cm')):.2f} cm, "
+          f"{second} {np.mean(every(second, 'legs_cm')):.2f} cm")
     per_10s = {t: [results[c, t, first]["refine_s"] * 10 * RATE / results[c, t, first]["frames"] for c in conditions]
                for t in trials}
     print(f"{first}: refine time per 10 s of 60 fps video: "

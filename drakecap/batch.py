@@ -182,7 +182,8 @@ def _rows(path: Path) -> tuple[list[tuple[str, dict]], list[str]]:
 def _task(row: dict, folder: Path) -> tuple[Task | None, list[str]]:
     values = {key: (str(value).strip() if value is not None else "") for key, value in row.items() if key}
     if isinstance(row.get("person"), list):
-        values["person"] = ",".join(str(v) for v in row["person"])
+        points = row["person"] if row["person"] and isinstance(row["person"][0], list) else [row["person"]]
+        values["person"] = ";".join(",".join(str(v) for v in point) for point in points)
     for name, joint in (("window", " "), ("video", ";"), ("offsets", " ")):
         if isinstance(row.get(name), list):
             values[name] = joint.join(str(v) for v in row[name])
@@ -231,10 +232,12 @@ def _task(row: dict, folder: Path) -> tuple[Task | None, list[str]]:
     person = window = None
     if values.get("person"):
         try:
-            person = tuple(float(v) for v in re.split(r"[,;\s]+", values["person"]))
-            assert len(person) == 2
+            pixels = [float(v) for v in re.split(r"[,;\s]+", values["person"])]
+            assert len(pixels) == 2 * len(videos)
+            person = tuple(zip(pixels[::2], pixels[1::2]))
         except (ValueError, AssertionError):
-            problems.append(f"person {values['person']!r}: give X,Y in pixels")
+            problems.append(f"person {values['person']!r}: give X,Y in pixels (for several videos, "
+                            "X,Y for each, separated by ';')")
     if values.get("window"):
         try:
             window = tuple(float(v) for v in re.split(r"[\s;]+|(?<=\d)-(?=\d|\.)", values["window"]))

@@ -13,7 +13,7 @@ from drakecap.errors import DrakecapError
 @dataclass(frozen=True)
 class ProcessOptions:
     """The subject (height m, mass kg), what is known of the video (activity, calibration file,
-    phone model, the person's pixel X,Y, the dynamics' window in s from the first frame; whether
+    phone model, the person's pixel X,Y in each video (one point per video), the dynamics' window in s from the first frame; whether
     a calibration's extrinsics give the floor), and which stages run (`dynamics`, `muscles`,
     `first`/`last` stage, `force` all of them again; `threads` per process, None: the
     default). Several videos: `offsets` (one per video, frames or seconds ending in s;
@@ -24,7 +24,7 @@ class ProcessOptions:
     activity: str | None = None
     calibration: str | None = None
     device: str | None = None
-    person: tuple[float, float] | None = None
+    person: tuple[tuple[float, float], ...] | None = None
     window: tuple[float, float] | None = None
     extrinsics: bool = True
     dynamics: bool = True
@@ -57,7 +57,7 @@ class ProcessOptions:
             if value is not None:
                 arguments += [flag, value]
         if self.person is not None:
-            arguments += ["--person", f"{self.person[0]!r},{self.person[1]!r}"]
+            arguments += ["--person", *(f"{x!r},{y!r}" for x, y in self.person)]
         if self.window is not None:
             arguments += ["--window", repr(self.window[0]), repr(self.window[1])]
         if self.threads is not None:

@@ -62,12 +62,16 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
     # Before any stage: a folder, a file that is not a video, a still image, a window past the end.
     infos = [video_info(path) for path in videos]
     _check_overlap(videos, infos, options)
-    for path, info in zip(videos, infos):
+    if options.person is not None and len(options.person) != len(videos):
+        raise DrakecapError(f"--person gives {len(options.person)} points for {len(videos)} videos: "
+                            "give one X,Y per video")
+    people = options.person or (None,) * len(videos)
+    for path, info, person in zip(videos, infos, people):
         last_frame_s = (info.frame_count - 1) / info.fps
         if window is not None and info.frame_count > 0 and window[1] > last_frame_s + 0.5 / info.fps:
             raise DrakecapError(f"window {window[0]:g}-{window[1]:g} s ends after the video's last frame "
                                 f"(at {last_frame_s:.2f} s{f', {path.name}' if len(videos) > 1 else ''})")
-        check_person(options.person, info)
+        check_person(person, info)
     # A stage after --to is not reached; one before --from is read from its stamp.
     reached = {name: name in STAGES[:STAGES.index(stages[-1]) + 1] for name in ("dynamics", "muscles")}
     wanted = {"dynamics": options.dynamics, "muscles": options.dynamics and options.muscles}
@@ -82,7 +86,7 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
     try:
         if not dry_run:
             lock.enter_context(folder_lock(out))
-        calibration, device, person = options.calibration, options.device, options.person
+        calibration, device = options.calibration, options.device
         summary = {"inputs": {"video": str(videos[0].resolve()), "height_m": height, "mass_kg": mass,
                               "calibration": str(calibration) if calibration else None, "device": device,
                               "activity": options.activity},
@@ -127,7 +131,7 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
             from drakecap.pose.blazepose import BlazePose
 
             model = BlazePose()                           # built once, for every video
-            for path, (name, subfolder) in zip(videos, views):
+            for path, (name, subfolder), person in zip(videos, views, people):
                 run_keypoints(path, folder / subfolder if subfolder else folder, calibration=calibration,
                               device=device, camera_name=name, person=person, overlay=True,
                               progress=progress, threads=options.threads, model=model)
@@ -135,7 +139,8 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
                 write_json(folder / VIEWS_FILE, [subfolder for _, subfolder in views])
 
         stage("keypoints", {"video": [file_hash(v) for v in videos] if len(videos) > 1 else file_hash(videos[0]),
-                            "calibration": file_hash(calibration), "device": device, "person": person,
+                            "calibration": file_hash(calibration), "device": device,
+                            "person": people[0] if len(videos) == 1 else list(people),
                             **({"cameras": [name for name, _ in views]} if len(videos) > 1 else {})}, keypoints)
         layout = ProcessFolder(out)
         chosen, evidence = detect_activity(layout.keypoints, options.activity)

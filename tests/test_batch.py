@@ -103,8 +103,39 @@ def test_a_yaml_manifest_reads_as_the_csv_does(tmp_path):
     (tmp_path / "study.csv").write_text('id,video,height,mass,person,window\ns1,v.mp4,1.7,60,"400,300",1.5-3\n')
     tasks = read_manifest(tmp_path / "study.yaml")
     assert tasks == read_manifest(tmp_path / "study.csv")
-    assert tasks[0].options.person == (400.0, 300.0) and tasks[0].options.window == (1.5, 3.0)
+    assert tasks[0].options.person == ((400.0, 300.0),) and tasks[0].options.window == (1.5, 3.0)
     assert tasks[0].video == str((tmp_path / "v.mp4").resolve())
+
+
+def test_a_row_of_several_cameras_is_their_process(tmp_path):
+    """Several videos of one take in a row (';' in a CSV, a list in YAML), with their calibration,
+    offsets, people and sync, reach the child's command line whole."""
+    from dataclasses import replace
+
+    from drakecap.app.cli import _parser, process_options
+    from drakecap.batch import BatchOptions, read_manifest
+
+    for name in ("a.mp4", "b.mp4", "calib.toml"):
+        (tmp_path / name).write_bytes(b"")
+    (tmp_path / "study.csv").write_text(
+        "id,video,height,mass,calibration,offsets,person,refine_extrinsics\n"
+        'take,a.mp4;b.mp4,1.7,60,calib.toml,0 12,"400,300;500,310",yes\n')
+    (tmp_path / "study.yaml").write_text(
+        "- {id: take, video: [a.mp4, b.mp4], height: 1.7, mass: 60, calibration: calib.toml,\n"
+        "   offsets: [0, 12], person: [[400, 300], [500, 310]], refine_extrinsics: yes}\n")
+    task, = read_manifest(tmp_path / "study.csv")
+    assert read_manifest(tmp_path / "study.yaml") == [task]
+    assert task.videos == tuple(str((tmp_path / n).resolve()) for n in ("a.mp4", "b.mp4"))
+    assert task.options.offsets == ("0", "12") and task.options.refine_extrinsics
+    assert task.options.person == ((400.0, 300.0), (500.0, 310.0))
+    command = task.command(tmp_path / "out", BatchOptions())
+    args = _parser().parse_args(command[command.index("process"):])
+    assert args.video == list(task.videos) and process_options(args) == replace(task.options, last=None)
+    (tmp_path / "bad.csv").write_text("id,video,height,mass,offsets,sync\ntake,a.mp4;b.mp4,1.7,60,0,maybe\n")
+    with pytest.raises(DrakecapError) as error:
+        read_manifest(tmp_path / "bad.csv")
+    for problem in ("2 videos need a calibration", "offsets '0': give one per video", "sync 'maybe'"):
+        assert problem in str(error.value)
 
 
 def test_a_row_is_the_options_its_process_is_given(tmp_path):
@@ -121,7 +152,7 @@ def test_a_row_is_the_options_its_process_is_given(tmp_path):
         "id,video,height,mass,activity,intrinsics,person,window,ignore_extrinsics\n"
         'a,a.mp4,1.655,61.3,sts,calib.toml,"812.5,400",1.25-3.5,yes\n')
     task, = read_manifest(tmp_path / "study.csv")
-    assert not task.options.extrinsics and task.options.person == (812.5, 400.0)
+    assert not task.options.extrinsics and task.options.person == ((812.5, 400.0),)
     batch = BatchOptions(last="ik", muscles=False)
     command = task.command(tmp_path / "out", batch)
     args = _parser().parse_args(command[command.index("process"):])

@@ -15,6 +15,7 @@ from drakecap.sync import estimate_offsets, synchronise
 from drakecap.triangulation import triangulate
 from helpers import RATE, synthetic_phone, synthetic_walk
 
+PEOPLE = ("520,800", "510,820")       # a pixel on the man in cam02 and in cam01 of the 4-camera clip
 # Three phones round a walk along x (4 m away, 1.3 m high): at +45 deg, -45 deg and side-on.
 EYES = [(2.83, 2.83 + 0.2, 1.3), (2.83, -2.83 + 0.2, 1.3), (0.0, 4.2, 1.1)]
 
@@ -233,6 +234,8 @@ def _toml(path, names, extrinsics=True):
     ("different lengths", "differ in length or frame rate"),
     ("offsets count", "--offsets gives 3 values for 2 videos"),
     ("one video with offsets", "for several videos"),
+    ("person count", "--person gives 1 points for 2 videos"),
+    ("person outside", "outside"),
 ])
 def test_bad_cameras_for_process_are_one_line_before_any_stage(tmp_path, capsys, case, message):
     videos = [_clip(tmp_path / "cam_a.mp4"), _clip(tmp_path / "cam_b.mp4")]
@@ -255,6 +258,10 @@ def test_bad_cameras_for_process_are_one_line_before_any_stage(tmp_path, capsys,
         extra += ["--offsets", "0", "1", "2"]
     elif case == "one video with offsets":
         videos, extra = videos[:1], ["--offsets", "0"]
+    elif case == "person count":
+        extra += ["--person", "100,100"]
+    elif case == "person outside":
+        extra += ["--person", "100,100", "900,100"]
     out = tmp_path / "out"
     assert main(["process", *videos, "--height", "1.7", "--mass", "60", "-o", str(out), *extra]) == 2
     err = capsys.readouterr().err
@@ -269,9 +276,10 @@ def test_two_cameras_of_the_real_clip_through_process(tmp_path):
     needs_blazepose()
     clip = needs_shared("video", "pose2sim_single_person")
     out = tmp_path / "out"
+    # The man in each view, by a pixel on him.
     assert main(["process", str(clip / "videos" / "cam02.mp4"), str(clip / "videos" / "cam01.mp4"),
                  "--calibration", str(clip / "calibration" / "Calib.qca.txt"), "--height", "1.63", "--mass", "70",
-                 "--to", "ik", "-o", str(out), "--quiet"]) == 0
+                 "--person", *PEOPLE, "--to", "ik", "-o", str(out), "--quiet"]) == 0
     assert json.loads((out / "keypoints" / "views.json").read_text()) == ["cam02", "cam01"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["inputs"]["cameras"] == {"names": ["cam02", "cam01"], "matched": "by name"}
@@ -282,3 +290,6 @@ def test_two_cameras_of_the_real_clip_through_process(tmp_path):
     assert refined["R_CW"].shape == (2, 3, 3)
     assert (out / "ik" / "kinematics.mot").is_file()
     assert "Cameras (2, refined together)" in (out / "report.html").read_text()
+    for view, point in zip(("cam02", "cam01"), PEOPLE):
+        chosen = json.loads((out / "keypoints" / view / "keypoints_report.json").read_text())
+        assert chosen["person"]["why"] == f"nearest to --person {point}"
