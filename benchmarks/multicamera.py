@@ -130,7 +130,8 @@ def _refine_and_ik(tmp: Path, names, height: float, label: str, keypoints=None):
     elapsed = time.perf_counter() - start
     solution = run_ik(markers_path=out / "refine" / "markers.trc", static_path=out / "refine" / "static.trc",
                       mass=70.0, out_dir=out / "ik", static_on_floor=True, quiet=True).solution
-    return np.degrees(np.stack([solution.coordinates[:, solution.coordinate_names.index(d)] for d in NAMES], 1)), elapsed
+    columns = [solution.coordinates[:, solution.coordinate_names.index(d)] for d in NAMES]
+    return np.degrees(np.stack(columns, 1)), elapsed
 
 
 def _mae(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -13,8 +13,8 @@ from drakecap.errors import DrakecapError
 @dataclass(frozen=True)
 class ProcessOptions:
     """The subject (height m, mass kg), what is known of the video (activity, calibration file,
-    phone model, the person's pixel X,Y in each video (one point per video), the dynamics' window in s from the first frame; whether
-    a calibration's extrinsics give the floor), and which stages run (`dynamics`, `muscles`,
+    phone model, the person's pixel X,Y in each video, the dynamics' window in s from the first
+    frame; whether a calibration's extrinsics give the vertical), and which stages run (`dynamics`, `muscles`,
     `first`/`last` stage, `force` all of them again; `threads` per process, None: the
     default). Several videos: `offsets` (one per video, frames or seconds ending in s;
     drakecap.sync) or `sync_auto`, and `refine_extrinsics` to let the calibrated cameras move."""

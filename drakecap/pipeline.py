@@ -146,9 +146,10 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
         chosen, evidence = detect_activity(layout.keypoints, options.activity)
         summary["activity"] = {"name": chosen, "evidence": evidence}
         log(f"activity: {chosen} ({evidence})")
+        # One video's stamp as before; several videos', each file's.
+        hashes = lambda paths: file_hash(paths[0]) if len(paths) == 1 else [file_hash(p) for p in paths]  # noqa: E731
         one = len(videos) == 1
-        stage("refine", {"keypoints": file_hash(layout.keypoints) if one else [file_hash(k) for k in layout.view_keypoints],
-                         "camera": file_hash(layout.camera) if one else [file_hash(c) for c in layout.view_cameras],
+        stage("refine", {"keypoints": hashes(layout.view_keypoints), "camera": hashes(layout.view_cameras),
                          "height": height, "activity": chosen, "config": _config_hash(chosen, "refine"),
                          "extrinsics": options.extrinsics,
                          **({} if one else {"offsets": options.offsets, "sync_auto": options.sync_auto,

@@ -15,6 +15,9 @@ in place of SMPL:
   pose prior on what the 2D keypoints see least of: the hips' flexion and adduction and
   the ankles' rotations near the initial fit to the 3D landmarks, the thighs' twist and the
   trunk's twist and side bend near neutral.
+Several calibrated cameras (a list of views): the same stages, the reprojection term summed over
+every view, the start fitted to the keypoints' triangulation (drakecap/triangulation.py) in the
+calibration's world, the cameras held where it puts them.
 Each term is divided by its value at the start of its stage (or a floor, where that is
 near zero); each stage is solved over the whole sequence at once by Gauss-Newton
 (solvers/least_squares.py) with the skeleton's analytic Jacobian, or by L-BFGS
@@ -304,7 +307,8 @@ def _placed(body, views, log_scale, posed, R_CR, p_CR, calibrated, settings) -> 
         tilt = float(np.degrees(np.arccos(np.clip(calibrated[0][:, 2] @ up_R, -1.0, 1.0))))
         if tilt <= MAX_CALIBRATION_TILT_DEG:
             R_RW, p_RW = calibrated
-            how = f"the calibration's extrinsics (world z up, the floor z = 0; {tilt:.0f} deg from the body's vertical)"
+            how = (f"the calibration's extrinsics (world z up; {tilt:.0f} deg from the body's vertical; "
+                   f"the floor's level from the heels)")
         else:
             known = False
             how += (f" (the calibration's world z axis is {tilt:.0f} deg from the body's vertical: "
