@@ -180,6 +180,13 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
         if len(cameras) > 1 and camera.R_CW is None:
             raise DrakecapError(f"{path}: its camera has no extrinsics (R_CW, p_CW); several videos need a "
                                 "calibration of where each camera stands")
+    start = time.perf_counter()
+    # The sides put back first, in each video's own frames: the clock's estimate compares each
+    # side's motion across the views.
+    swaps = [fit.side_swaps(k.world, k.usable) if settings.unswap_sides else None for k in keypoints]
+    keypoints = [k if s is None else dataclasses.replace(k, pixels=fit.unswap(k.pixels, s),
+                                                         world=fit.unswap(k.world, s))
+                 for k, s in zip(keypoints, swaps)]
     sync = synchronise(keypoints, offsets, sync_auto) if len(keypoints) > 1 else None
     if sync is not None:
         keypoints = sync.keypoints
@@ -187,11 +194,8 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
         if k.usable.sum() < MIN_USABLE_FRAMES:
             raise DrakecapError(f"{path}: only {int(k.usable.sum())} usable frames, "
                                 f"at least {MIN_USABLE_FRAMES} are needed")
-
-    start = time.perf_counter()
     body = BodyModel()
-    swaps = [fit.side_swaps(k.world, k.usable) if settings.unswap_sides else None for k in keypoints]
-    views = [fit.observations(k, camera, settings.filter_hz, s) for k, camera, s in zip(keypoints, cameras, swaps)]
+    views = [fit.observations(k, camera, settings.filter_hz) for k, camera in zip(keypoints, cameras)]
     report = {"activity": activity if config_path is None else str(config_path), "height_m": height,
               "frames": len(views[0].times), "usable_frames": int(np.all([k.usable for k in keypoints], 0).sum()),
               "stages": {},

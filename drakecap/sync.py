@@ -3,9 +3,12 @@
 A video's offset is how much later in it the same moment comes than in the first video, in
 seconds: an offset of 0.2 s means its frame at 0.2 s shows what the first video shows at
 0 s. Videos of the same length and frame rate, with no offsets, are taken as synchronised.
-The estimate (the approach Pose2Sim documents) cross-correlates the keypoints' vertical speeds
-in the image, which a person's steps, squats and rises make alike in every view of an upright
-camera. All views are then resampled onto the slowest one's frames within their overlap.
+The estimate (the approach Pose2Sim documents)
+cross-correlates the keypoints' vertical speeds in the image (unsigned, low-pass filtered, each
+keypoint a channel of its own), which a person's steps, squats, rises and balance make alike in
+every view of an upright camera (the keypoints' sides put back first, as the refinement does:
+a stretch where the detector named each limb after the other side swaps the channels). All
+views are then resampled onto the slowest one's frames within their overlap.
 """
 
 from __future__ import annotations
@@ -23,8 +26,11 @@ MIN_OVERLAP_FRAMES = 10
 # The estimate searches offsets up to this share of the shorter clip: beyond it too little of
 # the motion overlaps for a correlation to mean anything.
 MAX_LAG_SHARE = 0.5
-# Correlations this close to the best count as equally good (see _best_lag).
+# Correlations within this share of the best count as equally good (see _best_lag).
 SAME_PEAK = 0.05
+# The speeds are compared below this (Hz): the landmarks' frame-to-frame jitter would
+# otherwise correlate with nothing and drown a short clip's motion.
+SPEED_FILTER_HZ = 6.0
 # The landmarks whose vertical speed is compared: the trunk and legs (hands wave on their own).
 MOVING = [N.index(f"{side}_{part}") for side in ("left", "right")
           for part in ("shoulder", "hip", "knee", "ankle", "heel")]
@@ -88,51 +94,65 @@ def synchronise(views: list[Keypoints], offsets: list[str] | None = None, auto: 
 def estimate_offsets(views: list[Keypoints]) -> tuple[list[float], list[float]]:
     """Each view's offset (s) against the first, and the correlation it reached (1 for the first)."""
     rate = min(_rate(k) for k in views)
-    signals = [_vertical_speed(k, rate) for k in views]
+    signals = [_vertical_speeds(k, rate) for k in views]
     offsets, correlations = [0.0], [1.0]
     for keypoints, signal in zip(views[1:], signals[1:]):
-        lag, r = _best_lag(signals[0], signal, int(MAX_LAG_SHARE * min(len(signals[0]), len(signal))))
+        lag, r = _best_lag(signals[0], signal, int(MAX_LAG_SHARE * min(signals[0].shape[1], signal.shape[1])))
         # The signals start at each clip's first frame.
         offsets.append(lag / rate + float(keypoints.times[0] - views[0].times[0]))
         correlations.append(round(r, 3))
     return offsets, correlations
 
 
-def _vertical_speed(keypoints: Keypoints, rate: float) -> np.ndarray:
-    """(n,) the mean vertical image speed of MOVING on a grid at `rate` from the clip's first
-    frame, in body heights (the landmarks' box) per second; 0 where no person was seen."""
+def _vertical_speeds(keypoints: Keypoints, rate: float) -> np.ndarray:
+    """(len(MOVING), n): each of MOVING's vertical image speed, unsigned, on a grid at `rate` from
+    the clip's first frame, its positions low-pass filtered at SPEED_FILTER_HZ, in body heights
+    (the landmarks' box) per second; its mean over the clip where no person was seen."""
+    from scipy.signal import butter, filtfilt
+
     grid = keypoints.times[0] + np.arange(int((keypoints.times[-1] - keypoints.times[0]) * rate) + 1) / rate
     y = keypoints.pixels[:, MOVING, 1].astype(float)
     seen = keypoints.usable[:, None] & np.isfinite(y)
     size = np.nanmedian(keypoints.box[keypoints.usable, 3] - keypoints.box[keypoints.usable, 1]) \
         if keypoints.usable.any() else 1.0
-    columns = []
+    near_seen = np.interp(grid, keypoints.times, keypoints.usable.astype(float)) > 0.5
+    filtered = len(grid) > 15 and SPEED_FILTER_HZ < rate / 2
+    b, a = butter(2, SPEED_FILTER_HZ / (rate / 2)) if filtered else (None, None)
+    speeds = []
     for j in range(len(MOVING)):
         ok = seen[:, j]
-        columns.append(np.interp(grid, keypoints.times[ok], y[ok, j]) if ok.sum() >= 2 else np.zeros(len(grid)))
-    speed = np.gradient(np.mean(columns, axis=0)) * rate / max(size, 1.0)
-    near_seen = np.interp(grid, keypoints.times, keypoints.usable.astype(float)) > 0.5
-    return np.where(near_seen, speed, 0.0)
+        if ok.sum() < 2:
+            speeds.append(np.zeros(len(grid)))
+            continue
+        position = np.interp(grid, keypoints.times[ok], y[ok, j])
+        if filtered:
+            position = filtfilt(b, a, position)
+        speed = np.abs(np.gradient(position)) * rate / max(size, 1.0)
+        speeds.append(np.where(near_seen, speed, speed[near_seen].mean() if near_seen.any() else 0.0))
+    return np.array(speeds)
 
 
 def _best_lag(a: np.ndarray, b: np.ndarray, max_lag: int) -> tuple[int, float]:
-    """The lag L (samples) with b[i + L] most like a[i], and the normalised correlation there:
-    of lags that correlate about as well as the best (within SAME_PEAK), the smallest, since a
-    periodic motion (steps, repeated squats) correlates at every period, and videos of one take
-    start close together."""
+    """The lag L (samples) with b[:, i + L] most like a[:, i] (channels (C, n) each), and the
+    correlation there: the channels' products over the overlap, over the whole signals' norms
+    (each channel less its mean over its whole signal), so that a lag whose overlap is short
+    cannot score well on a few samples. Of lags that correlate about as well as the best
+    (within a share SAME_PEAK of it), the smallest, since a periodic motion (steps, repeated squats)
+    correlates at every period, and videos of one take start close together."""
+    a = a - a.mean(1, keepdims=True)
+    b = b - b.mean(1, keepdims=True)
+    norm = np.sqrt((a * a).sum() * (b * b).sum())
     lags, values = [], []
     for lag in range(-max_lag, max_lag + 1):
-        i0, i1 = max(0, -lag), min(len(a), len(b) - lag)
+        i0, i1 = max(0, -lag), min(a.shape[1], b.shape[1] - lag)
         if i1 - i0 < MIN_OVERLAP_FRAMES:
             continue
-        x, y = a[i0:i1] - a[i0:i1].mean(), b[i0 + lag:i1 + lag] - b[i0 + lag:i1 + lag].mean()
-        denominator = np.sqrt((x * x).sum() * (y * y).sum())
         lags.append(lag)
-        values.append(float((x * y).sum() / denominator) if denominator > 0 else -1.0)
+        values.append(float((a[:, i0:i1] * b[:, i0 + lag:i1 + lag]).sum() / norm) if norm > 0 else 0.0)
     if not lags:
         return 0, 0.0
     lags, values = np.array(lags), np.array(values)
-    near = np.flatnonzero(values >= values.max() - SAME_PEAK)
+    near = np.flatnonzero(values >= (1 - SAME_PEAK) * values.max())
     # Peaks only: a lag next to the best correlates nearly as well without being another period.
     peaks = [i for i in near if (i == 0 or values[i] >= values[i - 1]) and (i == len(values) - 1
                                                                           or values[i] >= values[i + 1])]

@@ -293,3 +293,26 @@ def test_two_cameras_of_the_real_clip_through_process(tmp_path):
     for view, point in zip(("cam02", "cam01"), PEOPLE):
         chosen = json.loads((out / "keypoints" / view / "keypoints_report.json").read_text())
         assert chosen["person"]["why"] == f"nearest to --person {point}"
+
+
+def test_the_real_clips_offsets_are_found(tmp_path):
+    """Two cameras of the 4-camera clip (filmed in sync): no offset as filmed, and 20 frames
+    (a third of a second) where the first video is cut to start later."""
+    from drakecap.body.fit import side_swaps, unswap
+    from drakecap.keypoints import run_keypoints
+    from helpers import needs_blazepose, needs_shared
+
+    needs_blazepose()
+    clip = needs_shared("video", "pose2sim_single_person")
+    views = []
+    for name in ("cam01", "cam03"):
+        keypoints = run_keypoints(clip / "videos" / f"{name}.mp4", tmp_path / name, progress=False)
+        views.append(dataclasses.replace(keypoints, pixels=unswap(keypoints.pixels,
+                                                                  side_swaps(keypoints.world, keypoints.usable))))
+    rate = 60.0
+    assert abs(estimate_offsets(views)[0][1]) * rate <= 1.0
+    first = views[0]
+    late = dataclasses.replace(first, times=first.times[:-20], frame_index=first.frame_index[:-20],
+                               **{f: getattr(first, f)[20:] for f in ("pixels", "world", "box", "presence",
+                                                                      "usable", "reason")})
+    assert estimate_offsets([late, views[1]])[0][1] * rate == pytest.approx(20, abs=2)
