@@ -3,6 +3,7 @@ over a family of viewing and error conditions.
 
     python benchmarks/synthetic_monocular.py [--trial FOLDER] [--name walking1 squats1 STS1]
                                              [--conditions default "left 45" ...] [--no-video]
+                                             [--rig "two 45" | "front side" | three]
 
 From the lab-validation markers (joint centres and feet from the mocap markers) it makes
 the keypoints a phone would give, under each condition of CONDITIONS: projected into a
@@ -25,6 +26,11 @@ first mapped onto the mocap markers of the same names by the best rotation about
 vertical and horizontal shift (all frames), never a vertical one: the floor's height is
 the pipeline's to get right. Then it prints the table (condition x trial) and the means.
 Paper's figures: 4.8 deg and 3.4 cm refined, 9.3 deg and 11.0 cm for CV+IK.
+
+With --rig, several calibrated phones (RIGS: their azimuths) see each trial at once, each under the
+condition's other settings with noise of its own, and are refined together against the one phone of
+the same condition; the legs' keypoints in 3D (hips, knees, ankles, after a rigid alignment) are
+printed beside the angles, since that is what more views see better.
 
 It also runs on the real 4-camera clip: the monocular result on cam01 against a
 triangulation of BlazePose's keypoints in cam02-04 (with the clip's Qualisys calibration):
