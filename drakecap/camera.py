@@ -226,7 +226,9 @@ def _pick(cameras: dict, name: str | None, path: Path):
         for key in cameras:
             if key.lower() == name.lower() or key.lower() in name.lower():
                 return key, cameras[key]
-    raise DrakecapError(f"{path} holds cameras {', '.join(cameras)}; say which with --camera-name")
+    raise DrakecapError(f"{path} holds cameras {', '.join(cameras)}, and {name!r} names none of them: name the "
+                        f"video after its camera (e.g. {next(iter(cameras))}.mp4), or give drakecap keypoints "
+                        f"--camera-name")
 
 
 def _toml_cameras(data: dict) -> dict:

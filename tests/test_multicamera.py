@@ -236,6 +236,7 @@ def _toml(path, names, extrinsics=True):
     ("one video with offsets", "for several videos"),
     ("person count", "--person gives 1 points for 2 videos"),
     ("person outside", "outside"),
+    ("one video, no camera named", "names none of them: name the video after its camera (e.g. cam_a.mp4)"),
 ])
 def test_bad_cameras_for_process_are_one_line_before_any_stage(tmp_path, capsys, case, message):
     videos = [_clip(tmp_path / "cam_a.mp4"), _clip(tmp_path / "cam_b.mp4")]
@@ -260,6 +261,8 @@ def test_bad_cameras_for_process_are_one_line_before_any_stage(tmp_path, capsys,
         videos, extra = videos[:1], ["--offsets", "0"]
     elif case == "person count":
         extra += ["--person", "100,100"]
+    elif case == "one video, no camera named":
+        videos = [_clip(tmp_path / "side.mp4")]
     elif case == "person outside":
         extra += ["--person", "100,100", "900,100"]
     out = tmp_path / "out"
