@@ -7,6 +7,7 @@ import argparse
 import errno
 import logging
 import os
+import re
 import signal
 import sys
 
@@ -231,6 +232,9 @@ ALL_THREADS = "Torch, OpenCV and NumPy's BLAS, in every stage"
 
 def _sync_options(command: argparse.ArgumentParser) -> None:
     """The options of several cameras, which `refine` and `process` share."""
+    # A negative offset in seconds ("-0.2s") is a value, not an option: argparse's own test for
+    # a negative number (which Python 3.13 widens itself), widened to the seconds' suffix.
+    command._negative_number_matcher = re.compile(r"^-\d+s?$|^-\d*\.\d+s?$")
     command.add_argument("--offsets", nargs="+", metavar="OFFSET",
                          help="several videos: per video, how much later in it the same moment comes than in "
                               "the first, in frames (12) or seconds (0.2s); default: none, for videos of equal "

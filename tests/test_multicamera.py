@@ -112,6 +112,23 @@ def test_the_offset_of_a_shifted_pair_is_estimated(views):
         assert synchronise([cut, second], offsets=given).offsets_s[1] == pytest.approx(9 / RATE)
 
 
+def test_a_negative_offset_in_seconds_is_a_value_on_the_command_line(views, tmp_path):
+    """The first video started later than the second: the second's offset is negative, and
+    "-0.3s" is read as its value, not as an option."""
+    _, paths, _ = views
+    first, second = (Keypoints.load(p) for p, _ in paths[:2])
+    late = dataclasses.replace(first, times=first.times[:-9], frame_index=first.frame_index[:-9],
+                               **{f: getattr(first, f)[9:] for f in ("pixels", "world", "box", "presence",
+                                                                      "usable", "reason")})
+    second.save(tmp_path / "second.npz")
+    late.save(tmp_path / "late.npz")
+    assert main(["refine", str(tmp_path / "second.npz"), str(tmp_path / "late.npz"), "--camera",
+                 str(paths[1][1]), str(paths[0][1]), "--offsets", "0", "-0.3s", "--height", "1.75",
+                 "-o", str(tmp_path / "out"), "--quiet"]) == 0
+    report = json.loads((tmp_path / "out" / "refine_report.json").read_text())
+    assert report["sync"]["offsets_s"] == [0.0, -0.3] and report["frames"] == 66
+
+
 def test_videos_of_different_rates_are_resampled_to_the_slowest(views):
     _, paths, _ = views
     first, second = (Keypoints.load(p) for p, _ in paths[:2])
