@@ -196,18 +196,16 @@ def _task(row: dict, folder: Path) -> tuple[Task | None, list[str]]:
     identifier = values.get("id", "")
     if identifier and (not ID_PATTERN.fullmatch(identifier) or identifier in RESERVED):
         problems.append(f"id {identifier!r} cannot name a folder (letters, digits, '.', '_', '-')")
-    files = {}
-    videos = []
-    for name in ("video", "intrinsics"):
-        # Several videos of one take: their paths separated by ';' (a list in YAML).
-        for given in (re.split(r"\s*;\s*", values[name]) if name == "video" else [values[name]]) \
-                if values.get(name) else []:
-            file = (folder / given).resolve()
-            if not file.is_file():
-                problems.append(f"{name} {given}: no such file")
-            files[name] = str(file)
-            if name == "video":
-                videos.append(str(file))
+    def existing(name: str, given: str) -> str:
+        file = (folder / given).resolve()
+        if not file.is_file():
+            problems.append(f"{name} {given}: no such file")
+        return str(file)
+
+    # Several videos of one take: their paths separated by ';' (a list in YAML).
+    videos = [existing("video", given) for given in re.split(r"\s*;\s*", values["video"])] \
+        if values.get("video") else []
+    calibration = existing("intrinsics", values["intrinsics"]) if values.get("intrinsics") else None
     if len(videos) > 1 and not values.get("intrinsics"):
         problems.append(f"{len(videos)} videos need a calibration (with every camera)")
     offsets = re.split(r"[\s;,]+", values["offsets"]) if values.get("offsets") else None
@@ -253,7 +251,7 @@ def _task(row: dict, folder: Path) -> tuple[Task | None, list[str]]:
         return None, problems
     try:
         options = ProcessOptions(
-            height=numbers["height"], mass=numbers["mass"], activity=activity, calibration=files.get("intrinsics"),
+            height=numbers["height"], mass=numbers["mass"], activity=activity, calibration=calibration,
             device=values.get("device") or None, person=person, window=window,
             extrinsics=flags["ignore_extrinsics"] not in YES, offsets=tuple(offsets) if offsets else None,
             sync_auto=values.get("sync") == "auto", refine_extrinsics=flags["refine_extrinsics"] in YES)

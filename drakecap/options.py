@@ -1,6 +1,6 @@
-"""What `drakecap process` is asked to do with one video (or several of one take): one object that the command line
-builds, `run_process` takes, and `batch` builds from a manifest row and hands on to the
-child process it starts (as the command line's own options, `arguments`)."""
+"""What `drakecap process` is asked to do with one video (or several of one take): one object
+that the command line builds, `run_process` takes, and `batch` builds from a manifest row and
+hands on to the child process it starts (as the command line's own options, `arguments`)."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ from drakecap.errors import DrakecapError
 class ProcessOptions:
     """The subject (height m, mass kg), what is known of the video (activity, calibration file,
     phone model, the person's pixel X,Y in each video, the dynamics' window in s from the first
-    frame; whether a calibration's extrinsics give the vertical), and which stages run (`dynamics`, `muscles`,
-    `first`/`last` stage, `force` all of them again; `threads` per process, None: the
-    default). Several videos: `offsets` (one per video, frames or seconds ending in s;
+    frame; whether a calibration's extrinsics give the vertical), and which stages run
+    (`dynamics`, `muscles`, `first`/`last` stage, `force` all of them again; `threads` per
+    process, None: the default). Several videos: `offsets` (one per video, frames or seconds ending in s;
     drakecap.sync) or `sync_auto`, and `refine_extrinsics` to let the calibrated cameras move."""
 
     height: float

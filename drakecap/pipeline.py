@@ -28,7 +28,7 @@ from drakecap.io.outputs import check_output_folder, folder_lock, write_json
 from drakecap.io.video import check_person, video_info
 from drakecap.options import ProcessOptions
 from drakecap.camera import match_cameras
-from drakecap.sync import MIN_OVERLAP_FRAMES, parse_offsets
+from drakecap.sync import MIN_OVERLAP_FRAMES, check_same_clock, offset_seconds, parse_offsets
 from drakecap.io.layout import PAGES, VIEWS_FILE, ProcessFolder
 from drakecap.models.skeleton import SKELETON_FILE
 from drakecap.quality import camera_views, current_stages, flag, muscle_flags, muscle_outcomes, outcomes, quality_flags, repetition_outcomes
@@ -226,8 +226,9 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
         if failure is not None:
             failed = "muscles" if "error" in summary["stages"].get("muscles", {}) else "dynamics"
             summary["flags"].append(flag(f"{failed} failed", error=str(failure)))
-        if "refine" in current_stages(summary) and camera_views(layout):
-            summary["cameras"] = camera_views(layout)
+        cameras = camera_views(layout) if "refine" in current_stages(summary) else None
+        if cameras:
+            summary["cameras"] = cameras
         summary["outcomes"] = outcomes(layout, dynamics and failure is None)
         if muscles and failure is None:
             summary["muscles"] = muscle_outcomes(layout)
@@ -294,13 +295,9 @@ def _check_overlap(videos: list[Path], infos, options: ProcessOptions) -> None:
     if len(videos) == 1 or options.sync_auto:
         return
     if options.offsets is None:
-        if len({i.frame_count for i in infos}) > 1 or max(i.fps for i in infos) - min(i.fps for i in infos) \
-                > 0.01 * max(i.fps for i in infos):
-            raise DrakecapError("the videos differ in length or frame rate (" + ", ".join(
-                f"{p.name}: {i.frame_count} frames at {i.fps:.2f} fps" for p, i in zip(videos, infos))
-                + "): give --offsets, or --sync auto to estimate them")
+        check_same_clock([i.frame_count for i in infos], [i.fps for i in infos], [p.name for p in videos])
         return
-    offsets = [float(o[:-1]) if o.endswith("s") else float(o) / i.fps for o, i in zip(options.offsets, infos)]
+    offsets = [offset_seconds(o, i.fps) for o, i in zip(options.offsets, infos)]
     starts = [-(o - offsets[0]) for o in offsets]
     ends = [s + (i.frame_count - 1) / i.fps for s, i in zip(starts, infos)]
     overlap = min(ends) - max(starts)

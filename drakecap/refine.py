@@ -460,10 +460,10 @@ def _shape_problem(body, state, views, height) -> _Problem:
                                                state["rotations"], v["keypoint_shift"], which=body.keypoint_index)
         points = points[:, body.keypoint_index]
         camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
-        J_points, J_camera = fit.reprojection_jacobian(points, d_points, camera, confidence)
+        J_points, J_camera = fit.reprojection_jacobian(points, d_points, camera, confidence, state["camera_free"])
         return {"reprojection": Linearized(fit.reprojection(points, camera, uv, confidence).reshape(1, -1), 0, None,
                                            torch.cat([shape_columns, camera_columns]),
-                                           torch.cat([J_points, J_camera[..., :len(camera_columns)]], -1)
+                                           torch.cat([J_points, J_camera], -1)
                                            .reshape(1, -1, len(g))),
                 "height": Linearized((body.height(v["log_scale"]) - height).reshape(1, 1), 0, None,
                                      columns["log_scale"], jacobian(body.height, v["log_scale"]).reshape(1, 1, -1)),
@@ -557,10 +557,10 @@ def _pose_problem(body, state, views) -> _Problem:
         d_foot = d_points[:, [derived.index(i) for i in body.foot_index]]           # (T, 4, 3, n)
         camera = (v["camera_rotvec"], state["R_CW0"], v["p_CW"], K)
         J_X, J_camera = fit.reprojection_jacobian(points[:, body.keypoint_index],
-                                                  d_points[:, :len(body.keypoint_index)], camera, confidence)
+                                                  d_points[:, :len(body.keypoint_index)], camera, confidence,
+                                                  state["camera_free"])
         free, V = len(camera_columns), len(views)              # free: 0 where the calibration holds the cameras
-        out = {"reprojection": Linearized(r["reprojection"], 1, J_X[..., None, :], camera_columns,
-                                          J_camera[..., :free]),
+        out = {"reprojection": Linearized(r["reprojection"], 1, J_X[..., None, :], camera_columns, J_camera),
                "camera": Linearized(r["camera"], 0, None, camera_columns,
                                     torch.diag(torch.tensor([1.0] * 3 * V + [10.0] * 3 * V, dtype=X.dtype))
                                     [None, :, :free])}

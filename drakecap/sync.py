@@ -60,22 +60,33 @@ def parse_offsets(values: list[str], count: int) -> list[str]:
     return list(values)
 
 
+def offset_seconds(offset: str, rate: float) -> float:
+    """An offset as parse_offsets checks it (frames, or seconds ending in s), in seconds."""
+    return float(offset[:-1]) if offset.endswith("s") else float(offset) / rate
+
+
+def check_same_clock(frames: list[int], rates: list[float], names: list[str] | None = None) -> None:
+    """Videos without offsets must be of one length and frame rate (within 1 %)."""
+    if len(set(frames)) > 1 or max(rates) - min(rates) > 0.01 * max(rates):
+        labels = [f"{name}: " for name in names] if names else [""] * len(frames)
+        raise DrakecapError("the videos differ in length or frame rate ("
+                            + ", ".join(f"{label}{n} frames at {r:.2f} fps" for label, n, r in zip(labels, frames, rates))
+                            + "): give --offsets, or --sync auto to estimate them")
+
+
 def synchronise(views: list[Keypoints], offsets: list[str] | None = None, auto: bool = False) -> Synchronised:
     """The views (each a video's keypoints) on one clock and at one rate; `offsets` as
     parse_offsets checks them, or `auto` to estimate them."""
     rates = [_rate(k) for k in views]
     if offsets is not None:
-        offsets_s = [float(o[:-1]) if o.endswith("s") else float(o) / rate for o, rate in zip(offsets, rates)]
+        offsets_s = [offset_seconds(o, rate) for o, rate in zip(offsets, rates)]
         offsets_s = [o - offsets_s[0] for o in offsets_s]
         how, correlation = "given", None
     elif auto:
         offsets_s, correlation = estimate_offsets(views)
         how = "estimated from the keypoints' vertical speeds"
     else:
-        if len({len(k.times) for k in views}) > 1 or max(rates) - min(rates) > 0.01 * max(rates):
-            raise DrakecapError("the videos differ in length or frame rate ("
-                                + ", ".join(f"{len(k.times)} frames at {r:.2f} fps" for k, r in zip(views, rates))
-                                + "): give --offsets, or --sync auto to estimate them")
+        check_same_clock([len(k.times) for k in views], rates)
         offsets_s, how, correlation = [0.0] * len(views), "equal length and frame rate", None
     starts = [k.times[0] - o for k, o in zip(views, offsets_s)]
     ends = [k.times[-1] - o for k, o in zip(views, offsets_s)]

@@ -457,11 +457,11 @@ def _views_along_keypoints(values: torch.Tensor) -> torch.Tensor:
     return moved.reshape(moved.shape[0], -1, *moved.shape[3:])
 
 
-def reprojection_jacobian(points_W, dpoints_W, camera, confidence: torch.Tensor):
+def reprojection_jacobian(points_W, dpoints_W, camera, confidence: torch.Tensor, cameras_free: bool = True):
     """`reprojection`'s residuals by the frame's unknowns, (T, V K, 2, n), from the points'
     derivatives dpoints_W (T, K, 3, n); and by the cameras' rotation vectors and p_CW,
     (T, V K, 2, 6 V): columns as the cameras' unknowns are laid out, every view's rotation
-    vector, then every view's p_CW."""
+    vector, then every view's p_CW (no columns where the cameras are held, not `cameras_free`)."""
     rotvec_CW, R_CW0, p_CW, K = camera
     R_CW, p_C, p_WC = _in_cameras(points_W, rotvec_CW, R_CW0, p_CW)
     V = len(R_CW)
@@ -472,7 +472,9 @@ def reprojection_jacobian(points_W, dpoints_W, camera, confidence: torch.Tensor)
     d_pC[..., 0, 0], d_pC[..., 1, 1] = f[..., 0] / z, f[..., 1] / z
     d_pC[..., :, 2] = -f * p_C[..., :2] / z[..., None] ** 2
     d_pC = share(confidence)[..., None, None] * d_pC
-    J_X = d_pC @ R_CW[:, None, None] @ dpoints_W
+    J_X = _views_along_keypoints(d_pC @ R_CW[:, None, None] @ dpoints_W)
+    if not cameras_free:
+        return J_X, J_X.new_zeros(J_X.shape[:-1] + (0,))
     # A change d of the rotation vector turns p_WC by J_l(rotvec) d (world-frame turn).
     d_rotvec = -d_pC @ skew(p_WC) @ left_jacobian(rotvec_CW)[:, None, None]
     # Each view's rows move with its own camera only.
@@ -480,7 +482,7 @@ def reprojection_jacobian(points_W, dpoints_W, camera, confidence: torch.Tensor)
     for v in range(V):
         J_camera[v, ..., 0, v, :] = d_rotvec[v]
         J_camera[v, ..., 1, v, :] = d_pC[v]
-    return _views_along_keypoints(J_X), _views_along_keypoints(J_camera.flatten(-3))
+    return J_X, _views_along_keypoints(J_camera.flatten(-3))
 
 
 def foot_velocity(foot_W: torch.Tensor, probability: torch.Tensor, rate: float) -> torch.Tensor:
