@@ -12,7 +12,8 @@ import signal
 import sys
 
 from drakecap import __version__
-from drakecap.config import ACTIVITIES, STAGES
+from drakecap.activities import NAMES as ACTIVITIES
+from drakecap.config import STAGES
 from drakecap.errors import DrakecapError
 
 

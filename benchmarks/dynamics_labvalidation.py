@@ -38,8 +38,9 @@ from drakecap.filters import smooth_derivatives
 from drakecap.kinetics import run_id
 from drakecap.models.library import load_model
 from drakecap.models.plant import R_WG_matrix, build_plant
-from drakecap.activity import repetitions
-from drakecap.simulation import knee_adduction_moment, rising_phase, run_dynamics, stance_peaks
+from drakecap.activities.base import repetitions
+from drakecap.activities.measures import knee_adduction_moment, rising_phase, stance_peaks
+from drakecap.simulation import run_dynamics
 import gait2354
 import walking2
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from common import DEFAULT_DATA
-from drakecap.activity import dynamics_windows
+from drakecap.activities import get_activity
 from drakecap.config import load_config
 from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
@@ -44,7 +44,8 @@ from drakecap.io.opensim_files import read_storage
 from drakecap.kinetics import run_id
 from drakecap.models.library import load_model
 from drakecap.models.plant import build_plant
-from drakecap.simulation import knee_adduction_moment, rising_phase, run_dynamics, stance_peaks
+from drakecap.activities.measures import knee_adduction_moment, rising_phase, stance_peaks
+from drakecap.simulation import run_dynamics
 from dynamics_labvalidation import LAB_MASS, LAB_PLATES, Plates, _simulated_foot
 from synthetic_monocular import CONDITIONS, monocular_ik, reference_ik
 
@@ -91,7 +92,7 @@ def main() -> int:
                 monocular_ik(subject, trial, True, reference["height"], out, CONDITIONS[condition],
                              np.random.default_rng(seed))
                 windows = ([[0.05, round(reference["ik"].solution.time[-1] - 0.05, 2)]] if activity == "walking"
-                           else dynamics_windows(ProcessFolder(out), activity))
+                           else get_activity(activity).windows(ProcessFolder(out)))
                 first = condition == args.conditions[0]
                 routes = {"video": out / "ik" / "kinematics.mot"}
                 if first:                                 # the mocap's windows: simulated once

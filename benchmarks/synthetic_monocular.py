@@ -65,7 +65,7 @@ DOFS = ["pelvis_tilt", "pelvis_list", "pelvis_rotation", "hip_flexion_r", "hip_a
 RATE = 60.0
 WIDTH, HEIGHT = 1080, 1920
 FOCAL = 26.0 / (0.8 * np.hypot(36, 24)) * HEIGHT
-ACTIVITY = {"walking": "walking", "squats": "squats", "sts": "sts"}
+ACTIVITY = {"walking": "walking", "squats": "squats", "sts": "sts", "dj": "jump"}
 
 
 def keypoints_from_markers(markers: MarkerData) -> np.ndarray:

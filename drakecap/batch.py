@@ -36,7 +36,8 @@ from pathlib import Path
 import yaml
 
 from drakecap import __version__, threads as thread_settings
-from drakecap.config import ACTIVITIES, STAGES
+from drakecap.activities import NAMES as ACTIVITIES
+from drakecap.config import STAGES
 from drakecap.errors import DrakecapError
 from drakecap.io.layout import ProcessFolder
 from drakecap.io.outputs import check_output_folder, write_json, write_text

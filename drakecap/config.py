@@ -14,9 +14,9 @@ from pathlib import Path
 
 import yaml
 
+from drakecap.activities import NAMES as ACTIVITIES
 from drakecap.errors import DrakecapError
 
-ACTIVITIES = ("walking", "squats", "sts", "other")
 SETTINGS_FILE = "settings.yaml"          # the resolved settings, beside a stage's results
 # Mappings whose keys are the user's (coordinate names): an override adds to them.
 OPEN_MAPPINGS = ("coordinate_factors",)
@@ -29,6 +29,7 @@ class DynamicsWeights:
     speeds: float
     accelerations: float
     effort: float
+    com_vertical_acceleration: float
 
 
 @dataclass
@@ -39,6 +40,7 @@ class DynamicsConfig:
     weights: DynamicsWeights
     coordinate_factors: dict[str, float]
     padding_s: float
+    contact_stiffness_factor: float
 
 
 @dataclass
@@ -60,6 +62,7 @@ class PoseWeights:
     foot_velocity: float
     foot_slide: float
     flat_floor: float
+    ballistic: float
     foot_roll: float
     smoothness: float
     lumbopelvic: float
@@ -94,10 +97,12 @@ REFINE_SOLVERS = ("gauss-newton", "lbfgs")
 class RefineConfig:
     """`solver`: "gauss-newton" or "lbfgs" (solvers/least_squares.py); `iterations`: its
     most iterations per stage; `unswap_sides`: undo the network's left/right swaps
-    (drakecap/body/fit.py side_swaps)."""
+    (drakecap/body/fit.py side_swaps); `contact_level_gap_m`: contact bouts this much apart in
+    height stand on levels of their own (a box, a step; 0: one floor)."""
 
     filter_hz: float
     unswap_sides: bool
+    contact_level_gap_m: float
     stage1: ShapeWeights
     stage2: PoseWeights
     solver: str

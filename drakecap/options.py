@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from drakecap.config import ACTIVITIES, STAGES
+from drakecap.activities import NAMES as ACTIVITIES
+from drakecap.config import STAGES
 from drakecap.errors import DrakecapError
 
 

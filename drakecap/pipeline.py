@@ -21,7 +21,7 @@ from pathlib import Path
 
 
 from drakecap import __version__
-from drakecap.activity import detect_activity, dynamics_windows
+from drakecap.activities import detect_activity
 from drakecap.config import STAGES, load_config, settings_dict
 from drakecap.errors import DrakecapError
 from drakecap.io.outputs import check_output_folder, folder_lock, write_json
@@ -143,7 +143,8 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
                             "person": people[0] if len(videos) == 1 else list(people),
                             **({"cameras": [name for name, _ in views]} if len(videos) > 1 else {})}, keypoints)
         layout = ProcessFolder(out)
-        chosen, evidence = detect_activity(layout.keypoints, options.activity)
+        activity, evidence = detect_activity(layout.keypoints, options.activity)
+        chosen = activity.name
         summary["activity"] = {"name": chosen, "evidence": evidence}
         log(f"activity: {chosen} ({evidence})")
         # One video's stamp as before; several videos', each file's.
@@ -166,7 +167,7 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
                                     quiet=not progress))
         failure = None
         if dynamics:
-            windows = [list(window)] if window is not None else dynamics_windows(layout, chosen)
+            windows = [list(window)] if window is not None else activity.windows(layout)
             summary["dynamics_window_s"] = windows[0]
 
             def simulate(folder):
@@ -222,7 +223,7 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
             if not layout.summary.is_file():
                 raise WouldRun("summary")
             return json.loads(layout.summary.read_text())
-        summary["flags"] = quality_flags(layout, current_stages(summary), mass)
+        summary["flags"] = quality_flags(layout, current_stages(summary), mass, activity)
         if failure is not None:
             failed = "muscles" if "error" in summary["stages"].get("muscles", {}) else "dynamics"
             summary["flags"].append(flag(f"{failed} failed", error=str(failure)))
@@ -232,7 +233,7 @@ def run_process(video, out_dir, options: ProcessOptions, *, progress: bool = Tru
         summary["outcomes"] = outcomes(layout, dynamics and failure is None)
         if muscles and failure is None:
             summary["muscles"] = muscle_outcomes(layout)
-            summary["flags"] += muscle_flags(layout, chosen)
+            summary["flags"] += muscle_flags(layout, activity)
         write_json(layout.summary, summary)
         if "ik" in current_stages(summary):
             export_html(out, layout.replay, current_stages(summary))

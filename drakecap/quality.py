@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drakecap.activities.base import Activity
 from drakecap.constants import GRAVITY
 from drakecap.io.layout import ProcessFolder
 from drakecap.io.opensim_files import read_storage
@@ -21,7 +22,7 @@ MAX_RESIDUAL_N = 1.0
 # Averaged over a gait cycle or a repetition, the feet carry the body weight.
 MEAN_GRF_BODY_WEIGHTS = (0.8, 1.2)
 FOOT_LOADED_N = 20.0            # N of vertical force: a foot on the floor
-MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, in these activities: a fault
+MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, where no flight is expected: a fault
 MIN_UNSEEN_S = 0.2              # a stretch of frames without the person this long is said
 # In swing a leg's joints move only the leg below them. Walking's swing peaks (Winter's gait
 # data, fast walking included): hip flexion about 0.5 Nm/kg, hip adduction 0.2-0.3, knee 0.3;
@@ -30,10 +31,6 @@ MAX_SWING_MOMENT_NM_PER_KG = {"hip_flexion": 0.8, "hip_adduction": 0.5, "knee_an
 # Walking's first and second KAM peaks lie about 1.5-4.5 %BW*ht, in healthy and
 # osteoarthritic knees alike (the OpenCap studies' force-plate values among them).
 KAM_RANGE_PCT_BW_HT = (0.0, 5.0)
-# A leg muscle group's peak force, BW: the soleus carries 2-3 BW at push-off in walking, the
-# vasti 3-4 BW in a deep squat or a rise from a low chair; other activities take the largest.
-MAX_MUSCLE_GROUP_BW = {"walking": 3.0, "squats": 4.5, "sts": 4.5}
-MAX_MUSCLE_GROUP_BW_OTHER = 4.5
 
 # What each flag means for a reader of the report, who has not read the docs.
 MEANINGS = {
@@ -55,8 +52,8 @@ MEANINGS = {
     "forces and moments do not balance the motion",
     "implausible ground reaction force": "over a gait cycle or repetition the feet must carry the body "
     "weight on average; this mean is outside that range",
-    "simulated body in flight": "both feet are off the ground for longer than walking, squats or rising "
-    "allow: the contact or the vertical motion is off",
+    "simulated body in flight": "both feet are off the ground for longer than this activity allows "
+    "(walking, squats, rising): the contact or the vertical motion is off",
     "joint moment in swing implausible": "a joint of a leg in swing moves only the leg below it, which "
     "takes small moments; large ones come from a noisy or implausible swing in the kinematics",
     "knee adduction moment outside the physiological range": "walking's KAM peaks lie about 1.5-4.5 "
@@ -107,7 +104,7 @@ def muscle_outcomes(out: ProcessFolder) -> dict:
     return {"peak_forces_bw": data["peak_forces_bw"], "reserves_share": data["reserves_share"]}
 
 
-def muscle_flags(out: ProcessFolder, activity: str) -> list[dict]:
+def muscle_flags(out: ProcessFolder, activity: Activity) -> list[dict]:
     """The muscles report's reserve flags, group forces past the activity's bound, and a flag
     for a solve that did not converge."""
     report = out.muscles_report
@@ -117,7 +114,7 @@ def muscle_flags(out: ProcessFolder, activity: str) -> list[dict]:
     reserves = {f["coordinate"]: round(f["share"], 3) for f in data["flags"] if f["flag"] == "reserves"}
     flags = [flag("muscles need reserves", share_of_peak_moment=reserves, limit=data["reserve_flag"])] \
         if reserves else []
-    bound = MAX_MUSCLE_GROUP_BW.get(activity, MAX_MUSCLE_GROUP_BW_OTHER)
+    bound = activity.max_muscle_group_bw
     strong = {group: round(peak, 2) for group, peak in data["peak_forces_bw"].items() if peak > bound}
     if strong:
         flags.append(flag("muscle force implausible", peak_bw=strong, limit_bw=bound))
@@ -163,8 +160,8 @@ def current_stages(summary: dict) -> set[str]:
     return {name for name, record in summary.get("stages", {}).items() if "signature" in record}
 
 
-def quality_flags(out: ProcessFolder, current: set[str], mass: float) -> list[dict]:
-    """The flags of the stages in `current` (see current_stages)."""
+def quality_flags(out: ProcessFolder, current: set[str], mass: float, activity: Activity) -> list[dict]:
+    """The flags of the stages in `current` (see current_stages) that apply to `activity`."""
     flags = []
     if "refine" not in current:
         return flags
@@ -201,11 +198,11 @@ def quality_flags(out: ProcessFolder, current: set[str], mass: float) -> list[di
     if rms > MAX_MARKER_RMS_M:
         flags.append(flag("IK marker error large", value_m=rms, limit_m=MAX_MARKER_RMS_M))
     if "dynamics" in current and out.dynamics_report.exists():
-        flags += _dynamics_flags(out, json.loads(out.dynamics_report.read_text()), mass)
+        flags += _dynamics_flags(out, json.loads(out.dynamics_report.read_text()), mass, activity)
     return flags
 
 
-def _dynamics_flags(out: ProcessFolder, dyn: dict, mass: float) -> list[dict]:
+def _dynamics_flags(out: ProcessFolder, dyn: dict, mass: float, activity: Activity) -> list[dict]:
     flags = []
     if not dyn["solver"]["converged"]:
         flags.append(flag("dynamics solver did not converge", iterations=dyn["solver"]["iterations"]))
@@ -226,12 +223,12 @@ def _dynamics_flags(out: ProcessFolder, dyn: dict, mass: float) -> list[dict]:
     weight = mass * GRAVITY
     mean = float(np.mean(series.column("ground_force_r_vy") + series.column("ground_force_l_vy"))) / weight
     low, high = MEAN_GRF_BODY_WEIGHTS
-    if not low <= mean <= high:
+    if activity.steady_load and not low <= mean <= high:
         flags.append(flag("implausible ground reaction force", mean_vertical_body_weights=round(mean, 3),
                           expected=[low, high]))
     airborne = _longest_run((series.column("ground_force_r_vy") < FOOT_LOADED_N)
                             & (series.column("ground_force_l_vy") < FOOT_LOADED_N), series.time)
-    if airborne > MAX_FLIGHT_S:
+    if airborne > MAX_FLIGHT_S and not activity.flight_expected:
         flags.append(flag("simulated body in flight", longest_s=round(airborne, 3), limit_s=MAX_FLIGHT_S))
     if out.moments.exists():
         swing = swing_moments(series, read_storage(out.moments), mass)
@@ -280,6 +277,18 @@ def outcomes(out: ProcessFolder, dynamics: bool) -> dict:
 
 # The joint ranges a cohort table shows: IK coordinates, per leg.
 COHORT_RANGES = ("hip_flexion", "knee_angle", "ankle_angle")
+# A jump's outcomes in a cohort table (where a folder has them), per leg where they are.
+JUMP_COLUMNS = ("jump_height_flight_m", "jump_height_com_m", "contact_time_s", "flight_time_s",
+                "reactive_strength_index_m_per_s", "landing_peak_vertical_grf_bw", "landing_loading_rate_bw_per_s",
+                "landing_force_asymmetry_pct", "knee_flexion_initial_contact_deg", "knee_flexion_peak_deg",
+                "knee_valgus_peak_deg", "knee_abduction_moment_peak_Nm")
+UNIT_SUFFIXES = ("_bw_per_s", "_m_per_s", "_bw", "_deg", "_Nm", "_pct", "_m", "_s")
+
+
+def _sided(name: str, side: str) -> str:
+    """A per-leg column's name: the side before the unit ('knee_valgus_peak_r_deg')."""
+    unit = next(s for s in UNIT_SUFFIXES if name.endswith(s))
+    return f"{name[:-len(unit)]}_{side}{unit}"
 
 
 def cohort_row(out: ProcessFolder) -> dict:
@@ -298,6 +307,13 @@ def cohort_row(out: ProcessFolder) -> dict:
     for side in ("r", "l"):
         row[f"knee_extension_moment_rise_mean_{side}_nm"] = (
             found.get("knee_extension_moment_mean_Nm") or {}).get(side)
+    for name in JUMP_COLUMNS:
+        value = found.get(name)
+        if isinstance(value, dict):
+            for side in ("r", "l"):
+                row[_sided(name, side)] = value.get(side)
+        elif name in found:
+            row[name] = value
     mass = summary.get("inputs", {}).get("mass_kg")
     # Only where this run's summary has the dynamics' stamp: a run stopped before them (--to)
     # leaves an earlier run's files in place.

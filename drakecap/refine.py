@@ -38,6 +38,7 @@ from scipy.spatial.transform import Rotation
 from torch.autograd.functional import jacobian
 from tqdm import tqdm
 
+from drakecap.activities.measures import flight_phases
 from drakecap.body import fit
 from drakecap.body.fit import Observations
 from drakecap.body.model import FOOT_POINTS, BodyModel
@@ -65,10 +66,12 @@ HEELS = [0, 2]                   # right_heel, left_heel in FOOT_POINTS
 LIMBS = [i for i, n in enumerate(LANDMARK_NAMES) if n.split("_", 1)[-1] in
          ("shoulder", "elbow", "wrist", "hip", "knee", "ankle", "heel", "foot_index")]
 STATIC_FRAMES = 10
+MIN_LEVEL_S = 0.3                # a contact level's bouts last this long in all, at least (else: the nearest level's)
 # Where a term starts near zero, it is divided by this instead (its units).
 FLOORS = {"reprojection": 1.0, "height": 1e-4, "shape": 1e-4, "keypoint_shift": 0.02 ** 2, "camera": 0.05 ** 2,
           "foot_velocity": 0.05 ** 2, "foot_slide": 0.01 ** 2, "flat_floor": 0.01 ** 2, "pose_prior": 0.13 ** 2,
-          "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2, "foot_roll": 0.05 ** 2}
+          "smoothness": 0.1 ** 2, "lumbopelvic": 0.05 ** 2, "foot_roll": 0.05 ** 2,
+          "ballistic": 1.0 ** 2}
 # The pose prior: what the 2D keypoints see least of, as each joint's axes (x forward, y left,
 # z up at rest). Held near the fit to the 3D landmarks: a hip's flexion and adduction, the
 # ankle's three. Held near neutral (0), since the fit takes them from the landmarks' depth,
@@ -220,7 +223,8 @@ def run_refine(keypoints_path, camera_path, height: float, out_dir, activity: st
     # calibration's z = 0 is where its target lay, and the keypoints' heels are not the model's
     # (the synthetic rigs' heel keypoints, on the mocap's heel markers, stood the body 4 cm
     # above the lab's floor, its feet clear of it for the dynamics).
-    report["floor_moved_m"] = _stand_on_floor(body, state, views, settings.filter_hz)
+    report["floor_moved_m"] = _stand_on_floor(body, state, views, settings)
+    report["contact_levels_m"] = [round(float(level), 3) for level in state["levels"]]
     report["final"] = _figures(body, state, views)
     report["refined"] = refine
     report["wall_time_s"] = round(time.perf_counter() - start, 2)
@@ -332,13 +336,14 @@ def _placed(body, views, log_scale, posed, R_CR, p_CR, calibrated, settings) -> 
         "camera_known": known,
         "camera_free": not known,
     }
-    _set_contacts(body, state, views, settings.filter_hz)
+    _set_contacts(body, state, views, settings)
     return state
 
 
-def _stand_on_floor(body, state, views, filter_hz) -> float:
+def _stand_on_floor(body, state, views, settings) -> float:
     """Moves the floor (z = 0) to where the feet stand: the median over the
-    frames of the lower heel above its rest height (not the toes: the
+    frames on the lowest contact level (all, where there is one level) of the
+    lower heel above its rest height (not the toes: the
     template's rigid foot dips its toe tip below its rest height when the
     heel rises, and took the synthetic walks 2-3 cm into the floor). The first floor
     is the lowest 5 % of the initial estimate's feet, whose depth jumps from
@@ -348,15 +353,20 @@ def _stand_on_floor(body, state, views, filter_hz) -> float:
     with torch.no_grad():
         _, points = _pose(body, state)
     above_rest = points[:, body.foot_index, 2].numpy() - state["rest_height"].numpy()
-    lift = float(np.median(above_rest[:, HEELS].min(axis=1)))
+    lower = above_rest[:, HEELS].min(axis=1)
+    # A box's level is no floor: the frames whose lower heel is nearer another level are left out.
+    floor = np.abs(lower[:, None] - state["levels"]).argmin(axis=1) == 0
+    lift = float(np.median(lower[floor] if floor.any() else lower))
     R_CW = fit.axis_angle_to_matrix(state["camera_rotvec"]) @ state["R_CW0"]
     state["root_position"] = state["root_position"] - torch.tensor([0.0, 0.0, lift], dtype=torch.float64)
     state["p_CW"] = state["p_CW"] + lift * R_CW[..., 2]
-    _set_contacts(body, state, views, filter_hz)
+    _set_contacts(body, state, views, settings)
     return round(lift, 4)
 
 
-def _set_contacts(body, state, views, filter_hz):
+def _set_contacts(body, state, views, settings):
+    """Contact probabilities and bouts of the heels and toes, and the levels they stand on
+    (`contact_level_gap_m`; one, the floor, where it is 0)."""
     with torch.no_grad():
         _, points = _pose(body, state)
         rest = body.rest(state["log_scale"])[1][0, body.foot_index, 2]
@@ -364,7 +374,21 @@ def _set_contacts(body, state, views, filter_hz):
     state["rest_height"] = rest
     # A swinging foot moves in every view (but one it swings towards); a standing one in none.
     speed = np.mean([fit.foot_image_speed(obs) for obs in views], axis=0)
-    state["contact"] = fit.contact_probabilities(foot, rest.numpy(), speed, views[0].rate, filter_hz)
+    rate, filter_hz = views[0].rate, settings.filter_hz
+    levels = np.zeros(1)
+    flying = np.ones(len(foot))
+    if settings.contact_level_gap_m > 0:
+        # A foot slows to a stop in the image at a flight's apex as on a box: where the pelvis
+        # falls freely nothing stands. The levels come from the other bouts, found without a
+        # height test, then each point's height is tested from the level below it.
+        times = views[0].times
+        for a, b in flight_phases(times, state["root_position"][:, 2].numpy()):
+            flying[(times >= a) & (times <= b)] = 0.0
+        loose = fit.contact_probabilities(foot, rest.numpy(), speed, rate, filter_hz, None) * flying[:, None]
+        levels = fit.contact_levels(foot, rest.numpy(), fit.contact_bouts(loose), settings.contact_level_gap_m,
+                                    round(MIN_LEVEL_S * rate))
+    state["levels"] = levels
+    state["contact"] = fit.contact_probabilities(foot, rest.numpy(), speed, rate, filter_hz, levels) * flying[:, None]
     state["bouts"] = fit.contact_bouts(state["contact"])
 
 
@@ -475,12 +499,12 @@ def _shape_problem(body, state, views, height) -> _Problem:
 
 
 def _stage2(body, state, views, settings: RefineConfig, progress) -> dict:
-    _set_contacts(body, state, views, settings.filter_hz)
+    _set_contacts(body, state, views, settings)
     problem = _pose_problem(body, state, views)
     X, g, report = _minimise(problem, settings.stage2.__dict__, settings, "refine: pose", progress)
     state.update(problem.globals.unpack(g))
     state["root_rotation"], state["root_position"], state["rotations"] = problem.frames.unpack(X)
-    _set_contacts(body, state, views, settings.filter_hz)
+    _set_contacts(body, state, views, settings)
     return report
 
 
@@ -505,10 +529,15 @@ def _pose_problem(body, state, views) -> _Problem:
     bout = fit.bout_index(state["bouts"], len(obs.times))
     with torch.no_grad():
         foot = _pose(body, state)[1][:, body.foot_index]
-    # The bouts' centres and the floor's level start where they are best (their means).
+    # The bouts' centres and the levels start where they are best (their means).
     state["bout_centres"] = fit.bout_centres(foot, bout)
-    weight = probability / probability.sum().clamp(min=1e-9)
-    state["floor_level"] = ((weight * (foot[..., 2] - state["rest_height"])).sum())[None]
+    level = torch.tensor(fit.level_index(foot.numpy(), state["rest_height"].numpy(), state["levels"]))
+    on_level = torch.nn.functional.one_hot(level, len(state["levels"])).to(torch.float64)     # (T, 4, L)
+    weight = probability[..., None] * on_level
+    state["floor_level"] = ((weight * (foot[..., 2] - state["rest_height"])[..., None]).sum((0, 1))
+                            / weight.sum((0, 1)).clamp(min=1e-9))
+    flight = torch.tensor(fit.flight_weight(state["contact"]))
+    com_weights = fit.centre_of_mass_weights(body.joint_names)
     frames = _FrameLayout(len(obs.times), body.n_joints - 1)
     camera_names = _camera_unknowns(state)
     layout = _Layout(state, camera_names + ("bout_centres", "floor_level"))
@@ -522,7 +551,8 @@ def _pose_problem(body, state, views) -> _Problem:
                                   ((v["p_CW"] - camera1[1]) / 0.1).reshape(-1)]), 0),
             "foot_velocity": (fit.foot_velocity(foot, probability, obs.rate), 2),
             "foot_slide": (fit.foot_slide(foot, bout, v["bout_centres"]), 1),
-            "flat_floor": (fit.flat_floor(foot, probability, state["rest_height"], v["floor_level"]), 1),
+            "flat_floor": (fit.flat_floor(foot, probability, state["rest_height"], v["floor_level"], level), 1),
+            "ballistic": (fit.ballistic(torch.einsum("j,tjc->tc", com_weights, joints), flight, obs.rate), 3),
             "smoothness": (fit.smoothness(joints, obs.rate), 2),
             "lumbopelvic": (fit.lumbopelvic(body, rotations), 1),
             "foot_roll": (fit.foot_roll(across(points), rest_rise, flat), 1),
@@ -579,7 +609,13 @@ def _pose_problem(body, state, views) -> _Problem:
                                        columns["bout_centres"], J_centres)
         scale = fit.share(probability)
         out["flat_floor"] = Linearized(r["flat_floor"], 1, (scale[..., None] * d_foot[..., 2, :])[..., None, :],
-                                       columns["floor_level"], -scale[..., None])
+                                       columns["floor_level"], -scale[..., None] * on_level)
+        # Second differences of the centre of mass: frames t, t+1, t+2 at 1, -2, 1.
+        d_centre = obs.rate ** 2 * torch.einsum("j,tjcn->tcn", com_weights, d_joints)
+        scale = fit.ballistic_scale(flight)[:, None, None]
+        out["ballistic"] = Linearized(r["ballistic"], 3, torch.stack(
+            [scale * d_centre[:-2], -2 * scale * d_centre[1:-1], scale * d_centre[2:]], -2), none,
+            X.new_zeros(T - 2, 3, 0))
         for name, rows in rotation_rows.items():
             out[name] = Linearized(r[name], 1, rows[:, None].expand(T, -1, 1, n), none,
                                    X.new_zeros(T, len(rows), 0))

@@ -230,7 +230,7 @@ UNITS = {"knee_adduction_moment_pct_bw_ht": "knee adduction moment (%BW*ht)",
          "rising_phase_s": "rising phase (s)"}
 
 
-SUFFIXES = {"_pct_bw_ht": " (%BW*ht)", "_nm_per_kg": " (Nm/kg)", "_bw": " (BW)", "_nm": " (Nm)", "_deg": " (deg)",
+SUFFIXES = {"_pct_bw_ht": " (%BW*ht)", "_bw_per_s": " (BW/s)", "_m_per_s": " (m/s)", "_pct": " (%)", "_nm_per_kg": " (Nm/kg)", "_bw": " (BW)", "_nm": " (Nm)", "_deg": " (deg)",
             "_s": " (s)", "_m": " (m)", "_kg": " (kg)", "_px": " (px)", "_N": " (N)", "_Nm": " (Nm)"}
 
 

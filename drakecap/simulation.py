@@ -4,8 +4,9 @@ simulation with compliant foot contact.
 Input: kinematics (.mot), the scaled model (with its contact spheres), an
 activity's settings. Output: `grf.mot` (per foot, OpenSim's layout),
 `joint_moments.sto`, `kinematics_sim.mot` and `dynamics_report.json` with
-the solver's figures and the clinical outcomes (knee adduction moment peaks
-for walking, mean knee extension moment while rising for sit-to-stand).
+the solver's figures and the activity's outcomes (drakecap.activities: knee
+adduction moment peaks for walking, the knee extension moment while rising for
+sit-to-stand, the landing and the jump for jumps).
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 from tqdm import tqdm
 
-from drakecap.config import ACTIVITIES, SETTINGS_FILE, load_config, write_settings
-from drakecap.constants import GRAVITY
+from drakecap.activities import get_activity
+from drakecap.activities.base import Simulated
+from drakecap.config import SETTINGS_FILE, load_config, write_settings
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives
 from drakecap.io.kinematics_file import check_ranges, read_kinematics, write_kinematics
@@ -34,9 +36,6 @@ from drakecap.solvers.dynamics import (
     DynamicsSolution, SolverOptions, TrackingProblem, TrackingWeights, lift_toes, settle_on_floor,
     solve)
 
-STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
-MIN_STANCE_S = 0.1           # shorter loaded bouts are touches, not stances (seen: 0.06 s in a swing)
-MIN_SWING_S = 0.1            # unloaded before and after a stance that a simulation holds whole
 FLOOR_REACH = 0.1            # m: how far the reference may be moved onto the floor
 
 
@@ -78,8 +77,7 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
 
     `activity` picks the outcomes reported and, unless `config_path` gives
     another settings file, the shipped settings."""
-    if activity not in ACTIVITIES:
-        raise DrakecapError(f"unknown activity {activity!r} (choose from {', '.join(ACTIVITIES)})")
+    get_activity(activity)
     check_output_folder(out_dir)
     config = load_config(str(config_path) if config_path else activity).dynamics
     skeleton = load_model(model)
@@ -117,11 +115,13 @@ def run_dynamics(*, kinematics_path: str | Path, model: str, activity: str, out_
     x_ref, xd_ref, xdd_ref = smooth_derivatives(knots, x_ref, config.filter_hz)
     # Lowered onto the floor with the toes lifted, which the lowering may
     # push back in: lift them once more.
-    x_ref, floor_offset = settle_on_floor(sp, skeleton.contact, knots, x_ref, xd_ref,
+    contact = dataclasses.replace(skeleton.contact,
+                                  stiffness=skeleton.contact.stiffness * config.contact_stiffness_factor)
+    x_ref, floor_offset = settle_on_floor(sp, contact, knots, x_ref, xd_ref,
                                           search_m=FLOOR_REACH)
     x_ref, xd_ref, xdd_ref = smooth_derivatives(knots, lift_toes(sp, x_ref), config.filter_hz)
     weights = TrackingWeights(**vars(config.weights), coordinate_factors=config.coordinate_factors)
-    problem = TrackingProblem(sp, knots, x_ref, xd_ref, xdd_ref, skeleton.contact, weights)
+    problem = TrackingProblem(sp, knots, x_ref, xd_ref, xdd_ref, contact, weights)
     with tqdm(total=config.max_iterations, desc="dynamics", unit="it", disable=quiet) as bar:
         def progress(iteration, violation):
             bar.update(1)
@@ -236,102 +236,14 @@ def _report(problem, solution, activity, kinematics_path, model, padded) -> dict
         "pelvis_residual_max": {"force_N": float(np.abs(residual[:, 3:]).max()),
                                 "moment_Nm": float(np.abs(residual[:, :3]).max())},
     }
-    report["outcomes"] = _outcomes(problem, solution, activity, padded)
+    report["outcomes"] = get_activity(activity).outcomes(_simulated(problem, solution, padded))
     return report
 
 
-def _outcomes(problem, solution, activity, padded) -> dict:
-    """Outcomes over the window; a stance's peaks may come from the padded
-    span, so that a gait cycle from a heel strike holds that stance whole."""
-    kinetics = _kinetics(problem, solution)
-    skeleton = problem.sp.skeleton
-    bodies = [s.body for s in skeleton.contact.spheres]
-    outcomes = {}
-    if activity == "walking":
-        outcomes["knee_adduction_moment_pct_bw_ht"] = {
-            side: _kam_peaks(problem, solution, padded, bodies, side) for side in ("r", "l")}
-    if activity == "sts":
-        names = problem.sp.coordinate_names
-        rise = rising_phase(solution.xd[:, names.index("pelvis_ty")])
-        outcomes["rising_phase_s"] = [float(solution.time[rise][0]), float(solution.time[rise][-1])] \
-            if rise.any() else None
-        outcomes["knee_extension_moment_mean_Nm"] = {
-            side: float(-kinetics.column(f"knee_angle_{side}")[rise].mean()) if rise.any() else None
-            for side in ("r", "l")}
-    return outcomes
-
-
-def knee_adduction_moment(sp, x: np.ndarray, force_W: np.ndarray, cop_W: np.ndarray,
-                          free: np.ndarray, side: str) -> np.ndarray:
-    """External knee adduction moment (K,) in %BW*ht: the foot's ground
-    reaction (force_W, cop_W (K, 3), free moment (K,)) about the knee centre
-    (tibia origin) on the tibia's anterior axis, with coordinates x (K, N).
-    Segment inertia below the knee is left out, as is usual for the KAM."""
-    plant, context = sp.plant, sp.plant.CreateDefaultContext()
-    tibia = sp.body_frame(f"tibia_{side}")
-    kam = np.zeros(len(x))
-    for k, values in enumerate(x):
-        plant.SetPositions(context, sp.q_from_coordinates(values))
-        X_WT = tibia.CalcPoseInWorld(context)
-        moment_W = np.cross(cop_W[k] - X_WT.translation(), force_W[k]) + np.array([0, 0, free[k]])
-        # Adduction turns the distal tibia medially: +x for the right leg, -x for the left.
-        kam[k] = (1.0 if side == "r" else -1.0) * moment_W @ X_WT.rotation().matrix()[:, 0]
-    skeleton = sp.skeleton
-    return kam * 100.0 / (skeleton.mass * GRAVITY * skeleton.height)
-
-
-def stance_peaks(series: np.ndarray, vertical_force: np.ndarray, time_s: np.ndarray,
-                 window: tuple[float, float] | None = None, unloaded_s: float = 0.0) -> dict:
-    """Largest values in the first and second halves of one stance, among
-    those that reach into `window` (default: all of time_s): the longest that
-    time_s holds whole (begins and ends inside it, with the foot unloaded for
-    `unloaded_s` before and after), else the longest cut one, flagged, whose
-    "first half" may be anything."""
-    window = window or (time_s[0], time_s[-1])
-    loaded = np.flatnonzero(vertical_force > STANCE_FORCE)
-    bouts = [b for b in np.split(loaded, np.flatnonzero(np.diff(loaded) > 1) + 1)
-             if len(b) >= 4 and time_s[b[-1]] - time_s[b[0]] >= MIN_STANCE_S
-             and time_s[b[-1]] >= window[0] and time_s[b[0]] <= window[1]]
-    if not bouts:
-        return {"first_peak": None, "second_peak": None, "stance_s": None, "whole_stance": False}
-    whole = [b for b in bouts if b[0] > 0 and b[-1] < len(series) - 1
-             and time_s[b[0]] - time_s[0] >= unloaded_s and time_s[-1] - time_s[b[-1]] >= unloaded_s]
-    stance = max(whole or bouts, key=len)
-    half = len(stance) // 2
-    return {"first_peak": float(series[stance[:half]].max()),
-            "second_peak": float(series[stance[half:]].max()),
-            "stance_s": [float(time_s[stance[0]]), float(time_s[stance[-1]])],
-            "whole_stance": bool(whole)}
-
-
-def _kam_peaks(problem, solution, padded, bodies, side) -> dict:
-    """A stance that the padded span holds whole; else the window's longest
-    cut one (the padding's own transients kept out of it)."""
-    def peaks(problem, solution, window=None, unloaded_s=0.0):
-        force, cop, free = foot_loads(solution, bodies, side)
-        kam = knee_adduction_moment(problem.sp, solution.x, force, cop, free, side)
-        return stance_peaks(kam, force[:, 2], solution.time, window, unloaded_s)
-
-    # A foot that the free first state leaves unloaded for a few knots fakes a
-    # heel strike (seen: the Sports2D demo's left, "whole" from 0.03 s into
-    # the padding, a 0.13 s stance), so a whole stance needs a swing around it.
-    whole = peaks(*padded, (solution.time[0], solution.time[-1]), MIN_SWING_S)
-    return whole if whole["whole_stance"] else peaks(problem, solution)
-
-
-def rising_phase(pelvis_speed: np.ndarray) -> np.ndarray:
-    """The frames around the fastest rise where the pelvis rises faster than
-    10 % of its peak upward speed."""
-    peak = int(np.argmax(pelvis_speed))
-    if pelvis_speed[peak] <= 0:
-        return np.zeros(len(pelvis_speed), dtype=bool)
-    fast = pelvis_speed > 0.1 * pelvis_speed[peak]
-    first, last = peak, peak
-    while first > 0 and fast[first - 1]:
-        first -= 1
-    while last < len(fast) - 1 and fast[last + 1]:
-        last += 1
-    phase = np.zeros(len(pelvis_speed), dtype=bool)
-    phase[first:last + 1] = True
-    return phase
-
+def _simulated(problem, solution, padded=None) -> Simulated:
+    """What the activity's outcomes read of a solved window (`padded`: the whole span's
+    problem and solution)."""
+    bodies = [s.body for s in problem.sp.skeleton.contact.spheres]
+    return Simulated(problem.sp, solution.time, solution.x, solution.xd,
+                     {side: foot_loads(solution, bodies, side) for side in ("r", "l")},
+                     _kinetics(problem, solution), _simulated(*padded) if padded else None)

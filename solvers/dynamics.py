@@ -4,11 +4,16 @@ compliant foot contact and no residual forces, that follows measured kinematics.
 Problem (described apart from its solver, as OpenSim Moco does), on K knots
 t_k with spacing h; unknowns per knot z_k = [x_k, xd_k, xdd_k, u_k]:
     min  1/2 sum_k h ( w_q |s (x_k - x*_k)|^2 + w_v |xd_k - xd*_k|^2
-                       + w_a |xdd_k - xdd*_k|^2 + w_u |u_k|^2 )
+                       + w_a |xdd_k - xdd*_k|^2 + w_u |u_k|^2
+                       + w_c (j_k . (xdd_k - xdd*_k))^2 )
     s.t. dynamics_k:  G^T tau(x_k, xd_k, xdd_k, F_contact) - B u_k = 0   (every knot)
          links_k:     x_{k+1} - x_k = h/2 (xd_k + xd_{k+1}),
                       xd_{k+1} - xd_k = h/2 (xdd_k + xdd_{k+1})      (implicit trapezoid)
-with s scaling translations so that 1 cm weighs as 1 deg, and B putting
+with s scaling translations so that 1 cm weighs as 1 deg, j_k the row that
+maps coordinate accelerations to the centre of mass's vertical one at the
+reference's pose x*_k (the velocity-product part cancels to first order), so
+that the w_c term tracks the reference's m (g + a_z), which is the total
+vertical ground force (the pelvis has no residuals), and B putting
 torques on every coordinate but the pelvis' six, whose residual forces are
 thereby held at zero (a hard constraint). Each constraint touches its own
 knot's variables (links: two neighbours') only.
@@ -54,12 +59,14 @@ TRANSLATION_SCALE = np.deg2rad(1.0) / 0.01     # 1 cm of pelvis translation coun
 @dataclass
 class TrackingWeights:
     """Cost weights: coordinates per rad^2, speeds per (rad/s)^2,
-    accelerations per (rad/s^2)^2, effort per (Nm)^2; all per second."""
+    accelerations per (rad/s^2)^2, effort per (Nm)^2, the centre of mass's
+    vertical acceleration per (m/s^2)^2; all per second."""
 
     coordinates: float = 1e4
     speeds: float = 10.0
     accelerations: float = 1e-2
     effort: float = 1e-2
+    com_vertical_acceleration: float = 0.0
     # Multipliers of the three tracking weights by coordinate name; the mtp
     # joints, locked in IK, are left nearly free so the toes can bend.
     coordinate_factors: dict[str, float] = field(
@@ -154,6 +161,14 @@ class Transcription:
                                  np.sqrt(effort)])
         self.z_ref = np.hstack([problem.x_ref, problem.xd_ref, problem.xdd_ref,
                                 np.zeros((self.K, self.na))]).ravel()
+        # (K, n) sqrt(h w_c) j_k on each knot's accelerations; None without the term.
+        self.com_rows = (np.sqrt(self.h * w.com_vertical_acceleration) * _com_vertical_rows(sp, problem.x_ref)
+                         if w.com_vertical_acceleration > 0 else None)
+
+    def _com_terms(self, z) -> np.ndarray:
+        """(K,) the centre-of-mass rows' residuals."""
+        dxdd = (z - self.z_ref).reshape(self.K, self.m)[:, 2 * self.n:3 * self.n]
+        return np.einsum("kn,kn->k", self.com_rows, dxdd)
 
     # --- layout ------------------------------------------------------------------
 
@@ -166,11 +181,18 @@ class Transcription:
 
     def cost(self, z):
         r = np.sqrt(self.h) * np.tile(self.w, self.K) * (z - self.z_ref)
-        return 0.5 * float(r @ r)
+        extra = 0.0 if self.com_rows is None else float(self._com_terms(z) @ self._com_terms(z))
+        return 0.5 * (float(r @ r) + extra)
 
     def cost_gradient_hessian(self, z):
+        """The gradient (K m,) and the Hessian's diagonal (K m,); the centre-of-mass rows add
+        a rank-one block per knot on its accelerations (`_kkt_matrix` puts them in)."""
         H = self.h * np.tile(self.w, self.K) ** 2
-        return H * (z - self.z_ref), H
+        g = H * (z - self.z_ref)
+        if self.com_rows is not None:
+            G = g.reshape(self.K, self.m)
+            G[:, 2 * self.n:3 * self.n] += self._com_terms(z)[:, None] * self.com_rows
+        return g, H
 
     # --- constraints -------------------------------------------------------------
 
@@ -236,6 +258,22 @@ def solve(problem: TrackingProblem, options: SolverOptions | None = None) -> Dyn
         f_W=np.array([o.f_W for o in knots]), p_WC=np.array([o.p_WC for o in knots]),
         residual=np.array([o.residual for o in knots]), converged=converged,
         iterations=iterations, wall_time_s=wall, history=history)
+
+
+def _com_vertical_rows(sp: SkeletonPlant, x: np.ndarray) -> np.ndarray:
+    """(K, N) d(a_z)/d(xdd) of the centre of mass at each pose x (K, N): the vertical row of its
+    velocity Jacobian in W through the coordinates' couplings."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant = sp.plant
+    context = plant.CreateDefaultContext()
+    W = plant.world_frame()
+    rows = np.empty_like(x)
+    for k, values in enumerate(x):
+        plant.SetPositions(context, sp.q_from_coordinates(values))
+        J = plant.CalcJacobianCenterOfMassTranslationalVelocity(context, JacobianWrtVariable.kV, W, W)
+        rows[k] = J[2] @ sp.coupling_jacobian(values)
+    return rows
 
 
 def lift_toes(sp: SkeletonPlant, x: np.ndarray, allowed_depth: float = 0.005) -> np.ndarray:
@@ -371,6 +409,8 @@ def _kkt_matrix(t: Transcription, knots, hessian, regularisation):
     for k in range(K):
         base = k * block
         add(base, base, sparse.diags(hessian[k * m:(k + 1) * m] + regularisation))
+        if t.com_rows is not None:
+            add(base + 2 * n, base + 2 * n, np.outer(t.com_rows[k], t.com_rows[k]))
         D = knots[k].jacobian * t.dynamics_scale
         add(base + m, base, D)
         add(base, base + m, D.T)
@@ -491,7 +531,10 @@ def mathematical_program(t: Transcription):
                                   output.jacobian * t.dynamics_scale @ ExtractGradient(z)).ravel()
 
     for k in range(K):
-        prog.AddQuadraticErrorCost(np.diag(0.5 * t.h * t.w ** 2), t.z_ref[k * m:(k + 1) * m], Z[k])
+        Q = np.diag(0.5 * t.h * t.w ** 2)
+        if t.com_rows is not None:
+            Q[2 * n:3 * n, 2 * n:3 * n] += 0.5 * np.outer(t.com_rows[k], t.com_rows[k])
+        prog.AddQuadraticErrorCost(Q, t.z_ref[k * m:(k + 1) * m], Z[k])
         binding = prog.AddConstraint(dynamics, np.zeros(n), np.zeros(n), Z[k])
         binding.evaluator().set_description(f"dynamics[k={k}]")
         if k < K - 1:

@@ -98,7 +98,7 @@ def solve(problem: LeastSquares, solver: str = "gauss-newton", max_iterations: i
 
 class _ForwardMode:
     """The blocks' derivatives from Torch's forward mode, in as few directions as the
-    structure allows: frame colours (t mod 2, unknown), and global colours, each a set
+    structure allows: frame colours (t mod the longest span, unknown), and global colours, each a set
     of globals that move no row in common (found by probing each global once)."""
 
     def __init__(self, problem: LeastSquares, X, g):
@@ -107,7 +107,8 @@ class _ForwardMode:
         self.problem = problem
         self.names = [k for k in blocks if problem.weights[k]]
         self.spans = {k: blocks[k][1] for k in self.names}
-        self.period = 2 if 2 in self.spans.values() else 1
+        # Frames a block's span apart share no row: as many colours as the longest span.
+        self.period = max(max(self.spans.values(), default=1), 1)
         T, n = X.shape
         self.T, self.n, self.G = T, n, g.numel()
         frame_tangents = torch.zeros(self.period, n, T, n, dtype=X.dtype)
@@ -187,20 +188,23 @@ class _ForwardMode:
 
 def _normal_equations(problem, linearize, X, g):
     """J^T J and J^T r of the weighted residuals: diagonal frame blocks D (T, n, n), the
-    blocks above them U (T-1, n, n), frames-globals C (T, n, G), globals-globals E (G, G);
+    blocks above them U, a list of (T-e, n, n) for the frames e = 1, 2, ... apart (as far
+    as the longest span reaches), frames-globals C (T, n, G), globals-globals E (G, G);
     gradients b_X (T, n), b_g (G,); and the cost. Each product is added into its place
     by a batched multiply-add: on 800 frames a product's own (T, 2n, 2n) result, written
     into fresh memory and then scattered, took longer than the arithmetic."""
     T, n = X.shape
     G = g.numel()
     D = X.new_zeros(T, n, n)
-    U = X.new_zeros(max(T - 1, 0), n, n)
+    blocks = linearize(X, g)
+    reach = max([b.span - 1 for name, b in blocks.items() if problem.weights[name]] + [1])
+    U = [X.new_zeros(max(T - e, 0), n, n) for e in range(1, reach + 1)]
     C = X.new_zeros(T, n, G)
     E = X.new_zeros(G, G)
     b_X = X.new_zeros(T, n)
     b_g = X.new_zeros(G)
     cost = 0.0
-    for name, block in linearize(X, g).items():
+    for name, block in blocks.items():
         w = problem.weights[name]
         if not w:
             continue
@@ -220,8 +224,10 @@ def _normal_equations(problem, linearize, X, g):
             b_X[d:d + anchors] += w * (J_T[d] @ r[..., None])[..., 0]
             if len(cols):
                 C[d:d + anchors, :, cols] += w * J_T[d] @ J_g
-        if span == 2:
-            U[:anchors].baddbmm_(J_T[0], J_T[1].transpose(1, 2), alpha=w)
+        for first in range(span):
+            for second in range(first + 1, span):
+                U[second - first - 1][first:first + anchors].baddbmm_(J_T[first], J_T[second].transpose(1, 2),
+                                                                     alpha=w)
     return cost, D, U, C, E, b_X, b_g
 
 
@@ -253,6 +259,26 @@ def _block_tridiagonal_solve(D, U, B):
     return torch.from_numpy(np.stack(x))
 
 
+def _block_banded_solve(D, U, B):
+    """As `_block_tridiagonal_solve` with blocks further from the diagonal: U a list of the
+    blocks (T-e, n, n) for frames e = 1, 2, ... apart. The matrix goes into LAPACK's banded
+    storage (upper form) and its banded Cholesky factor solves all the right-hand sides."""
+    from scipy.linalg import cho_solve_banded, cholesky_banded
+
+    D, U, B = D.numpy(), [u.numpy() for u in U], B.numpy()
+    T, n, k = B.shape
+    upper = (len(U) + 1) * n - 1
+    bands = np.zeros((upper + 1, T * n))
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    for e, blocks in enumerate([D] + U):
+        for t, block in enumerate(blocks):
+            rows, cols = t * n + i, (t + e) * n + j
+            keep = rows <= cols                               # the upper triangle only
+            bands[upper + rows[keep] - cols[keep], cols[keep]] = block[keep]
+    factor = cholesky_banded(bands, lower=False)
+    return torch.from_numpy(cho_solve_banded((factor, False), B.reshape(T * n, k)).reshape(T, n, k))
+
+
 def _step(D, U, C, E, b_X, b_g, damping: float):
     """The Levenberg-Marquardt step: (J^T J + damping diag(J^T J)) dx = -J^T r, with the
     globals eliminated through their Schur complement. Unknowns that no residual
@@ -274,15 +300,17 @@ def _step(D, U, C, E, b_X, b_g, damping: float):
     if kept.all():
         return _schur_step(D, U, C, E, b_X, b_g)
     dX = b_X.new_zeros(T, n)
-    dX[:, kept], dg = _schur_step(D[:, kept][:, :, kept], U[:, kept][:, :, kept], C[:, kept], E, b_X[:, kept], b_g)
+    dX[:, kept], dg = _schur_step(D[:, kept][:, :, kept], [u[:, kept][:, :, kept] for u in U], C[:, kept], E,
+                                  b_X[:, kept], b_g)
     return dX, dg
 
 
 def _schur_step(D, U, C, E, b_X, b_g):
     """The damped system's solution, the globals eliminated through their Schur complement."""
     G = C.shape[-1]
-    solved = _block_tridiagonal_solve(D, U, torch.cat([b_X[..., None], C], -1))     # (T, n, 1 + G)
-    z, Z = solved[..., 0], solved[..., 1:]
+    right = torch.cat([b_X[..., None], C], -1)
+    solved = _block_tridiagonal_solve(D, U[0], right) if len(U) == 1 else _block_banded_solve(D, U, right)
+    z, Z = solved[..., 0], solved[..., 1:]                                          # (T, n, 1 + G)
     if G == 0:
         return -z, b_g
     schur = E - torch.einsum("tig,tih->gh", C, Z)

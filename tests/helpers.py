@@ -154,3 +154,54 @@ def synthetic_phone(body, points, rng, width=1080, height=1920, eye=(2.83, 2.83 
     keypoints = Keypoints(np.arange(T) / RATE, np.arange(T), pixels, world, box, np.ones(T),
                           np.ones(T, bool), np.zeros(T, np.int8), {"width": width, "height": height})
     return keypoints, Camera(width, height, K, np.zeros(5), "test camera", R_CW, -R_CW @ eye)
+
+
+def synthetic_box_drop(body, height: float, box_m: float = 0.3, rate: float = RATE):
+    """A body standing on a box `box_m` high, stepping off it (a free fall), landing on the
+    floor with the knees bending, jumping (a 0.4 s flight) and landing again, standing after;
+    -> (times (T,), phases {name: (start, end) s}, joints, points in W). Each foot is on its
+    level wherever the body is not in the air."""
+    import torch
+
+    from drakecap.body.model import GROUPS
+    from drakecap.constants import GRAVITY
+
+    phases = {"box": (0.0, 0.5), "drop": (0.5, 0.5 + np.sqrt(2 * box_m / GRAVITY)), "contact": (None, None),
+              "flight": (None, None), "stand": (None, None)}
+    phases["contact"] = (phases["drop"][1], phases["drop"][1] + 0.6)
+    phases["flight"] = (phases["contact"][1], phases["contact"][1] + 0.4)
+    phases["stand"] = (phases["flight"][1], phases["flight"][1] + 0.6)
+    t = np.arange(int(phases["stand"][1] * rate)) / rate
+    T = len(t)
+    shape = torch.full((len(GROUPS),), np.log(height / body.template_height), dtype=torch.float64)
+    index = {name: k - 1 for k, name in enumerate(body.joint_names)}
+    # The knees bend over the contact and after the second landing (up to 70 deg), hips and
+    # ankles with them, so that the shank and trunk stay near upright.
+    bend = np.zeros(T)
+    for name, depth in (("contact", 1.2), ("stand", 0.6)):
+        a, b = phases[name]
+        inside = (t >= a) & (t < b)
+        bend[inside] = depth * np.sin(np.pi * (t[inside] - a) / (b - a)) ** 2
+    rotations = torch.zeros(T, body.n_joints - 1, 3, dtype=torch.float64)
+    for side in ("r", "l"):
+        rotations[:, index[f"hip_{side}"], 1] = torch.tensor(-0.5 * bend)
+        rotations[:, index[f"knee_{side}"], 1] = torch.tensor(bend)
+        rotations[:, index[f"ankle_{side}"], 1] = torch.tensor(-0.5 * bend)
+    pelvis = torch.zeros(T, 3, dtype=torch.float64)
+    with torch.no_grad():
+        _, points = body(shape, torch.zeros(T, 3, dtype=torch.float64), pelvis, rotations)
+    rest = body.rest(shape)[1][0, body.foot_index, 2]
+    # The pelvis height that puts the lower heel/toe on its level at rest height.
+    on = -(points[:, body.foot_index, 2] - rest).min(dim=1).values.numpy()
+    z = on + np.where(t < phases["drop"][0], box_m, 0.0)
+    for name, level_before in (("drop", box_m), ("flight", 0.0)):
+        a, b = phases[name]
+        k0, k1 = int(round(a * rate)), int(round(b * rate))
+        tau, duration = t[k0:k1] - a, b - a
+        z0 = on[k0] + level_before
+        v0 = (on[k1] - z0 + GRAVITY * duration ** 2 / 2) / duration
+        z[k0:k1] = z0 + v0 * tau - GRAVITY * tau ** 2 / 2
+    pelvis = torch.tensor(np.column_stack([np.zeros(T), np.full(T, 0.2), z]))
+    with torch.no_grad():
+        joints, points = body(shape, torch.zeros(T, 3, dtype=torch.float64), pelvis, rotations)
+    return t, phases, joints.numpy(), points.numpy()

@@ -373,6 +373,14 @@ def test_a_cohort_row_reads_the_outcomes_of_this_run_only(tmp_path):
     assert row["knee_extension_moment_peak_l_nm_per_kg"] == pytest.approx(0.0)
     assert row["knee_angle_r_range_deg"] == pytest.approx(60.0) and row["knee_angle_l_range_deg"] == pytest.approx(0.0)
     assert row["hip_flexion_r_range_deg"] is None
+    assert "jump_height_flight_m" not in row
+    # A jump's outcomes, per leg where they are.
+    summary["outcomes"] = {"jump_height_flight_m": 0.3, "landing_peak_vertical_grf_bw": {"r": 1.6, "l": 1.8},
+                           "knee_abduction_moment_peak_Nm": {"r": 20.0, "l": None}}
+    write_json(tmp_path / "summary.json", summary)
+    row = cohort_row(ProcessFolder(tmp_path))
+    assert row["jump_height_flight_m"] == 0.3 and row["landing_peak_vertical_grf_l_bw"] == 1.8
+    assert row["knee_abduction_moment_peak_r_Nm"] == 20.0 and row["knee_abduction_moment_peak_l_Nm"] is None
     # A run stopped before the dynamics: the files an earlier run left there are not its outcomes.
     summary["stages"]["dynamics"] = {"skipped": "after --to"}
     write_json(tmp_path / "summary.json", summary)

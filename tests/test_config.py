@@ -1,6 +1,7 @@
 import pytest
 
-from drakecap.config import ACTIVITIES, load_config
+from drakecap.activities import NAMES as ACTIVITIES
+from drakecap.config import load_config
 from drakecap.errors import DrakecapError
 
 
@@ -8,6 +9,19 @@ from drakecap.errors import DrakecapError
 def test_every_activity_ships_valid_settings(activity):
     config = load_config(activity)
     assert config.dynamics.knots_per_second > 0 and config.dynamics.weights.coordinates > 0
+
+
+def test_each_activity_is_one_module_and_one_settings_file():
+    """The shipped settings files are base.yaml and one per activity, each activity's module
+    naming itself as its file does."""
+    from importlib import resources
+
+    from drakecap.activities import ACTIVITIES as found
+
+    files = {p.name for p in resources.files("drakecap.configs").iterdir() if p.name.endswith(".yaml")}
+    assert files == {"base.yaml"} | {f"{name}.yaml" for name in ACTIVITIES}
+    assert all(activity.name == name for name, activity in found.items())
+    assert "jump" in found and list(found)[-1] == "other"          # "other" takes what is left
 
 
 def test_mesh_density_follows_opencap(tmp_path):

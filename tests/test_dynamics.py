@@ -1,10 +1,12 @@
 """The tracking problem with compliant contact: cases whose answers are known."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from drakecap.errors import DrakecapError
-from drakecap.simulation import stance_peaks
+from drakecap.activities.measures import stance_peaks
 from drakecap.models.skeleton import ContactModel, ContactSphere
 from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.dynamics import (
@@ -71,6 +73,49 @@ def test_a_box_held_still_in_the_air_falls_freely_instead(box_on_spheres):
     fall = solution.x[:, ty]
     assert solution.xd[0, ty] > 0.5 and abs(solution.xd[K // 2, ty]) < 1e-3
     assert fall[0] == pytest.approx(fall[-1], abs=1e-6) and abs(fall.mean() - 1.0) < 1e-3
+
+
+def test_the_centre_of_mass_term_pulls_its_vertical_acceleration_to_the_reference(box_on_spheres):
+    """A box at rest on its spheres, its reference asking for 3 m/s^2 upwards (a total vertical
+    force of 1.3 body weights) that its still positions deny: without the term the box rises
+    a little and settles back, near its still positions; with it, it pushes off twice as hard
+    before the positions call it back."""
+    problem = dataclasses.replace(_resting_problem(box_on_spheres), weights=TrackingWeights())
+    ty = box_on_spheres.coordinate_names.index("ty")
+    problem.xdd_ref[:, ty] = 3.0
+    still = solve(problem)
+    pulled = solve(dataclasses.replace(problem, weights=dataclasses.replace(
+        problem.weights, com_vertical_acceleration=1e4)))
+    assert still.converged and pulled.converged
+    assert abs(still.xdd[:, ty].mean()) < 0.3
+    assert pulled.xdd[:, ty].max() > 1.8 * still.xdd[:, ty].max()
+    # The total vertical force is m (g + a): the spheres push harder, past 1.2 body weights.
+    assert pulled.f_W[:, :, 2].sum(axis=1).max() > 1.2 * 10 * G > still.f_W[:, :, 2].sum(axis=1).max()
+
+
+def test_the_centre_of_mass_rows_give_the_cost_its_gradient(box_on_spheres):
+    problem = _resting_problem(box_on_spheres, knots=4)
+    problem = dataclasses.replace(problem, weights=dataclasses.replace(problem.weights,
+                                                                       com_vertical_acceleration=50.0))
+    t = Transcription(problem)
+    rng = np.random.default_rng(0)
+    z = t.z_ref + rng.normal(0, 0.1, t.z_ref.shape)
+    g, _ = t.cost_gradient_hessian(z)
+    step = 1e-6
+    numeric = [(t.cost(z + step * e) - t.cost(z - step * e)) / (2 * step) for e in np.eye(len(z))]
+    np.testing.assert_allclose(g, numeric, rtol=1e-5, atol=1e-7)
+
+
+def test_the_centre_of_mass_row_is_the_boxs_vertical_translation(box_on_spheres):
+    """The box's centre of mass rises one for one with its vertical translation (OpenSim's ty,
+    the world's z) and with nothing else, in any pose."""
+    from drakecap.solvers.dynamics import _com_vertical_rows
+
+    sp = box_on_spheres
+    poses = np.random.default_rng(2).uniform(-0.5, 0.5, (3, 6))
+    expected = np.zeros(6)
+    expected[sp.coordinate_names.index("ty")] = 1.0
+    np.testing.assert_allclose(_com_vertical_rows(sp, poses), np.tile(expected, (3, 1)), atol=1e-12)
 
 
 def test_ipopt_solves_the_same_program(box_on_spheres):

@@ -81,3 +81,40 @@ def test_a_residual_that_no_unknown_moves_is_held():
     solution = solve(LeastSquares(residuals, {"fit": 1.0}, start, torch.zeros(0, dtype=torch.float64)))
     torch.testing.assert_close(solution.frames[:, 0], torch.full((4,), 2.0, dtype=torch.float64))
     torch.testing.assert_close(solution.frames[:, 1], torch.full((4,), 0.7, dtype=torch.float64))
+
+
+def test_a_term_over_three_frames_is_solved_exactly():
+    """A linear problem with a global: points pulled to noisy samples, their second
+    differences to a constant (a parabola's) and an offset to a value: Gauss-Newton's steps,
+    through the banded solve, reach the least-squares answer, which torch's lstsq gives from
+    the whole matrix, in a few iterations (the damping's shrinking share aside)."""
+    generator = torch.Generator().manual_seed(1)
+    samples = torch.randn(T, 1, generator=generator, dtype=torch.float64)
+    curvature = torch.tensor(-0.3, dtype=torch.float64)
+
+    def residuals(X, g):
+        return {"samples": (X - samples - g, 1), "curve": (X[2:] - 2 * X[1:-1] + X[:-2] - curvature, 3),
+                "offset": (g - 0.2, 0)}
+
+    problem = LeastSquares(residuals, {"samples": 1.0, "curve": 4.0, "offset": 1.0},
+                           torch.zeros(T, 1, dtype=torch.float64), torch.zeros(1, dtype=torch.float64))
+    solution = solve(problem, "gauss-newton", max_iterations=6, tolerance=1e-14)
+    # The same residuals as one linear system in (X, g).
+    rows, values = [], []
+    for t in range(T):
+        row = torch.zeros(T + 1, dtype=torch.float64)
+        row[t], row[T] = 1.0, -1.0
+        rows.append(row)
+        values.append(samples[t, 0])
+    for t in range(T - 2):
+        row = torch.zeros(T + 1, dtype=torch.float64)
+        row[t], row[t + 1], row[t + 2] = 2.0, -4.0, 2.0
+        rows.append(row)
+        values.append(2.0 * curvature)
+    row = torch.zeros(T + 1, dtype=torch.float64)
+    row[T] = 1.0
+    rows.append(row)
+    values.append(torch.tensor(0.2, dtype=torch.float64))
+    answer = torch.linalg.lstsq(torch.stack(rows), torch.stack(values)[:, None]).solution[:, 0]
+    torch.testing.assert_close(solution.frames[:, 0], answer[:T], atol=1e-7, rtol=0)
+    torch.testing.assert_close(solution.globals, answer[T:], atol=1e-7, rtol=0)

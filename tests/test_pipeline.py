@@ -151,6 +151,7 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     from drakecap.io.keypoints_file import Keypoints
     from drakecap.io.opensim_files import TimeSeries, write_storage
     from drakecap.io.outputs import write_json
+    from drakecap.activities import ACTIVITIES
     from drakecap.quality import MEANINGS, quality_flags
 
     every = {"refine", "ik", "dynamics"}
@@ -177,7 +178,7 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     moments[:, 2] = 30.0
     moments[4, 2] = -90.0
     write_storage(tmp_path / "dynamics" / "joint_moments.sto", TimeSeries(t, moment_labels, moments, name="m"))
-    flags = quality_flags(ProcessFolder(tmp_path), every, 60.0)
+    flags = quality_flags(ProcessFolder(tmp_path), every, 60.0, ACTIVITIES["walking"])
     assert {f["flag"] for f in flags} == {
         "large reprojection error", "person unusable in many of the frames they are in view",
         "detector turned the person round: left and right put back",
@@ -190,6 +191,9 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     assert found["knee adduction moment outside the physiological range"]["peaks_pct_bw_ht"] == {
         "r second": 5.4, "l first": -0.4}
     assert found["joint moment in swing implausible"]["peak_nm_per_kg"] == {"knee_angle_r": 1.5}
+    # A jump flies and lands: neither its flight nor its mean load is a fault.
+    jump = {f["flag"] for f in quality_flags(ProcessFolder(tmp_path), every, 60.0, ACTIVITIES["jump"])}
+    assert jump == {f["flag"] for f in flags} - {"simulated body in flight", "implausible ground reaction force"}
     # Out of view for 45 of the 100 frames (walking through the picture), usable in 50 of 55:
     # not unusable, but not seen for 1.5 s.
     (tmp_path / "keypoints").mkdir()
@@ -199,27 +203,28 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     usable[:45] = False
     Keypoints(np.arange(T) / 30, np.arange(T), np.zeros((T, 33, 5)), np.zeros((T, 33, 4)), np.zeros((T, 4)),
               np.ones(T), usable, np.where(usable, 0, 1)).save(tmp_path / "keypoints" / "keypoints.npz")
-    found = {f["flag"]: f for f in quality_flags(ProcessFolder(tmp_path), every, 60.0)}
+    found = {f["flag"]: f for f in quality_flags(ProcessFolder(tmp_path), every, 60.0, ACTIVITIES["walking"])}
     assert "person unusable in many of the frames they are in view" not in found
     assert found["person not seen in part of the clip"]["spans_s"] == [[0.0, 1.5]]
     # The stages not of this run (a run stopped by --to) are not judged.
-    assert not quality_flags(ProcessFolder(tmp_path), {"keypoints"}, 60.0)
-    assert "IK marker error large" not in {f["flag"] for f in quality_flags(ProcessFolder(tmp_path), {"refine"}, 60.0)}
+    assert not quality_flags(ProcessFolder(tmp_path), {"keypoints"}, 60.0, ACTIVITIES["walking"])
+    assert "IK marker error large" not in {f["flag"] for f in quality_flags(ProcessFolder(tmp_path), {"refine"}, 60.0, ACTIVITIES["walking"])}
 
 
 def test_muscle_flags_bound_the_group_forces_by_activity(tmp_path):
     from drakecap.io.outputs import write_json
+    from drakecap.activities import ACTIVITIES
     from drakecap.quality import muscle_flags
 
     (tmp_path / "muscles").mkdir()
     write_json(tmp_path / "muscles" / "muscles_report.json", {
         "peak_forces_bw": {"soleus_r": 3.6, "vasti_r": 2.0}, "reserve_flag": 0.05, "solver": {"converged": True},
         "flags": [{"flag": "reserves", "coordinate": "mtp_angle_r", "share": 0.89}]})
-    walking = {f["flag"]: f for f in muscle_flags(ProcessFolder(tmp_path), "walking")}
+    walking = {f["flag"]: f for f in muscle_flags(ProcessFolder(tmp_path), ACTIVITIES["walking"])}
     assert walking["muscle force implausible"]["peak_bw"] == {"soleus_r": 3.6}
     assert walking["muscles need reserves"] == {**walking["muscles need reserves"], "limit": 0.05,
                                                 "share_of_peak_moment": {"mtp_angle_r": 0.89}}
-    assert "muscle force implausible" not in {f["flag"] for f in muscle_flags(ProcessFolder(tmp_path), "squats")}
+    assert "muscle force implausible" not in {f["flag"] for f in muscle_flags(ProcessFolder(tmp_path), ACTIVITIES["squats"])}
 
 
 def test_the_report_plots_the_dynamics_outputs(tmp_path):
@@ -241,6 +246,14 @@ def test_the_report_plots_the_dynamics_outputs(tmp_path):
     assert "Vertical ground reaction force" in report
     assert "knee adduction moment (%BW*ht), right</th><td>first peak: 2.5; whole stance: yes" in report
     assert report.count("<img") == 2 and "Joint moments" in report
+    # A jump's outcomes, each named with its unit, per leg where they are.
+    summary["outcomes"] = {"landing_s": [1.42, 2.16], "reactive_strength_index_m_per_s": 0.28,
+                           "landing_loading_rate_bw_per_s": {"r": 31.3, "l": 35.9},
+                           "landing_force_asymmetry_pct": -13.1}
+    jump = write_report(tmp_path, summary).read_text()
+    for row in ("landing (s)</th><td>1.42-2.16", "reactive strength index (m/s)</th><td>0.28",
+                "landing loading rate (BW/s), left</th><td>35.9", "landing force asymmetry (%)</th><td>-13.1"):
+        assert row in jump, row
     # Each plot fits the page (1100 px, read at 1280) and is titled with its unit.
     widths = [struct.unpack(">I", base64.b64decode(data)[16:20])[0]
               for data in re.findall(r"data:image/png;base64,([^']+)", report)]
@@ -271,7 +284,7 @@ def test_frames_without_the_person_are_hatched_and_not_drawn():
 def test_every_squat_is_a_window():
     """Three squats (the pelvis dips 0.4 m), the first begun before the clip: a window per dip,
     from the highest point before it to the highest after."""
-    from drakecap.activity import repetitions
+    from drakecap.activities.base import repetitions
 
     times = np.arange(0, 9.0, 0.01)
     pelvis = 0.95 - 0.2 * (1 - np.cos(2 * np.pi * (times + 0.6) / 3.0))

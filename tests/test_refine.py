@@ -273,7 +273,8 @@ def test_the_stages_derivatives_are_those_of_their_terms(scene, calibrated):
             mine = given[name]
             torch.testing.assert_close(mine.r.reshape(block.r.shape), block.r)
             if block.J_X is not None:
-                torch.testing.assert_close(mine.J_X.reshape(block.J_X.shape), block.J_X, atol=1e-9, rtol=1e-7)
+                torch.testing.assert_close(mine.J_X.reshape(block.J_X.shape), block.J_X, atol=1e-9, rtol=1e-7,
+                                           msg=lambda m: f"{name}: {m}")
             J_g = torch.zeros_like(block.J_g)
             J_g[..., mine.columns] = mine.J_g.reshape(block.J_g.shape[:-1] + (-1,))
             torch.testing.assert_close(J_g, block.J_g, atol=1e-9, rtol=1e-7)

@@ -18,6 +18,7 @@ from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 
 from drakecap.body.model import FOOT_POINTS, GROUPS, BodyModel, axis_angle_to_matrix, left_jacobian, skew
+from drakecap.constants import GRAVITY
 from drakecap.io.keypoints_file import LANDMARK_NAMES as N
 
 # Lumbopelvic rhythm: of the flexion between trunk and thighs, the lumbar spine takes
@@ -376,7 +377,7 @@ def foot_image_speed(obs: Observations) -> np.ndarray:
 
 
 def contact_probabilities(foot_W: np.ndarray, rest_height: np.ndarray, image_speed: np.ndarray,
-                          rate: float, filter_hz: float) -> np.ndarray:
+                          rate: float, filter_hz: float, levels: np.ndarray | None = np.zeros(1)) -> np.ndarray:
     """(T, 4) probability that each heel/toe is on the floor, low-pass filtered.
 
     Slow: its keypoint nearly still in the image (the camera is static). A
@@ -385,13 +386,43 @@ def contact_probabilities(foot_W: np.ndarray, rest_height: np.ndarray, image_spe
     foot moves at 2-3.5 (measured on the Sports2D demo). Low: within
     CONTACT_HEIGHT of the frame's lowest heel/toe (above their rest heights)
     and under FLIGHT_HEIGHT: the floor and the body's depth are centimetres
-    off, so only a loose, relative height test is safe."""
+    off, so only a loose, relative height test is safe. FLIGHT_HEIGHT is measured from the
+    nearest of the contact `levels` (L,) m below the point (`contact_levels`; the floor, 0,
+    where there is one), from the floor where none is below; None: no such test (to find
+    the levels)."""
     height = foot_W[:, :, 2] - rest_height
     relative = height - height.min(axis=1, keepdims=True)
-    low = (1 / (1 + np.exp((relative - CONTACT_HEIGHT) / 0.02))
-           / (1 + np.exp((height - FLIGHT_HEIGHT) / 0.02)))
+    low = 1 / (1 + np.exp((relative - CONTACT_HEIGHT) / 0.02))
+    if levels is not None:
+        below = np.where(levels <= height[..., None] + CONTACT_HEIGHT, levels, -np.inf).max(axis=-1)
+        above = height - np.where(np.isfinite(below), below, 0.0)
+        low = low / (1 + np.exp((above - FLIGHT_HEIGHT) / 0.02))
     slow = 1 / (1 + np.exp((image_speed - CONTACT_IMAGE_SPEED) / 0.1))
     return np.clip(low_pass(low * slow, filter_hz, rate), 0.0, 1.0)
+
+
+def contact_levels(foot_W: np.ndarray, rest_height: np.ndarray, bouts, gap: float,
+                   min_frames: int = 1) -> np.ndarray:
+    """(L,) the heights (m, over rest heights, ascending) of the surfaces the contact bouts
+    stand on: each bout's median heel/toe height, sorted and split where neighbours are more
+    than `gap` apart (a box, a step), each group's median, weighted by the bouts' frames; a
+    group of fewer than `min_frames` frames in all is no level. The floor first; one level at
+    0 where no bout is found."""
+    found = sorted((float(np.median(foot_W[a:b, k, 2] - rest_height[k])), b - a)
+                   for k, point in enumerate(bouts) for a, b in point)
+    if not found:
+        return np.zeros(1)
+    heights, frames = np.array(found).T
+    cuts = np.flatnonzero(np.diff(heights) > gap) + 1
+    levels = [float(np.median(np.repeat(h, f.astype(int))))
+              for h, f in zip(np.split(heights, cuts), np.split(frames, cuts)) if f.sum() >= min_frames]
+    return np.array(levels or [float(np.median(heights))])
+
+
+def level_index(foot_W: np.ndarray, rest_height: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """(T, 4) which of `levels` (L,) each heel/toe is nearest to."""
+    height = foot_W[..., 2] - rest_height
+    return np.abs(height[..., None] - levels).argmin(axis=-1)
 
 
 def contact_bouts(probability: np.ndarray) -> list[list[tuple[int, int]]]:
@@ -529,11 +560,11 @@ def foot_slide_scale(index: torch.Tensor) -> torch.Tensor:
 
 
 def flat_floor(foot_W: torch.Tensor, probability: torch.Tensor, rest_height: torch.Tensor,
-               level: torch.Tensor) -> torch.Tensor:
-    """Heights of the heels/toes above their rest heights, less a common level (1,),
-    weighted by contact probability: (T, 4) m. At the best level, their weighted mean,
-    this is the variance of the heights over all contacts."""
-    return share(probability) * (foot_W[..., 2] - rest_height - level)
+               levels: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """Heights of the heels/toes above their rest heights, less the level (of `levels` (L,))
+    that each stands on (`index` (T, 4)), weighted by contact probability: (T, 4) m. At the
+    best levels, their weighted means, this is the variance of the heights over contacts."""
+    return share(probability) * (foot_W[..., 2] - rest_height - levels[index])
 
 
 def foot_across(lateral_W: torch.Tensor, medial_W: torch.Tensor, heel_W: torch.Tensor,
@@ -587,6 +618,59 @@ def pose_prior(rotations: torch.Tensor, reference: torch.Tensor, mask: torch.Ten
     """Departure of the rotations that `mask` (J-1, 3) picks from a reference pose's (both
     (T, J-1, 3) axis-angles), its mean square over those the term: (T, J-1, 3) rad."""
     return mask * (rotations - reference) / (len(rotations) * mask.sum()) ** 0.5
+
+
+# The body's centre of mass as a fixed blend of the joint centres, from de Leva's (1996)
+# segment masses and centres of mass (male): joint name -> share of the body mass carried
+# there. The head's centre lies 0.4 of the lumbar-to-neck length beyond the neck, the trunk's
+# 0.45 of the way from the neck to the hips' midpoint; a foot's and a hand's at their ankle
+# and wrist.
+_SEGMENTS_MASS = (  # (mass share, {joint: weight of the segment's centre})
+    (0.0694, {"neck": 1.4, "lumbar": -0.4}),
+    (0.4346, {"neck": 0.55, "hip_r": 0.225, "hip_l": 0.225}),
+    *((0.1416, {f"hip_{s}": 0.59, f"knee_{s}": 0.41}) for s in "rl"),
+    *((0.0433, {f"knee_{s}": 0.554, f"ankle_{s}": 0.446}) for s in "rl"),
+    *((0.0137, {f"ankle_{s}": 1.0}) for s in "rl"),
+    *((0.0271, {f"shoulder_{s}": 0.577, f"elbow_{s}": 0.423}) for s in "rl"),
+    *((0.0162, {f"elbow_{s}": 0.543, f"wrist_{s}": 0.457}) for s in "rl"),
+    *((0.0061, {f"wrist_{s}": 1.0}) for s in "rl"),
+)
+
+
+def centre_of_mass_weights(joint_names: list[str]) -> torch.Tensor:
+    """(J,) the weights whose sum over the joint centres (J, 3) is the centre of mass."""
+    weights = torch.zeros(len(joint_names), dtype=torch.float64)
+    for mass, blend in _SEGMENTS_MASS:
+        for joint, share_ in blend.items():
+            weights[joint_names.index(joint)] += mass * share_
+    return weights / weights.sum()
+
+
+def flight_weight(probability: np.ndarray, min_frames: int = 3) -> np.ndarray:
+    """(T,) how surely each frame is in flight: 1 less its most probable heel/toe contact,
+    0 outside stretches of at least `min_frames` frames with no contact above CONTACT_OFF."""
+    free = probability.max(axis=1) < CONTACT_OFF
+    edges = np.diff(np.concatenate([[0], free.astype(int), [0]]))
+    weight = np.zeros(len(probability))
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+        if b - a >= min_frames:
+            weight[a:b] = 1.0 - probability[a:b].max(axis=1)
+    return weight
+
+
+def ballistic(centre_W: torch.Tensor, flight: torch.Tensor, rate: float) -> torch.Tensor:
+    """The centre of mass's acceleration less gravity's, where the body flies: (T-2, 3) m/s^2,
+    second differences of the centre (T, 3) at frames 0..T-3 (of frames t, t+1, t+2), each
+    weighted by the least `flight` (T,) (`flight_weight`) of its three frames, so that none
+    reaches into a landing's impact; their weighted mean square the term."""
+    gravity = torch.tensor([0.0, 0.0, -GRAVITY], dtype=centre_W.dtype)
+    acceleration = (centre_W[2:] - 2 * centre_W[1:-1] + centre_W[:-2]) * rate ** 2
+    return ballistic_scale(flight)[:, None] * (acceleration - gravity)
+
+
+def ballistic_scale(flight: torch.Tensor) -> torch.Tensor:
+    """(T-2,) what `ballistic` multiplies each second difference by (before rate^2)."""
+    return share(torch.minimum(torch.minimum(flight[:-2], flight[1:-1]), flight[2:]))
 
 
 def smoothness_scale(frames: int, joints: int, rate: float) -> float:
