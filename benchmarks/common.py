@@ -30,6 +30,17 @@ def lab_validation_arguments(description: str, other_trials: tuple[str, ...] = (
     return args, subject
 
 
+def video_route_parser(description: str, trials: tuple[str, ...], conditions: list[str]) -> argparse.ArgumentParser:
+    """--data, --trials (of `trials`) and --conditions (the synthetic phone's, `conditions` by
+    default): what the benchmarks that take lab trials through the video route share."""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--trials", nargs="+", default=list(trials), choices=trials)
+    parser.add_argument("--conditions", nargs="+", default=["default", "left 45", "noise 5 px"],
+                        choices=conditions, metavar="CONDITION")
+    return parser
+
+
 @dataclasses.dataclass
 class PreparedTrial:
     """A trial from another data set written in LaiUhlrich2022's terms (the

@@ -21,7 +21,6 @@ the plates' forces on the mocap's kinematics. `--config FILE`: the dynamics with
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
 import zlib
@@ -29,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import DEFAULT_DATA
+from common import video_route_parser
 from dynamics_labvalidation import JOINTS, LAB_PLATES, Plates
 from synthetic_monocular import CONDITIONS, monocular_ik, reference_ik
 from drakecap.activities.base import Simulated
@@ -51,11 +50,7 @@ TRIALS = ("DJ1", "DJAsym1")
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
-    parser.add_argument("--trials", nargs="+", default=list(TRIALS), choices=TRIALS)
-    parser.add_argument("--conditions", nargs="+", default=["default", "left 45", "noise 5 px"],
-                        choices=list(CONDITIONS), metavar="CONDITION")
+    parser = video_route_parser(__doc__, TRIALS, list(CONDITIONS))
     parser.add_argument("--no-video", action="store_true", help="the mocap route only")
     parser.add_argument("--config", type=Path, help="dynamics settings instead of configs/jump.yaml")
     args = parser.parse_args()

@@ -24,7 +24,6 @@ extension moment 5.8 Nm.
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
 import zlib
@@ -32,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import DEFAULT_DATA
+from common import video_route_parser
 from drakecap.activities import get_activity
 from drakecap.config import load_config
 from drakecap.constants import GRAVITY
@@ -63,11 +62,7 @@ TRIALS = ("walking1", "walkingTI2", "walkingTO2", "walkingTS2", "squats1", "STS1
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
-    parser.add_argument("--trials", nargs="+", default=list(TRIALS), choices=TRIALS)
-    parser.add_argument("--conditions", nargs="+", default=["default", "left 45", "noise 5 px"],
-                        choices=list(CONDITIONS), metavar="CONDITION")
+    parser = video_route_parser(__doc__, TRIALS, list(CONDITIONS))
     parser.add_argument("--attribution", action="store_true",
                         help="swap each piece of the video's kinematics for the mocap's (first condition)")
     args = parser.parse_args()
