@@ -114,8 +114,11 @@ class KnotDynamics:
             V_WB = body.EvalSpatialVelocityInWorld(context)
             p_BS_W = X_WB.rotation().multiply(np.array(sphere.p_BS, dtype=float))
             p_WS = X_WB.translation() + p_BS_W
-            v_WS = V_WB.translational() + np.cross(V_WB.rotational(), p_BS_W)
-            f_W, p_WC = sphere_force(p_WS, v_WS, sphere.radius, self.contact)
+            # The body's point at the contact (below the centre, midway into the floor) slides
+            # on the floor, not the centre: a foot rolling on its heel does not slip.
+            p_SC = np.array([0.0 * p_WS[2], 0.0 * p_WS[2], -0.5 * (sphere.radius + p_WS[2])])
+            v_WC = V_WB.translational() + np.cross(V_WB.rotational(), p_BS_W + p_SC)
+            f_W, p_WC = sphere_force(p_WS, v_WC, sphere.radius, self.contact)
             no_torque = 0.0 * f_W                      # of f_W's scalar type
             body.AddInForce(context, p_WC - X_WB.translation(), spatial_force(no_torque, f_W),
                             W, forces)

@@ -12,6 +12,7 @@ from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.dynamics import (
     SolverOptions, TrackingProblem, TrackingWeights, Transcription, mathematical_program, settle_on_floor,
     solve)
+from drakecap.models.plant import R_WG_matrix
 from drakecap.solvers.knot_dynamics import KnotDynamics
 from test_inverse_dynamics import G, _box_model
 
@@ -195,6 +196,36 @@ def test_a_hovering_reference_is_lowered_until_the_spheres_carry_the_weight(box_
     with pytest.raises(DrakecapError, match="carry its weight"):
         x[:, sp.coordinate_names.index("ty")] = 1.0                     # 88 cm up: out of reach
         settle_on_floor(sp, sp.skeleton.contact, time, x, np.zeros_like(x), vertical="ty")
+
+
+def test_a_sphere_rolling_on_the_floor_does_not_slip(box_on_spheres):
+    """Friction acts against the slip of the body's point at the contact, not of the sphere's
+    centre (OpenSim's SmoothSphereHalfSpaceForce): the box resting 4 mm in the floor, turning
+    about its lowest corner's contact point, feels no friction there; the centre of that
+    sphere moves at the turn rate times its height above the contact, which taken for the slip
+    would rub."""
+    sp = box_on_spheres
+    names = sp.coordinate_names
+    x = np.zeros(6)
+    x[names.index("ty")] = 0.1 + 0.02 - 0.004
+    knot = KnotDynamics(sp, sp.skeleton.contact, np.arange(6))
+    rest = knot.evaluate(x, np.zeros(6), np.zeros(6), np.zeros(6), jacobian=False)
+    contact = rest.p_WC[0]
+    # Turning about OpenSim's x axis (the world's x) at 2 rad/s through that contact point: the
+    # box's origin moves at omega x (origin - contact).
+    omega = np.array([2.0, 0.0, 0.0])
+    p_origin = R_WG_matrix @ x[[names.index("tx"), names.index("ty"), names.index("tz")]]
+    v_origin = np.cross(omega, p_origin - contact)
+    xd = np.zeros(6)
+    xd[names.index("rx")] = omega[0]
+    xd[[names.index("tx"), names.index("ty"), names.index("tz")]] = v_origin @ R_WG_matrix     # W -> G
+    turning = knot.evaluate(x, xd, np.zeros(6), np.zeros(6), jacobian=False)
+    normal = turning.f_W[0, 2]
+    assert normal > 10.0 and np.hypot(*turning.f_W[0, :2]) < 1e-6 * normal
+    # Its centre moves at 2 rad/s times 1.8 cm: taken for the slip, it would rub.
+    centre = contact + np.array([0.0, 0.0, 0.5 * (0.02 + 0.004)])
+    rubbing, _ = sphere_force(centre, np.cross(omega, centre - contact), 0.02, sp.skeleton.contact)
+    assert np.hypot(*rubbing[:2]) > 0.1 * rubbing[2]
 
 
 def test_stance_peaks_come_from_a_stance_the_window_holds_whole():
