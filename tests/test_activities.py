@@ -109,6 +109,20 @@ def test_jump_outcomes_from_a_known_landing(generic_plant):
     assert found["landing_loading_rate_bw_per_s"]["r"] == pytest.approx(2.0 / 0.045, rel=0.02)
     assert found["knee_flexion_initial_contact_deg"]["r"] == pytest.approx(np.degrees(0.3 + 0.9 * np.sin(np.pi * 0.01)), abs=0.1)
     assert found["knee_flexion_peak_deg"]["l"] == pytest.approx(np.degrees(1.2), abs=0.5)
+    # The feet's centres of pressure are under the heels: abduction moments of a body weight's
+    # tenth of a metre at most.
+    assert all(0.0 <= abs(found["knee_abduction_moment_peak_Nm"][side]) < 0.3 * generic_plant.skeleton.mass * GRAVITY
+               for side in ("r", "l"))
+    # A foot that has left the floor before the other, its smoothed force a hair below zero and
+    # its centre of pressure undefined (a force over nearly nothing), gives no moment.
+    for far in (1e7, -1e7):
+        sim = _landing(generic_plant)
+        force, cop, free = sim.feet["l"]
+        leaving = (sim.time >= 0.65) & (sim.time < 0.7)
+        force[leaving, 2], cop[leaving, :2] = -0.02, far
+        force[leaving, :2] = 0.01
+        assert found["knee_abduction_moment_peak_Nm"]["l"] == pytest.approx(
+            jump_outcomes(sim)["knee_abduction_moment_peak_Nm"]["l"])
 
 
 def _markers_keypoints(trial: str, path):

@@ -98,10 +98,10 @@ def jump_outcomes(sim: Simulated) -> dict:
         ic_flexion[side] = float(knee[first])
         peak_flexion[side] = float(knee[first:off + 1].max())
         valgus[side] = float(np.degrees(knee_frontal_angle(sim.sp, sim.x[first:off + 1], side)).max())
-        kam = knee_adduction_moment(sim.sp, sim.x[first:off + 1], force[first:off + 1], cop[first:off + 1],
-                                    free[first:off + 1], side)
-        skeleton = sim.sp.skeleton
-        abduction[side] = float((-kam).max() * weight * skeleton.height / 100.0)
+        # Only where this foot is loaded: an unloaded foot's centre of pressure is undefined.
+        loaded = first + np.flatnonzero(vertical[side][first:off + 1] > STANCE_FORCE)
+        kam = knee_adduction_moment(sim.sp, sim.x[loaded], force[loaded], cop[loaded], free[loaded], side)
+        abduction[side] = float((-kam).max() * weight * sim.sp.skeleton.height / 100.0)
     both = peaks["r"] is not None and peaks["l"] is not None
     outcomes.update({
         "landing_peak_vertical_grf_bw": peaks, "landing_loading_rate_bw_per_s": rate,
