@@ -1,4 +1,5 @@
-"""Filters and derivatives of sampled signals that several stages share."""
+"""Filters and derivatives of sampled signals, and the stretches of a mask, that several
+stages share."""
 
 from __future__ import annotations
 
@@ -24,3 +25,9 @@ def smooth_derivatives(time_s: np.ndarray, values: np.ndarray, cutoff_hz: float 
         values = filtfilt(b, a, values, axis=0)
     spline = make_interp_spline(time_s, values, k=5)
     return spline(time_s), spline(time_s, 1), spline(time_s, 2)
+
+
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of each stretch of True in `mask` (T,), in order."""
+    edges = np.diff(np.concatenate([[0], np.asarray(mask, dtype=int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))

@@ -10,6 +10,7 @@ import numpy as np
 
 from drakecap.activities.base import Activity
 from drakecap.constants import GRAVITY
+from drakecap.filters import true_runs
 from drakecap.io.layout import ProcessFolder
 from drakecap.io.opensim_files import read_storage
 from drakecap.models.muscle_model import MUSCLE_GROUPS
@@ -258,15 +259,7 @@ def swing_moments(grf, moments, mass: float) -> dict:
 
 def _longest_run(mask: np.ndarray, time_s: np.ndarray) -> float:
     """Duration (s) of the longest stretch of True in `mask`."""
-    longest, start = 0.0, None
-    for k, value in enumerate(mask):
-        if value and start is None:
-            start = k
-        if start is not None and (not value or k == len(mask) - 1):
-            end = k if value else k - 1
-            longest = max(longest, float(time_s[end] - time_s[start]))
-            start = None
-    return longest
+    return max((float(time_s[e - 1] - time_s[s]) for s, e in true_runs(mask)), default=0.0)
 
 
 def outcomes(out: ProcessFolder, dynamics: bool) -> dict:

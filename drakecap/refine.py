@@ -355,7 +355,7 @@ def _stand_on_floor(body, state, views, settings) -> float:
     above_rest = points[:, body.foot_index, 2].numpy() - state["rest_height"].numpy()
     lower = above_rest[:, HEELS].min(axis=1)
     # A box's level is no floor: the frames whose lower heel is nearer another level are left out.
-    floor = np.abs(lower[:, None] - state["levels"]).argmin(axis=1) == 0
+    floor = fit.level_index(lower, state["levels"]) == 0
     lift = float(np.median(lower[floor] if floor.any() else lower))
     R_CW = fit.axis_angle_to_matrix(state["camera_rotvec"]) @ state["R_CW0"]
     state["root_position"] = state["root_position"] - torch.tensor([0.0, 0.0, lift], dtype=torch.float64)
@@ -531,7 +531,7 @@ def _pose_problem(body, state, views) -> _Problem:
         foot = _pose(body, state)[1][:, body.foot_index]
     # The bouts' centres and the levels start where they are best (their means).
     state["bout_centres"] = fit.bout_centres(foot, bout)
-    level = torch.tensor(fit.level_index(foot.numpy(), state["rest_height"].numpy(), state["levels"]))
+    level = torch.tensor(fit.level_index((foot[..., 2] - state["rest_height"]).numpy(), state["levels"]))
     on_level = torch.nn.functional.one_hot(level, len(state["levels"])).to(torch.float64)     # (T, 4, L)
     weight = probability[..., None] * on_level
     state["floor_level"] = ((weight * (foot[..., 2] - state["rest_height"])[..., None]).sum((0, 1))

@@ -181,8 +181,9 @@ class Transcription:
 
     def cost(self, z):
         r = np.sqrt(self.h) * np.tile(self.w, self.K) * (z - self.z_ref)
-        extra = 0.0 if self.com_rows is None else float(self._com_terms(z) @ self._com_terms(z))
-        return 0.5 * (float(r @ r) + extra)
+        if self.com_rows is not None:
+            r = np.concatenate([r, self._com_terms(z)])
+        return 0.5 * float(r @ r)
 
     def cost_gradient_hessian(self, z):
         """The gradient (K m,) and the Hessian's diagonal (K m,); the centre-of-mass rows add

@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from drakecap.constants import GRAVITY
+from drakecap.filters import true_runs
 from drakecap.io.layout import ProcessFolder
 
 MAX_DYNAMICS_S = 3.0            # longest window simulated (s): a repetition fits
@@ -39,6 +39,8 @@ class ImageMotion:
         """From a Keypoints; None with fewer than 10 usable frames."""
         from scipy.signal import butter, filtfilt
 
+        from drakecap.activities.measures import falling
+
         px = kp.pixels[kp.usable][..., :2]
         if len(px) < 10:
             return None
@@ -50,14 +52,14 @@ class ImageMotion:
         rate = 1.0 / float(np.median(np.diff(kp.times[kp.usable])))
         flight = 0.0
         if len(px) > 12 and rate > 2.5 * DETECTION_FILTER_HZ:
-            # Image y points down: a free fall accelerates it at +g.
+            # Image y points down: the height is its negative.
             m_per_px = SHOULDERS_TO_ANKLES_M / np.median(np.linalg.norm(px[:, 11:13].mean(1) - ankles.mean(1), axis=1))
+            fall = falling(-hips[:, 1] * m_per_px, rate, DETECTION_FILTER_HZ)
             b, a = butter(2, DETECTION_FILTER_HZ / (rate / 2))
-            y = filtfilt(b, a, hips[:, 1]) * m_per_px
-            fall = np.gradient(np.gradient(y)) * rate ** 2 / GRAVITY
             ankle_y = filtfilt(b, a, ankles[..., 1], axis=0) * m_per_px
             off = (np.percentile(ankle_y, 95, axis=0) - ankle_y).min(axis=1) > FEET_OFF_M
-            flight = longest_run((fall > BALLISTIC_G[0]) & (fall < BALLISTIC_G[1]) & off) / rate
+            free = (fall > BALLISTIC_G[0]) & (fall < BALLISTIC_G[1]) & off
+            flight = max((e - s for s, e in true_runs(free)), default=0) / rate
         return cls(float(np.ptp(hips[:, 0])) / size, float(np.ptp(ankles.mean(1)[:, 0])) / size, drop,
                    float(low.mean()), round(flight, 3))
 
@@ -140,14 +142,13 @@ def repetitions(times: np.ndarray, pelvis: np.ndarray, rise_only: bool = False) 
     MIN_REPETITION_S, or with the clip ending before the pelvis is back up, is no
     repetition."""
     low = pelvis < pelvis.min() + 0.5 * np.ptp(pelvis)
-    edges = np.diff(np.concatenate([[0], low.astype(int), [0]]))
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)     # stretches [s, e)
+    stretches = true_runs(low)
     found = []
-    for i, (s, e) in enumerate(zip(starts, ends)):
+    for i, (s, e) in enumerate(stretches):
         if e == len(low):
             continue              # the clip ends low (seated): no rise after it
-        previous = ends[i - 1] if i else 0
-        following = starts[i + 1] if i + 1 < len(starts) else len(low)
+        previous = stretches[i - 1][1] if i else 0
+        following = stretches[i + 1][0] if i + 1 < len(stretches) else len(low)
         a = (s + int(np.argmin(pelvis[s:e])) if rise_only
              else previous + int(np.argmax(pelvis[previous:s + 1])))
         b = e - 1 + int(np.argmax(pelvis[e - 1:following]))
@@ -160,8 +161,3 @@ def capped_window(times, a: int, b: int) -> list[float]:
     start = float(times[a])
     return [round(start, 3), round(float(min(times[b], start + MAX_DYNAMICS_S)), 3)]
 
-
-def longest_run(mask: np.ndarray) -> int:
-    """The length (frames) of the longest stretch of True in `mask`."""
-    edges = np.diff(np.concatenate([[0], np.asarray(mask, int), [0]]))
-    return int((np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)).max(initial=0))

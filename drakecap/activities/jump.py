@@ -84,22 +84,20 @@ def jump_outcomes(sim: Simulated) -> dict:
     peaks, rate, ic_flexion, peak_flexion, valgus, abduction = {}, {}, {}, {}, {}, {}
     for side in ("r", "l"):
         force, cop, free = sim.feet[side]
-        on = np.flatnonzero(vertical[side][ic:off + 1] > STANCE_FORCE)
-        if not len(on):
+        # This foot's loaded knots of the contact: an unloaded foot's centre of pressure is undefined.
+        loaded = ic + np.flatnonzero(vertical[side][ic:off + 1] > STANCE_FORCE)
+        if not len(loaded):
             peaks[side] = rate[side] = ic_flexion[side] = peak_flexion[side] = valgus[side] = None
             abduction[side] = None
             continue
-        first = ic + int(on[0])
-        landing = slice(first, max(lowest, first) + 1)
-        k_peak = first + int(np.argmax(vertical[side][landing]))
+        first = int(loaded[0])
+        k_peak = first + int(np.argmax(vertical[side][first:max(lowest, first) + 1]))
         peaks[side] = float(vertical[side][k_peak] / weight)
         rate[side] = peaks[side] / float(t[k_peak] - t[first]) if k_peak > first else None
         knee = np.degrees(sim.coordinate(f"knee_angle_{side}"))
         ic_flexion[side] = float(knee[first])
         peak_flexion[side] = float(knee[first:off + 1].max())
         valgus[side] = float(np.degrees(knee_frontal_angle(sim.sp, sim.x[first:off + 1], side)).max())
-        # Only where this foot is loaded: an unloaded foot's centre of pressure is undefined.
-        loaded = first + np.flatnonzero(vertical[side][first:off + 1] > STANCE_FORCE)
         kam = knee_adduction_moment(sim.sp, sim.x[loaded], force[loaded], cop[loaded], free[loaded], side)
         abduction[side] = float((-kam).max() * weight * sim.sp.skeleton.height / 100.0)
     both = peaks["r"] is not None and peaks["l"] is not None

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from drakecap.constants import GRAVITY
+from drakecap.filters import true_runs
 
 STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
 MIN_STANCE_S = 0.1           # shorter loaded bouts are touches, not stances (seen: 0.06 s in a swing)
@@ -116,6 +117,15 @@ def rising_phase(pelvis_speed: np.ndarray) -> np.ndarray:
     return phase
 
 
+def falling(height: np.ndarray, rate: float, filter_hz: float = 6.0) -> np.ndarray:
+    """(T,) how fast a point's height (T,) m, sampled at `rate` (Hz) and low-passed at
+    `filter_hz`, accelerates downwards, in g: 1 where nothing but gravity acts on it."""
+    from scipy.signal import butter, filtfilt
+
+    b, a = butter(2, filter_hz / (rate / 2))
+    return -np.gradient(np.gradient(filtfilt(b, a, height))) * rate ** 2 / GRAVITY
+
+
 def flight_phases(time_s: np.ndarray, height: np.ndarray, filter_hz: float = 6.0,
                   band_g: tuple[float, float] = (0.6, 1.4), min_s: float = 0.1) -> list[tuple[float, float]]:
     """[start, end] (s) of each stretch, at least `min_s` long, in which a body point's height
@@ -123,17 +133,12 @@ def flight_phases(time_s: np.ndarray, height: np.ndarray, filter_hz: float = 6.0
     nothing but gravity acts on it; stretches less than `min_s` apart are one (a noisy apex
     breaks a flight). The low-pass ends a stretch a few hundredths of a second before the
     landing's impact."""
-    from scipy.signal import butter, filtfilt
-
     rate = 1.0 / float(np.median(np.diff(time_s)))
     if len(time_s) < 13 or rate <= 2.5 * filter_hz:
         return []
-    b, a = butter(2, filter_hz / (rate / 2))
-    fall = -np.gradient(np.gradient(filtfilt(b, a, height))) * rate ** 2 / GRAVITY
-    free = (fall > band_g[0]) & (fall < band_g[1])
-    edges = np.diff(np.concatenate([[0], free.astype(int), [0]]))
+    fall = falling(height, rate, filter_hz)
     stretches = []
-    for s, e in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+    for s, e in true_runs((fall > band_g[0]) & (fall < band_g[1])):
         if stretches and time_s[s] - stretches[-1][1] < min_s:
             stretches[-1][1] = float(time_s[e - 1])
         else:

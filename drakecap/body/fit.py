@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from drakecap.body.model import FOOT_POINTS, GROUPS, BodyModel, axis_angle_to_matrix, left_jacobian, skew
 from drakecap.constants import GRAVITY
+from drakecap.filters import true_runs
 from drakecap.io.keypoints_file import LANDMARK_NAMES as N
 
 # Lumbopelvic rhythm: of the flexion between trunk and thighs, the lumbar spine takes
@@ -419,9 +420,8 @@ def contact_levels(foot_W: np.ndarray, rest_height: np.ndarray, bouts, gap: floa
     return np.array(levels or [float(np.median(heights))])
 
 
-def level_index(foot_W: np.ndarray, rest_height: np.ndarray, levels: np.ndarray) -> np.ndarray:
-    """(T, 4) which of `levels` (L,) each heel/toe is nearest to."""
-    height = foot_W[..., 2] - rest_height
+def level_index(height: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """Which of `levels` (L,) each height (over its rest height, any shape) is nearest to."""
     return np.abs(height[..., None] - levels).argmin(axis=-1)
 
 
@@ -649,10 +649,8 @@ def centre_of_mass_weights(joint_names: list[str]) -> torch.Tensor:
 def flight_weight(probability: np.ndarray, min_frames: int = 3) -> np.ndarray:
     """(T,) how surely each frame is in flight: 1 less its most probable heel/toe contact,
     0 outside stretches of at least `min_frames` frames with no contact above CONTACT_OFF."""
-    free = probability.max(axis=1) < CONTACT_OFF
-    edges = np.diff(np.concatenate([[0], free.astype(int), [0]]))
     weight = np.zeros(len(probability))
-    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+    for a, b in true_runs(probability.max(axis=1) < CONTACT_OFF):
         if b - a >= min_frames:
             weight[a:b] = 1.0 - probability[a:b].max(axis=1)
     return weight
