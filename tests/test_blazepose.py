@@ -77,3 +77,36 @@ def test_roi_smoother_holds_still_points_and_follows_fast_ones():
         moved = smoother(still + [[20.0 * step, 0.0]] * 2)
     assert moved[0, 0] > still[0, 0] + 0.8 * 20 * 29       # a walking person is followed
 
+
+
+def test_traced_networks_are_cached_and_rebuilt_when_stale(tmp_path, monkeypatch):
+    """The second model loads both networks traced by the first, answers the same, and an
+    entry that cannot be read, or one for another converted graph, is traced again."""
+    import torch
+
+    from drakecap.pose import blazepose, weights
+    from helpers import needs_blazepose
+
+    needs_blazepose()
+    monkeypatch.setattr(weights, "traced_folder", lambda: tmp_path)
+    first = blazepose.BlazePose("cpu")
+    entries = sorted(tmp_path.glob("*.pt"))
+    assert [p.name.split("-")[0] for p in entries] == ["pose_detection", "pose_landmark_full"]
+    image = torch.rand(1, blazepose.LANDMARK_SIZE, blazepose.LANDMARK_SIZE, 3)
+
+    def never(*args, **kwargs):
+        raise AssertionError("traced again although cached")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(blazepose.network, "TFLiteNet", never)
+        second = blazepose.BlazePose("cpu")
+    with torch.inference_mode():
+        for a, b in zip(first.landmarker(image), second.landmarker(image)):
+            assert torch.equal(a, b)
+    entries[1].write_bytes(b"cut short")
+    blazepose.BlazePose("cpu")
+    assert sorted(tmp_path.glob("*.pt")) == entries and entries[1].stat().st_size > 1000
+    monkeypatch.setattr(weights, "graph_stamp", lambda name: "set up again")
+    blazepose.BlazePose("cpu")
+    renewed = sorted(tmp_path.glob("*.pt"))
+    assert len(renewed) == 2 and not set(renewed) & set(entries)

@@ -18,15 +18,18 @@ same scale as x, relative to the hips (MediaPipe's z times the image width).
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import platform
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
 
-from drakecap.pose.network import TFLiteNet
-from drakecap.pose.weights import load_graph
+from drakecap.pose import network, weights
 
 DETECTOR_SIZE = 224
 LANDMARK_SIZE = 256
@@ -237,6 +240,40 @@ class RoiSmoother:
         return self.value
 
 
+def _traced(name: str, outputs: list[str] | None, size: int, device: torch.device) -> torch.jit.ScriptModule:
+    """Network `name` as a frozen TorchScript module on `device`, from the set-up cache where an
+    earlier run traced it (measured: tracing both networks takes 0.65 s, loading them 0.05 s).
+
+    The cache entry is named by everything the traced graph depends on: the converted graph,
+    this executor's source, the outputs kept, Torch's version and the device."""
+    key = hashlib.sha256(repr((weights.graph_stamp(name),
+                               Path(network.__file__).read_bytes(), outputs, torch.__version__,
+                               device.type, platform.machine())).encode()).hexdigest()[:16]
+    path = weights.traced_folder() / f"{name}-{key}.pt"
+    if path.exists():
+        try:
+            return torch.jit.load(path, map_location=device)
+        except (RuntimeError, OSError):
+            pass                               # an entry from an interrupted write: traced again
+    # Channels-last weights: the input arrives as NHWC, and the convolutions then run without
+    # reordering their operands (a few % of the landmark network on one thread, the same answers).
+    net = network.TFLiteNet(weights.load_graph(name), outputs=outputs).eval().to(
+        device, memory_format=torch.channels_last)
+    with torch.inference_mode():
+        module = torch.jit.freeze(torch.jit.trace(net, torch.zeros(1, size, size, 3, device=device),
+                                                  check_trace=False))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        for stale in path.parent.glob(f"{name}-*.pt"):
+            stale.unlink()
+        partial = path.with_suffix(f".{os.getpid()}.part")
+        torch.jit.save(module, str(partial))
+        partial.replace(path)
+    except OSError:
+        pass                                   # a read-only cache: traced on every run
+    return module
+
+
 class BlazePose:
     """The two networks (traced once for speed) and the steps between them.
 
@@ -248,18 +285,13 @@ class BlazePose:
     def __init__(self, device: str | None = None):
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.anchors = anchors()
-        # Channels-last weights: the input arrives as NHWC, and the convolutions then run without
-        # reordering their operands (a few % of the landmark network on one thread, the same answers).
-        detector = TFLiteNet(load_graph("pose_detection")).eval().to(self.device, memory_format=torch.channels_last)
+        self.detector = _traced("pose_detection", None, DETECTOR_SIZE, self.device)
         # The segmentation head is the largest part of the landmark graph and unused here.
-        landmarker = TFLiteNet(load_graph("pose_landmark_full"),
-                               outputs=["Identity", "Identity_1", "Identity_3", "Identity_4"]
-                               ).eval().to(self.device, memory_format=torch.channels_last)
+        self.landmarker = _traced("pose_landmark_full", ["Identity", "Identity_1", "Identity_3", "Identity_4"],
+                                  LANDMARK_SIZE, self.device)
         detector_input = torch.zeros(1, DETECTOR_SIZE, DETECTOR_SIZE, 3, device=self.device)
         landmark_input = torch.zeros(1, LANDMARK_SIZE, LANDMARK_SIZE, 3, device=self.device)
         with torch.inference_mode():
-            self.detector = torch.jit.freeze(torch.jit.trace(detector, detector_input, check_trace=False))
-            self.landmarker = torch.jit.freeze(torch.jit.trace(landmarker, landmark_input, check_trace=False))
             # The JIT optimises on its first calls: make them here, not on the user's first frames.
             for _ in range(2):
                 self.detector(detector_input)

@@ -1,5 +1,7 @@
 """The set-up step: BlazePose's two TFLite files, fetched once and cached as Torch graphs.
 
+The graphs traced for this machine's Torch are cached too, on first use (traced_folder).
+
 The weights (Apache-2.0) ship inside the PyPI wheel mediapipe==0.10.21. We fetch
 that wheel with `pip download --no-deps` (drakecap/io/pypi.py), take the two files
 out, check their sha256, convert them with tflite_file.read_tflite and cache the
@@ -34,6 +36,19 @@ def _converted_path(name: str) -> Path:
     return cache_dir() / "blazepose" / f"{name}.pt"
 
 
+def traced_folder() -> Path:
+    """Where the networks, traced and frozen for this machine's Torch, are kept between runs."""
+    return cache_dir() / "blazepose" / "traced"
+
+
+def graph_stamp(name: str) -> str:
+    """Changes whenever the set-up step writes `name`'s converted graph again (set up here first
+    where it has not been)."""
+    _set_up_once()
+    stat = _converted_path(name).stat()
+    return f"{stat.st_size}-{stat.st_mtime_ns}"
+
+
 def is_set_up() -> bool:
     return all(_converted_path(name).exists() for name in MODELS)
 
@@ -55,8 +70,12 @@ def setup(wheel: Path | None = None, log=print) -> Path:
     return folder
 
 
+def _set_up_once() -> None:
+    if not is_set_up():
+        setup(log=lambda message: print(message, file=sys.stderr))
+
+
 def load_graph(name: str) -> dict:
     """The converted graph of `name`; runs the set-up step on first use."""
-    if not _converted_path(name).exists():
-        setup(log=lambda message: print(message, file=sys.stderr))
+    _set_up_once()
     return torch.load(_converted_path(name), weights_only=True)
