@@ -4,6 +4,7 @@ every user mistake into one line on stderr and a non-zero exit."""
 from __future__ import annotations
 
 import argparse
+import atexit
 import errno
 import logging
 import os
@@ -451,19 +452,22 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    """The console script: main's exit status; after Ctrl-C, 130 even at exit.
+    """The console script: main's exit status, then out without the interpreter's teardown.
 
-    Python ends itself with SIGINT at exit (status -2) when a KeyboardInterrupt once ended
-    an evaluation run from native code (pybind11 can run Python that way), however it was
-    handled afterwards: measured, interrupted 0.4-0.6 s into the refinement, 2 of 7 runs
-    printed our message and still died by the signal (none of 8 with os._exit, which leaves
-    before that check)."""
+    Every output is closed by then, and the exit handlers still run (a local Ray cluster's
+    shutdown among them); what is skipped is unloading the modules, which costs Torch 1.2 s
+    and pydrake 0.3 s a command (measured: `import torch` alone, 2.6 s a process with the
+    teardown, 1.3 s without). It also keeps 130 after Ctrl-C: Python ends itself with SIGINT
+    at exit (status -2) when a KeyboardInterrupt once ended an evaluation run from native code
+    (pybind11 can run Python that way), however it was handled afterwards (measured,
+    interrupted 0.4-0.6 s into the refinement: 2 of 7 runs died by the signal, none of 8
+    with os._exit, which leaves before that check)."""
     status = main()
-    if status == 130:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(130)
-    sys.exit(status)
+    logging.shutdown()
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 if __name__ == "__main__":
