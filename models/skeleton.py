@@ -282,7 +282,7 @@ class Skeleton:
         if not path.is_file():
             raise DrakecapError(f"no model definition at {path}")
         try:
-            data = yaml.safe_load(path.read_text())
+            data = yaml.load(path.read_text(), Loader=_Loader)
             return _skeleton_from_dict(data)
         except (yaml.YAMLError, TypeError, KeyError) as error:
             raise DrakecapError(f"{path} is not a valid model definition: {error}") from None
@@ -295,7 +295,12 @@ def _by_name(items, name, what):
     raise DrakecapError(f"the model has no {what} named {name!r}")
 
 
-class _FlowListDumper(yaml.SafeDumper):
+# libyaml's parser and emitter where PyYAML has them (its wheels do): the model file takes
+# 0.42 s to read in Python's, 0.07 s in libyaml's, in every command that loads a model.
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _FlowListDumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):
     """Writes short lists of numbers or names on one line: [x, y, z]."""
 
 
