@@ -10,7 +10,9 @@ landmark model ran on in that frame, x, y, size in pixels and rotation (NaN wher
 took per frame, and frame_sums (T,), each decoded frame's pixel sum: VP9 decoders differ between
 OpenCV builds, and the test compares only where it decodes the very same frames. Landmark smoothing is off: drakecap smooths in its own refinement stage.
 With --timing-only it prints frames per second, of the landmark loop over decoded frames and of the
-whole command (decoding included), and writes nothing (benchmarks/keypoints.py).
+whole command (decoding included), and writes nothing (benchmarks/keypoints.py). With --process-only
+it is MediaPipe's whole command as a user runs it, to be timed from outside (benchmarks/speed.py):
+import, graph start-up, decoding and Pose.process on every frame, nothing printed or written.
 """
 
 import argparse
@@ -76,7 +78,7 @@ def whole_command_seconds(video: Path) -> float:
     """Seconds per frame of what a user of MediaPipe waits for: the video decoded and each
     frame through Pose.process, in one loop."""
     with PoseWithRegions() as pose:
-        pose.process(np.zeros((64, 64, 3), np.uint8))            # the graph's start-up, not timed
+        pose.process(np.zeros((64, 64, 3), np.uint8))            # the graph's start-up, not timed here
         start = time.perf_counter()
         capture = cv2.VideoCapture(str(video))
         count = 0
@@ -94,7 +96,12 @@ def main():
     parser.add_argument("videos", nargs="+", type=Path)
     parser.add_argument("-o", "--output", type=Path)
     parser.add_argument("--timing-only", action="store_true")
+    parser.add_argument("--process-only", action="store_true")
     args = parser.parse_args()
+    if args.process_only:
+        for video in args.videos:
+            whole_command_seconds(video)
+        return
     for video in args.videos:
         landmarks, world, roi, seconds, frame_sums = run(video)
         whole = f", whole command {1 / whole_command_seconds(video):.1f} frames/s" if args.timing_only else ""

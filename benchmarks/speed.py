@@ -8,13 +8,15 @@ and beside two busy loops (`busy`: two `while :; do :; done` shells, one per cor
 machine), each against its peer in the same load:
 - start-up: `drakecap --version`, and `drakecap keypoints` / `refine` / `ik` up to their first
   check of the input (a file that is not there: the imports a command needs before its first frame);
-- `drakecap keypoints` on the shared clips, frames per second, against MediaPipe 0.10.21's whole
-  command (OpenCV decoding and Pose.process on every frame; benchmarks/mediapipe_reference.py, in
-  its own venv);
+- `drakecap keypoints` on the shared clips (and, where FFmpeg's command line is installed, a
+  600-frame 720x1280 H.264 clip made from cam01 played forward and back, the length of a user's
+  take), frames per second, against MediaPipe 0.10.21's whole command timed the same way, as a
+  process of its own: import, graph start-up, OpenCV decoding and Pose.process on every frame
+  (benchmarks/mediapipe_reference.py --process-only, in its own venv);
 - `drakecap refine` of the synthetic phone's keypoints of walking1, squats1 and STS1
   (benchmarks/synthetic_monocular.py's default condition, 1080x1920 at 60 fps), against the time
-  MediaPipe's whole command takes to see as many frames (at its frame rate on cam01, a 1080x1920
-  clip);
+  MediaPipe takes to see as many frames (its loop's frame rate on cam01, a 1080x1920 clip, decoding
+  included and its start-up not: the stricter peer);
 - `drakecap ik` of the mocap trials (scaling included), frames per second, against OpenSim 4.6's
   Scale and IK tools with OpenCap's set-ups (benchmarks/ik_labvalidation.py), IK's frames per second.
 """
@@ -24,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -38,6 +41,7 @@ from synthetic_monocular import CONDITIONS, RATE, keypoints_from_markers, phone,
 from drakecap.io.opensim_files import read_trc
 
 DRAKECAP = [sys.executable, "-m", "drakecap.app.cli"]
+MEDIAPIPE = Path(__file__).with_name("mediapipe_reference.py")
 TRIALS = ("walking1", "squats1", "STS1")
 ACTIVITY = {"walking1": "walking", "squats1": "squats", "STS1": "sts"}
 
@@ -78,20 +82,17 @@ def _measure(args, subject: Path, inputs: dict, work: Path) -> dict:
     print("start-up (to the first check of the input): " + ", ".join(
         f"{k.split(' ', 1)[1]} {v:.2f} s" for k, v in seconds.items()), flush=True)
     mediapipe_rate = None
-    for clip in CLIPS:
-        video = args.data / clip
-        if not video.exists():
-            continue
+    for video in _clips(args.data, work):
         out = work / video.stem
         wall = _timed(DRAKECAP + ["keypoints", str(video), "-o", str(out), "--quiet"])
         frames = len(np.load(out / "keypoints.npz")["times"])
         seconds[f"keypoints {video.name}"] = wall
-        line = f"keypoints {video.name}: {frames / wall:.1f} frames/s"
-        theirs = mediapipe_fps(args.mediapipe_python, video) if args.mediapipe_python else None
-        if theirs:
-            line += f"; MediaPipe {theirs[1]:.1f}: {frames / wall / theirs[1]:.2f}x its frame rate"
-            if clip.endswith("cam01.mp4"):
-                mediapipe_rate = theirs[1]
+        line = f"keypoints {video.name} ({frames} frames): {frames / wall:.1f} frames/s"
+        if args.mediapipe_python:
+            theirs = _timed([args.mediapipe_python, str(MEDIAPIPE), str(video), "--process-only"])
+            line += f"; MediaPipe's whole command {frames / theirs:.1f}: {theirs / wall:.2f}x its frame rate"
+            if video.name == "cam01.mp4":
+                mediapipe_rate = mediapipe_fps(args.mediapipe_python, video)[1]
         print(line, flush=True)
     for trial, (keypoints, camera, frames) in inputs.items():
         wall = _timed(DRAKECAP + ["refine", str(keypoints), "--camera", str(camera), "--height", "1.73",
@@ -117,6 +118,20 @@ def _measure(args, subject: Path, inputs: dict, work: Path) -> dict:
                      f"{report['frames_per_second'] / peer:.2f}x IK alone")
         print(line, flush=True)
     return seconds
+
+
+def _clips(data: Path, work: Path) -> list[Path]:
+    """The shared clips there are, and the long clip where FFmpeg can make it."""
+    clips = [data / clip for clip in CLIPS if (data / clip).exists()]
+    cam01 = data / CLIPS[0]
+    if cam01.exists() and shutil.which("ffmpeg"):
+        long = work / "cam01_720p_600_frames.mp4"
+        subprocess.run(["ffmpeg", "-v", "error", "-y", "-i", str(cam01), "-filter_complex",
+                        "[0:v]scale=720:1280,split[a][b];[b]reverse[r];[a][r]concat=n=2:v=1:a=0,"
+                        "loop=loop=2:size=200[v]", "-map", "[v]", "-c:v", "libx264", "-pix_fmt", "yuv420p",
+                        "-an", str(long)], check=True)
+        clips.append(long)
+    return clips
 
 
 def _synthetic_keypoints(subject: Path, tmp: Path) -> dict:
