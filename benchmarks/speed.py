@@ -92,7 +92,8 @@ def _measure(args, subject: Path, inputs: dict, work: Path) -> dict:
             theirs = _timed([args.mediapipe_python, str(MEDIAPIPE), str(video), "--process-only"])
             line += f"; MediaPipe's whole command {frames / theirs:.1f}: {theirs / wall:.2f}x its frame rate"
             if video.name == "cam01.mp4":
-                mediapipe_rate = mediapipe_fps(args.mediapipe_python, video)[1]
+                loop = mediapipe_fps(args.mediapipe_python, video)
+                mediapipe_rate = loop[1] if loop else None
         print(line, flush=True)
     for trial, (keypoints, camera, frames) in inputs.items():
         wall = _timed(DRAKECAP + ["refine", str(keypoints), "--camera", str(camera), "--height", "1.73",

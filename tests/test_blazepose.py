@@ -78,7 +78,6 @@ def test_roi_smoother_holds_still_points_and_follows_fast_ones():
     assert moved[0, 0] > still[0, 0] + 0.8 * 20 * 29       # a walking person is followed
 
 
-
 def test_traced_networks_are_cached_and_rebuilt_when_stale(tmp_path, monkeypatch):
     """The second model loads both networks traced by the first, answers the same, and an
     entry that cannot be read, or one for another converted graph, is traced again."""

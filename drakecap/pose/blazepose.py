@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import platform
 from dataclasses import dataclass
 from pathlib import Path
@@ -249,12 +248,9 @@ def _traced(name: str, outputs: list[str] | None, size: int, device: torch.devic
     key = hashlib.sha256(repr((weights.graph_stamp(name),
                                Path(network.__file__).read_bytes(), outputs, torch.__version__,
                                device.type, platform.machine())).encode()).hexdigest()[:16]
-    path = weights.traced_folder() / f"{name}-{key}.pt"
-    if path.exists():
-        try:
-            return torch.jit.load(path, map_location=device)
-        except (RuntimeError, OSError):
-            pass                               # an entry from an interrupted write: traced again
+    module = weights.load_traced(name, key, device)
+    if module is not None:
+        return module
     # Channels-last weights: the input arrives as NHWC, and the convolutions then run without
     # reordering their operands (a few % of the landmark network on one thread, the same answers).
     net = network.TFLiteNet(weights.load_graph(name), outputs=outputs).eval().to(
@@ -262,15 +258,7 @@ def _traced(name: str, outputs: list[str] | None, size: int, device: torch.devic
     with torch.inference_mode():
         module = torch.jit.freeze(torch.jit.trace(net, torch.zeros(1, size, size, 3, device=device),
                                                   check_trace=False))
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        for stale in path.parent.glob(f"{name}-*.pt"):
-            stale.unlink()
-        partial = path.with_suffix(f".{os.getpid()}.part")
-        torch.jit.save(module, str(partial))
-        partial.replace(path)
-    except OSError:
-        pass                                   # a read-only cache: traced on every run
+    weights.save_traced(name, key, module)
     return module
 
 

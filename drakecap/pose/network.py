@@ -16,6 +16,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+# Where oneDNN is built into Torch, 1x1 convolutions on the CPU are sent to it directly (_conv).
+_ONEDNN = torch.backends.mkldnn.is_available()
+
 # TFLite's NHWC axis -> our NCHW axis, for operators that name an axis of an image.
 _NHWC_TO_NCHW_AXIS = {0: 0, 1: 2, 2: 3, 3: 1}
 
@@ -173,9 +176,6 @@ def _conv(x, weight, bias, stride, padding, dilation, groups, pointwise: bool, a
     else:
         y = F.conv2d(x, weight, bias, stride, padding, dilation, groups)
     return _ACTIVATIONS[activation](y)
-
-
-_ONEDNN = torch.backends.mkldnn.is_available()
 
 
 def _to_nchw(array):

@@ -11,6 +11,7 @@ result, so that nothing is downloaded at run time and mediapipe is never importe
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from pathlib import Path
 
@@ -41,6 +42,38 @@ def traced_folder() -> Path:
     return cache_dir() / "blazepose" / "traced"
 
 
+def load_traced(name: str, key: str, device) -> torch.jit.ScriptModule | None:
+    """Network `name` as traced under `key` (what the trace depends on), or None where it is
+    not cached or its entry cannot be read (an interrupted write: traced again)."""
+    path = traced_folder() / f"{name}-{key}.pt"
+    if not path.exists():
+        return None
+    try:
+        return torch.jit.load(path, map_location=device)
+    except (RuntimeError, OSError):
+        return None
+
+
+def save_traced(name: str, key: str, module: torch.jit.ScriptModule) -> None:
+    """Keeps `module` as network `name`'s only cached trace; a read-only cache keeps nothing."""
+    path = traced_folder() / f"{name}-{key}.pt"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        for stale in path.parent.glob(f"{name}-*.pt"):
+            stale.unlink()
+        _write_whole(path, lambda partial: torch.jit.save(module, str(partial)))
+    except OSError:
+        pass
+
+
+def _write_whole(path: Path, write) -> None:
+    """`write(partial)`, then the partial file renamed to `path`: a reader never sees half a file.
+    The partial's name is this process's, so that two processes never write into one."""
+    partial = path.with_suffix(f".{os.getpid()}.part")
+    write(partial)
+    partial.replace(path)
+
+
 def graph_stamp(name: str) -> str:
     """Changes whenever the set-up step writes `name`'s converted graph again (set up here first
     where it has not been)."""
@@ -63,9 +96,7 @@ def setup(wheel: Path | None = None, log=print) -> Path:
     for name in MODELS:
         graph = dataclasses.asdict(read_tflite(tflite_path(name)))
         graph["constants"] = {k: torch.from_numpy(v.copy()) for k, v in graph["constants"].items()}
-        partial = _converted_path(name).with_suffix(".part")
-        torch.save(graph, partial)
-        partial.replace(_converted_path(name))
+        _write_whole(_converted_path(name), lambda partial: torch.save(graph, partial))
     log(f"BlazePose networks cached in {folder}")
     return folder
 
