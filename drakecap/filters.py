@@ -27,6 +27,16 @@ def smooth_derivatives(time_s: np.ndarray, values: np.ndarray, cutoff_hz: float 
     return spline(time_s), spline(time_s, 1), spline(time_s, 2)
 
 
+def low_pass(values: np.ndarray, cutoff_hz: float, rate: float) -> np.ndarray:
+    """Zero-phase 2nd-order Butterworth along the frames (axis 0) of `values` sampled at `rate`
+    (Hz), where the clip allows (more than 15 frames, the cut-off under half the rate); else
+    `values` as they are."""
+    if not cutoff_hz or len(values) <= 15 or cutoff_hz >= rate / 2:
+        return values
+    b, a = butter(2, cutoff_hz / (rate / 2))
+    return np.ascontiguousarray(filtfilt(b, a, values, axis=0))
+
+
 def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) of each stretch of True in `mask` (T,), in order."""
     edges = np.diff(np.concatenate([[0], np.asarray(mask, dtype=int), [0]]))

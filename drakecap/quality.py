@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from drakecap.activities.base import Activity
+from drakecap.activities.measures import STANCE_FORCE
 from drakecap.constants import GRAVITY
 from drakecap.filters import true_runs
 from drakecap.io.layout import ProcessFolder
@@ -22,7 +23,6 @@ MAX_MARKER_RMS_M = 0.03
 MAX_RESIDUAL_N = 1.0
 # Averaged over a gait cycle or a repetition, the feet carry the body weight.
 MEAN_GRF_BODY_WEIGHTS = (0.8, 1.2)
-FOOT_LOADED_N = 20.0            # N of vertical force: a foot on the floor
 MAX_FLIGHT_S = 0.1              # both feet unloaded longer than this, where no flight is expected: a fault
 MIN_UNSEEN_S = 0.2              # a stretch of frames without the person this long is said
 # In swing a leg's joints move only the leg below them. Walking's swing peaks (Winter's gait
@@ -227,8 +227,8 @@ def _dynamics_flags(out: ProcessFolder, dyn: dict, mass: float, activity: Activi
     if activity.steady_load and not low <= mean <= high:
         flags.append(flag("implausible ground reaction force", mean_vertical_body_weights=round(mean, 3),
                           expected=[low, high]))
-    airborne = _longest_run((series.column("ground_force_r_vy") < FOOT_LOADED_N)
-                            & (series.column("ground_force_l_vy") < FOOT_LOADED_N), series.time)
+    airborne = _longest_run((series.column("ground_force_r_vy") < STANCE_FORCE)
+                            & (series.column("ground_force_l_vy") < STANCE_FORCE), series.time)
     if airborne > MAX_FLIGHT_S and not activity.flight_expected:
         flags.append(flag("simulated body in flight", longest_s=round(airborne, 3), limit_s=MAX_FLIGHT_S))
     if out.moments.exists():
@@ -247,7 +247,7 @@ def swing_moments(grf, moments, mass: float) -> dict:
     joint_moments.sto."""
     peaks = {}
     for side in ("r", "l"):
-        off = np.interp(moments.time, grf.time, grf.column(f"ground_force_{side}_vy")) < FOOT_LOADED_N
+        off = np.interp(moments.time, grf.time, grf.column(f"ground_force_{side}_vy")) < STANCE_FORCE
         if _longest_run(off, moments.time) < MAX_FLIGHT_S:
             continue
         for joint in MAX_SWING_MOMENT_NM_PER_KG:

@@ -119,7 +119,7 @@ def _vertical_speeds(keypoints: Keypoints, rate: float) -> np.ndarray:
     """(len(MOVING), n): each of MOVING's vertical image speed, unsigned, on a grid at `rate` from
     the clip's first frame, its positions low-pass filtered at SPEED_FILTER_HZ, in body heights
     (the landmarks' box) per second; its mean over the clip where no person was seen."""
-    from scipy.signal import butter, filtfilt
+    from drakecap.filters import low_pass
 
     grid = keypoints.times[0] + np.arange(int((keypoints.times[-1] - keypoints.times[0]) * rate) + 1) / rate
     y = keypoints.pixels[:, MOVING, 1].astype(float)
@@ -127,17 +127,13 @@ def _vertical_speeds(keypoints: Keypoints, rate: float) -> np.ndarray:
     size = np.nanmedian(keypoints.box[keypoints.usable, 3] - keypoints.box[keypoints.usable, 1]) \
         if keypoints.usable.any() else 1.0
     near_seen = np.interp(grid, keypoints.times, keypoints.usable.astype(float)) > 0.5
-    filtered = len(grid) > 15 and SPEED_FILTER_HZ < rate / 2
-    b, a = butter(2, SPEED_FILTER_HZ / (rate / 2)) if filtered else (None, None)
     speeds = []
     for j in range(len(MOVING)):
         ok = seen[:, j]
         if ok.sum() < 2:
             speeds.append(np.zeros(len(grid)))
             continue
-        position = np.interp(grid, keypoints.times[ok], y[ok, j])
-        if filtered:
-            position = filtfilt(b, a, position)
+        position = low_pass(np.interp(grid, keypoints.times[ok], y[ok, j]), SPEED_FILTER_HZ, rate)
         speed = np.abs(np.gradient(position)) * rate / max(size, 1.0)
         speeds.append(np.where(near_seen, speed, speed[near_seen].mean() if near_seen.any() else 0.0))
     return np.array(speeds)

@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from drakecap.filters import true_runs
+from drakecap.filters import low_pass, true_runs
 from drakecap.io.layout import ProcessFolder
 
 MAX_DYNAMICS_S = 3.0            # longest window simulated (s): a repetition fits
@@ -37,8 +37,6 @@ class ImageMotion:
     @classmethod
     def from_keypoints(cls, kp) -> "ImageMotion | None":
         """From a Keypoints; None with fewer than 10 usable frames."""
-        from scipy.signal import butter, filtfilt
-
         from drakecap.activities.measures import falling
 
         px = kp.pixels[kp.usable][..., :2]
@@ -51,12 +49,11 @@ class ImageMotion:
         low = hips[:, 1] / size > hips[:, 1].min() / size + 0.7 * drop
         rate = 1.0 / float(np.median(np.diff(kp.times[kp.usable])))
         flight = 0.0
-        if len(px) > 12 and rate > 2.5 * DETECTION_FILTER_HZ:
+        if len(px) > 15 and rate > 2.5 * DETECTION_FILTER_HZ:
             # Image y points down: the height is its negative.
             m_per_px = SHOULDERS_TO_ANKLES_M / np.median(np.linalg.norm(px[:, 11:13].mean(1) - ankles.mean(1), axis=1))
             fall = falling(-hips[:, 1] * m_per_px, rate, DETECTION_FILTER_HZ)
-            b, a = butter(2, DETECTION_FILTER_HZ / (rate / 2))
-            ankle_y = filtfilt(b, a, ankles[..., 1], axis=0) * m_per_px
+            ankle_y = low_pass(ankles[..., 1], DETECTION_FILTER_HZ, rate) * m_per_px
             off = (np.percentile(ankle_y, 95, axis=0) - ankle_y).min(axis=1) > FEET_OFF_M
             free = (fall > BALLISTIC_G[0]) & (fall < BALLISTIC_G[1]) & off
             flight = max((e - s for s, e in true_runs(free)), default=0) / rate

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from drakecap.constants import GRAVITY
-from drakecap.filters import true_runs
+from drakecap.filters import low_pass, true_runs
 
 STANCE_FORCE = 20.0          # N of vertical force that counts as a foot on the floor
 MIN_STANCE_S = 0.1           # shorter loaded bouts are touches, not stances (seen: 0.06 s in a swing)
@@ -120,10 +120,7 @@ def rising_phase(pelvis_speed: np.ndarray) -> np.ndarray:
 def falling(height: np.ndarray, rate: float, filter_hz: float = 6.0) -> np.ndarray:
     """(T,) how fast a point's height (T,) m, sampled at `rate` (Hz) and low-passed at
     `filter_hz`, accelerates downwards, in g: 1 where nothing but gravity acts on it."""
-    from scipy.signal import butter, filtfilt
-
-    b, a = butter(2, filter_hz / (rate / 2))
-    return -np.gradient(np.gradient(filtfilt(b, a, height))) * rate ** 2 / GRAVITY
+    return -np.gradient(np.gradient(low_pass(height, filter_hz, rate))) * rate ** 2 / GRAVITY
 
 
 def flight_phases(time_s: np.ndarray, height: np.ndarray, filter_hz: float = 6.0,
@@ -134,7 +131,7 @@ def flight_phases(time_s: np.ndarray, height: np.ndarray, filter_hz: float = 6.0
     breaks a flight). The low-pass ends a stretch a few hundredths of a second before the
     landing's impact."""
     rate = 1.0 / float(np.median(np.diff(time_s)))
-    if len(time_s) < 13 or rate <= 2.5 * filter_hz:
+    if len(time_s) <= 15 or rate <= 2.5 * filter_hz:
         return []
     fall = falling(height, rate, filter_hz)
     stretches = []

@@ -14,12 +14,11 @@ import cv2
 import numpy as np
 import torch
 from scipy.optimize import minimize
-from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 
 from drakecap.body.model import FOOT_POINTS, GROUPS, BodyModel, axis_angle_to_matrix, left_jacobian, skew
 from drakecap.constants import GRAVITY
-from drakecap.filters import true_runs
+from drakecap.filters import low_pass, true_runs
 from drakecap.io.keypoints_file import LANDMARK_NAMES as N
 
 # Lumbopelvic rhythm: of the flexion between trunk and thighs, the lumbar spine takes
@@ -180,14 +179,6 @@ def observations(keypoints, camera, filter_hz: float, swaps: np.ndarray | None =
     # BlazePose's depth jitters from frame to frame; the 3D landmarks are filtered like the 2D.
     uv, world = (low_pass(x, filter_hz, rate) for x in (uv, world))
     return Observations(uv, confidence, world, camera.K.copy(), keypoints.times.copy(), rate)
-
-
-def low_pass(values: np.ndarray, cutoff_hz: float, rate: float) -> np.ndarray:
-    """Zero-phase 2nd-order Butterworth along the frames (axis 0), where the clip allows."""
-    if not cutoff_hz or len(values) <= 15 or cutoff_hz >= rate / 2:
-        return values
-    b, a = butter(2, cutoff_hz / (rate / 2))
-    return np.ascontiguousarray(filtfilt(b, a, values, axis=0))
 
 
 def initial_shape(body: BodyModel, world: np.ndarray, confidence: np.ndarray, height: float) -> np.ndarray:
