@@ -23,6 +23,7 @@ import copy
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from drakecap.errors import DrakecapError
@@ -34,6 +35,8 @@ from drakecap.solvers.ik import MarkerIK, marker_targets
 MASS_RANGE = (10.0, 300.0)      # kg
 HEIGHT_RANGE = (0.5, 2.5)       # m
 VERTICAL = "pelvis_ty"          # the coordinate that moves the whole body up (OpenSim's y)
+# The coordinates (less the side) that level a foot on the floor: its pitch and its roll.
+FOOT_LEVELLERS = ("ankle_angle", "subtalar_angle")
 
 
 @dataclass
@@ -211,6 +214,11 @@ def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
     plant, context = sp.plant, sp.plant.CreateDefaultContext()
     plant.SetPositions(context, sp.q_from_coordinates(values))
     if feet_on_floor and skeleton.contact.spheres and VERTICAL in sp.coordinate_names:
+        # The video's rest pose stands on flat soles: the model's feet are levelled first, so
+        # that a foot flat in the video is flat on the model. With the ankles at their static
+        # targets, the model stood on its heels, the toes' spheres 1.7 cm up (4.5 deg).
+        values = level_feet(sp, values)
+        plant.SetPositions(context, sp.q_from_coordinates(values))
         # The template's foot markers sit 3 cm lower on the foot than the model's: placed from
         # the markers alone, the model's feet stood 4-5 cm into the video's floor.
         lowest = min(plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS, dtype=float),
@@ -230,6 +238,31 @@ def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
         marker.p_BM = (X_WB.inverse() @ p_WM_seen).tolist()
     pose = dict(zip(sp.coordinate_names, map(float, values)))
     return placed, rms, pose
+
+
+def level_feet(sp, values: np.ndarray) -> np.ndarray:
+    """Coordinates (N,) with each foot's FOOT_LEVELLERS turned so that the lowest points of
+    its contact spheres are at one height: the sole flat on a level floor, the rest of the
+    pose as given. A foot without spheres or those coordinates is left as it is."""
+    plant, context = sp.plant, sp.plant.CreateDefaultContext()
+    values = values.copy()
+    for side in "rl":
+        columns = [sp.coordinate_names.index(f"{name}_{side}") for name in FOOT_LEVELLERS
+                   if f"{name}_{side}" in sp.coordinate_names]
+        spheres = [(sp.body_frame(s.body), np.array(s.p_BS, dtype=float), s.radius)
+                   for s in sp.skeleton.contact.spheres if s.body.endswith(f"_{side}")]
+        if not columns or len(spheres) < 3:
+            continue
+
+        def spread(angles):
+            values[columns] = angles
+            plant.SetPositions(context, sp.q_from_coordinates(values))
+            bottoms = np.array([plant.CalcPointsPositions(context, frame, p_BS, plant.world_frame())[2, 0] - radius
+                                for frame, p_BS, radius in spheres])
+            return bottoms - bottoms.mean()
+
+        values[columns] = least_squares(spread, values[columns], xtol=1e-10).x
+    return values
 
 
 def scale_to_subject(skeleton: Skeleton, *, mass: float, height: float | None = None,

@@ -102,6 +102,44 @@ def test_a_static_trial_on_the_floor_puts_the_models_feet_there(generic):
     np.testing.assert_allclose(p, raised[0, static.index("r_calc")], atol=1e-9)
 
 
+def _soles(skeleton, coordinates):
+    """Per foot, the lowest points' heights (m) of its contact spheres in the pose `coordinates`."""
+    sp = build_plant(skeleton)
+    context = sp.plant.CreateDefaultContext()
+    sp.plant.SetPositions(context, sp.q_from_coordinates(np.array([coordinates[n] for n in sp.coordinate_names])))
+    return {side: np.array([sp.plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS),
+                                                         sp.plant.world_frame())[2, 0] - s.radius
+                            for s in skeleton.contact.spheres if s.body.endswith(f"_{side}")])
+            for side in "rl"}
+
+
+def test_a_static_trial_on_the_floor_stands_the_model_on_flat_soles(generic):
+    """The video's rest pose stands on flat feet: told so, scaling levels each foot's spheres
+    on the floor with its ankle and subtalar joints; the markers as seen, every other
+    coordinate of the static pose unchanged."""
+    sp = build_plant(generic)
+    static = synthetic_markers(sp, np.tile(sp.default_coordinates(), (3, 1)))
+    kwargs = dict(mass=generic.mass, height=generic.height, static_names=static.names,
+                  static_p_GM=static.p_GM, static_time=static.time)
+    plain, report = scale_to_subject(generic, **kwargs)
+    on_floor, report_on_floor = scale_to_subject(generic, feet_on_floor=True, **kwargs)
+    as_seen, levelled = (_soles(*pair) for pair in ((plain, report.static_coordinates),
+                                                    (on_floor, report_on_floor.static_coordinates)))
+    for side in "rl":
+        # Six spheres on two bodies are not coplanar: level to a millimetre or two.
+        assert np.ptp(levelled[side]) < min(0.002, 0.2 * np.ptp(as_seen[side])), side
+        assert levelled[side].min() == pytest.approx(0.0, abs=5e-4)      # both feet down
+    assert min(heights.min() for heights in levelled.values()) == pytest.approx(0.0, abs=1e-9)
+    levellers = {f"{name}_{side}" for name in ("ankle_angle", "subtalar_angle") for side in "rl"}
+    for name, value in report.static_coordinates.items():
+        if name not in levellers and name != "pelvis_ty":
+            assert report_on_floor.static_coordinates[name] == pytest.approx(value, abs=1e-9), name
+    placed = build_plant(on_floor)
+    q = np.array([report_on_floor.static_coordinates[n] for n in placed.coordinate_names])
+    np.testing.assert_allclose(placed.marker_positions(q[None], ["L_toe"])[0, 0],
+                               static.p_GM[0, static.index("L_toe")], atol=1e-9)
+
+
 @pytest.mark.parametrize("mass, height, message", [(5.0, 1.7, "mass"), (70.0, 3.1, "height")])
 def test_impossible_subjects_are_rejected(generic, mass, height, message):
     with pytest.raises(DrakecapError, match=message):
