@@ -7,6 +7,10 @@ dynamics:
     effort: 0.03
   coordinate_factors:
     pelvis_ty: 3.0            # the pelvis's height carries the centre of mass
+    ankle_angle_r: 0.1        # the feet's angles are the kinematics' least sure: the contact sets them
+    ankle_angle_l: 0.1
+    subtalar_angle_r: 0.1
+    subtalar_angle_l: 0.1
 refine:
   filter_hz: 6
   stage2:

@@ -257,3 +257,25 @@ def test_stance_peaks_come_from_a_stance_the_window_holds_whole():
     force[3:60] = 500.0
     assert not stance_peaks(kam, force, t, window=(0.3, 1.0), unloaded_s=0.1)["whole_stance"]
     assert stance_peaks(kam, force, t, window=(0.3, 1.0))["whole_stance"]
+
+
+def test_a_small_coordinate_factor_lets_the_contact_set_that_coordinate(box_on_spheres):
+    """A box at rest on its four spheres, its tilt about a horizontal axis driven by a torque
+    (as a foot's by the ankle's), its reference tilted 5 deg (into the floor on one side, off
+    it on the other): tracked at full weight the torque holds it near the tilt; with the
+    tilt's factor at 0.1 (walking's ankles) and 0.01 it lies nearer the flat pose its
+    spheres give it, with less torque."""
+    tilt = box_on_spheres.coordinate_names.index("rz")
+    problem = dataclasses.replace(_resting_problem(box_on_spheres), unactuated=tuple(
+        name for name in box_on_spheres.coordinate_names if name != "rz"))
+    problem.x_ref[:, tilt] = np.radians(5.0)
+    tilts, torques = [], []
+    for factor in (1.0, 0.1, 0.01):
+        solution = solve(dataclasses.replace(problem, weights=dataclasses.replace(
+            problem.weights, coordinate_factors={"rz": factor})))
+        assert solution.converged
+        tilts.append(np.degrees(np.abs(solution.x[:, tilt]).mean()))
+        torques.append(np.abs(solution.u).mean())
+    assert tilts[0] > 4.5                                             # held near the reference
+    assert tilts[0] - 0.3 > tilts[1] > tilts[2] + 2.0 and tilts[2] < 1.5
+    assert torques[0] > torques[1] > torques[2]
