@@ -17,7 +17,10 @@ mocap's kinematics (%BW*ht); and, per rise of sit-to-stand, the mean knee extens
 over the rise against `id` with the plates on the mocap's kinematics (Nm). Then the means per
 route. `--attribution`: where the loss enters; for the first condition, each of PIECES of the
 video's kinematics swapped for the mocap's in turn (the video's model kept), simulated and scored
-the same way. A walk's window takes 20-40 s on one core: `--trials` and `--conditions` pick.
+the same way. `--feet-only`: no dynamics; per trial and condition, the refinement's foot contacts
+against the plates' (each heel strike's and toe-off's time error, ms) and the video's feet in
+stance against the mocap's (heading and pitch of the calcaneus, deg), the inputs of the contact
+forces; seconds a trial. A walk's window takes 20-40 s on one core: `--trials` and `--conditions` pick.
 Paper's figures from video: walking vertical GRF 9.7 %BW, KAM first peak 0.36 %BW*ht, STS knee
 extension moment 5.8 Nm.
 """
@@ -36,19 +39,21 @@ from drakecap.activities import get_activity
 from drakecap.config import load_config
 from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
-from drakecap.filters import smooth_derivatives
+from drakecap.filters import smooth_derivatives, true_runs
 from drakecap.io.kinematics_file import read_kinematics, write_kinematics
 from drakecap.io.layout import ProcessFolder
 from drakecap.io.opensim_files import read_storage
 from drakecap.kinetics import run_id
 from drakecap.models.library import load_model
 from drakecap.models.plant import build_plant
+from drakecap.refine import RefineResult
 from drakecap.activities.measures import knee_adduction_moment, rising_phase, stance_peaks
 from drakecap.simulation import run_dynamics
 from dynamics_labvalidation import LAB_MASS, LAB_PLATES, Plates, _simulated_foot
 from synthetic_monocular import CONDITIONS, monocular_ik, reference_ik
 
 ACTIVITY = {"walking": "walking", "squats": "squats", "STS": "sts"}
+STANCE_N = 20.0                                           # a plate's foot is on it above this (N)
 # What --attribution swaps, one piece at a time: the video's coordinates for the mocap's.
 PIECES = {"floor height": ["pelvis_ty"],
           "pelvis path": ["pelvis_tx", "pelvis_ty", "pelvis_tz"],
@@ -65,6 +70,8 @@ def main() -> int:
     parser = video_route_parser(__doc__, TRIALS, list(CONDITIONS))
     parser.add_argument("--attribution", action="store_true",
                         help="swap each piece of the video's kinematics for the mocap's (first condition)")
+    parser.add_argument("--feet-only", action="store_true",
+                        help="no dynamics: the contacts' timing and the feet's pose in stance against the mocap's")
     args = parser.parse_args()
     subject = args.data / "mocap" / "labvalidation_subject4"
     if not subject.is_dir():
@@ -86,6 +93,12 @@ def main() -> int:
                 seed = [0, zlib.crc32(trial.encode()), zlib.crc32(condition.encode())]
                 monocular_ik(subject, trial, True, reference["height"], out, CONDITIONS[condition],
                              np.random.default_rng(seed))
+                feet = foot_figures(plates, out, mocap)
+                scores.setdefault(("feet", condition), []).append(feet)
+                print(f"{trial:10s} {condition:10s} feet: " + ", ".join(f"{k} {v}" for k, v in feet.items()),
+                      flush=True)
+                if args.feet_only:
+                    continue
                 windows = ([[0.05, round(reference["ik"].solution.time[-1] - 0.05, 2)]] if activity == "walking"
                            else get_activity(activity).windows(ProcessFolder(out)))
                 first = condition == args.conditions[0]
@@ -108,8 +121,74 @@ def main() -> int:
                               + ", ".join(f"{name} {value}" for name, value in figures.items()), flush=True)
     print()
     for (route, activity), rows in scores.items():
-        print(f"{activity}, from the {route}'s kinematics: " + summary(rows))
+        print(summary_line(route, activity, rows))
     return 0
+
+
+def summary_line(route: str, key: str, rows: list[dict]) -> str:
+    """One route's means over its rows; `key`: the activity (the feet's rows: the condition)."""
+    if route == "feet":
+        def mean(name: str, signed: bool) -> str:
+            values = [v for row in rows for v in row[name]]
+            return (f"{np.mean(values):+.1f}" if signed else f"{np.mean(np.abs(values)):.1f}") if values else "-"
+        return (f"{key}, feet: heel strike {mean('strike_ms', True)} ms (mean abs {mean('strike_ms', False)}), "
+                f"toe-off {mean('toe_off_ms', True)} ms (mean abs {mean('toe_off_ms', False)}); in stance, "
+                f"heading {mean('heading_deg', True)} deg (mean abs {mean('heading_deg', False)}), pitch "
+                f"{mean('pitch_deg', True)} deg (mean abs {mean('pitch_deg', False)})")
+    return f"{key}, from the {route}'s kinematics: " + summary(rows)
+
+
+def foot_figures(plates: Plates, out: Path, mocap: Path) -> dict:
+    """The refinement's contacts (out/refine) against the plates': each strike's and toe-off's
+    time error (ms, + late), a foot in contact where its heel's or toe's probability is over
+    one half, the plates' where over 20 N; and the video's feet (out/ik) in loaded stance (over
+    30 % of the foot's peak) against the mocap's (its ik folder), the calcaneus's heading about
+    the vertical and pitch (toe up +), per foot (deg)."""
+    refined = RefineResult.load(out / "refine").refined
+    fine = np.arange(refined.times[0], refined.times[-1], 0.001)
+    loads = plates.feet(fine)
+    figures = {"strike_ms": [], "toe_off_ms": [], "heading_deg": [], "pitch_deg": []}
+    for j, side in enumerate("rl"):
+        ours = np.maximum(refined.contact[:, 2 * j], refined.contact[:, 2 * j + 1]) > 0.5
+        theirs = loads[side][0][:, 2] > STANCE_N
+        for name, edge in (("strike_ms", 0), ("toe_off_ms", 1)):
+            ours_s = [_edge_time(refined.times, run[edge]) for run in true_runs(ours) if 0 < run[edge] < len(ours)]
+            for run in true_runs(theirs):
+                if 0 < run[edge] < len(theirs) and ours_s:
+                    nearest = min(ours_s, key=lambda t: abs(t - fine[run[edge]]))
+                    if abs(nearest - fine[run[edge]]) < 0.2:            # the same event
+                        figures[name].append(round(1000 * (nearest - fine[run[edge]])))
+    time_s = refined.times
+    poses = [_calcaneus_angles(folder, time_s) for folder in (out / "ik", mocap)]
+    for side in "rl":
+        force = plates.feet(time_s)[side][0][:, 2]
+        loaded = force > 0.3 * force.max() if force.max() > STANCE_N else np.zeros(len(time_s), bool)
+        if loaded.any():
+            for k, name in enumerate(("heading_deg", "pitch_deg")):
+                difference = poses[0][side][loaded, k] - poses[1][side][loaded, k]
+                figures[name].append(round(float(np.degrees(np.mean(difference))), 1))
+    return figures
+
+
+def _edge_time(time_s: np.ndarray, index: int) -> float:
+    """The time of a run's edge at `index`: midway between the frames either side of it."""
+    return 0.5 * (time_s[index - 1] + time_s[index])
+
+
+def _calcaneus_angles(ik: Path, time_s: np.ndarray) -> dict:
+    """Per foot, (T, 2): the calcaneus's heading about W's vertical and its pitch (rad) from the
+    kinematics in `ik` (a folder of kinematics.mot and model) at `time_s`."""
+    skeleton = load_model(str(ik / "model"))
+    times, x = read_kinematics(ik / "kinematics.mot", skeleton)
+    sp = build_plant(skeleton)
+    context = sp.plant.CreateDefaultContext()
+    angles = {side: np.empty((len(time_s), 2)) for side in "rl"}
+    for k, t in enumerate(time_s):
+        sp.plant.SetPositions(context, sp.q_from_coordinates([np.interp(t, times, c) for c in x.T]))
+        for side in "rl":
+            R_WF = sp.body_frame(f"calcn_{side}").CalcPoseInWorld(context).rotation().matrix()
+            angles[side][k] = (np.arctan2(R_WF[1, 0], R_WF[0, 0]), np.arcsin(np.clip(R_WF[2, 0], -1.0, 1.0)))
+    return angles
 
 
 class Truth:
@@ -162,7 +241,7 @@ def score(truth: Truth, kinematics: Path, model: Path, activity: str, out: Path,
     grf = read_storage(out / "dynamics" / "grf.mot")
     weight = LAB_MASS * GRAVITY
     for side, (plate_W, _, _) in truth.plates.feet(grf.time).items():
-        stance = plate_W[:, 2] > 20.0
+        stance = plate_W[:, 2] > STANCE_N
         if stance.sum() >= 3:
             mae = 100 * np.mean(np.abs(_simulated_foot(grf, side, grf.time)[0] - plate_W)[stance], axis=0) / weight
             figures[f"vGRF_{side}"], figures[f"apGRF_{side}"], figures[f"mlGRF_{side}"] = (
