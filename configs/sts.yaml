@@ -4,6 +4,11 @@ dynamics:
   filter_hz: 4
   weights:
     effort: 0.1
+  coordinate_factors:
+    ankle_angle_r: 0.1        # as walking's: the contact sets the feet's angles
+    ankle_angle_l: 0.1
+    subtalar_angle_r: 0.1
+    subtalar_angle_l: 0.1
 refine:
   filter_hz: 4
   stage2:
