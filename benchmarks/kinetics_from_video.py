@@ -160,8 +160,9 @@ def foot_figures(plates: Plates, out: Path, mocap: Path) -> dict:
                         figures[name].append(round(1000 * (nearest - fine[run[edge]])))
     time_s = refined.times
     poses = [_calcaneus_angles(folder, time_s) for folder in (out / "ik", mocap)]
+    at_frames = plates.feet(time_s)
     for side in "rl":
-        force = plates.feet(time_s)[side][0][:, 2]
+        force = at_frames[side][0][:, 2]
         loaded = force > 0.3 * force.max() if force.max() > STANCE_N else np.zeros(len(time_s), bool)
         if loaded.any():
             for k, name in enumerate(("heading_deg", "pitch_deg")):

@@ -221,11 +221,7 @@ def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
         plant.SetPositions(context, sp.q_from_coordinates(values))
         # The template's foot markers sit 3 cm lower on the foot than the model's: placed from
         # the markers alone, the model's feet stood 4-5 cm into the video's floor.
-        lowest = min(plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS, dtype=float),
-                                               plant.world_frame())[2, 0] - s.radius
-                     for s in skeleton.contact.spheres)
-        values = values.copy()
-        values[sp.coordinate_names.index(VERTICAL)] -= lowest
+        values[sp.coordinate_names.index(VERTICAL)] -= sphere_bottoms(sp, context, skeleton.contact.spheres).min()
         plant.SetPositions(context, sp.q_from_coordinates(values))
     placed = copy.deepcopy(skeleton)
     model_names = {m.name for m in placed.markers}
@@ -240,6 +236,14 @@ def place_markers(skeleton: Skeleton, static_names: list[str], p_GM: np.ndarray,
     return placed, rms, pose
 
 
+def sphere_bottoms(sp, context, spheres) -> np.ndarray:
+    """(S,) heights (m) above the floor of the lowest points of `spheres` (ContactSphere) in the
+    pose that `context` holds."""
+    W = sp.plant.world_frame()
+    return np.array([sp.plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS, dtype=float),
+                                                  W)[2, 0] - s.radius for s in spheres])
+
+
 def level_feet(sp, values: np.ndarray) -> np.ndarray:
     """Coordinates (N,) with each foot's FOOT_LEVELLERS turned so that the lowest points of
     its contact spheres are at one height: the sole flat on a level floor, the rest of the
@@ -249,16 +253,14 @@ def level_feet(sp, values: np.ndarray) -> np.ndarray:
     for side in "rl":
         columns = [sp.coordinate_names.index(f"{name}_{side}") for name in FOOT_LEVELLERS
                    if f"{name}_{side}" in sp.coordinate_names]
-        spheres = [(sp.body_frame(s.body), np.array(s.p_BS, dtype=float), s.radius)
-                   for s in sp.skeleton.contact.spheres if s.body.endswith(f"_{side}")]
+        spheres = [s for s in sp.skeleton.contact.spheres if s.body.endswith(f"_{side}")]
         if not columns or len(spheres) < 3:
             continue
 
         def spread(angles):
             values[columns] = angles
             plant.SetPositions(context, sp.q_from_coordinates(values))
-            bottoms = np.array([plant.CalcPointsPositions(context, frame, p_BS, plant.world_frame())[2, 0] - radius
-                                for frame, p_BS, radius in spheres])
+            bottoms = sphere_bottoms(sp, context, spheres)
             return bottoms - bottoms.mean()
 
         values[columns] = least_squares(spread, values[columns], xtol=1e-10).x

@@ -3,7 +3,7 @@ import pytest
 
 from drakecap.errors import DrakecapError
 from drakecap.models.plant import build_plant
-from drakecap.solvers.scaling import measured_factors, scale_skeleton, scale_to_subject
+from drakecap.solvers.scaling import FOOT_LEVELLERS, measured_factors, scale_skeleton, scale_to_subject
 from helpers import synthetic_markers
 
 # One factor per measurement group, as the Scale set-up assigns them.
@@ -71,13 +71,19 @@ def test_marker_placement_moves_markers_to_where_they_were_seen(generic):
     np.testing.assert_allclose(p, shifted[0, static.index("r_thigh1")], atol=1e-9)
 
 
-def _lowest_sphere(skeleton, coordinates: dict) -> float:
+def _soles(skeleton, coordinates: dict) -> dict:
+    """Per foot, the lowest points' heights (m) of its contact spheres in the pose `coordinates`."""
     sp = build_plant(skeleton)
     context = sp.plant.CreateDefaultContext()
     sp.plant.SetPositions(context, sp.q_from_coordinates(np.array([coordinates[n] for n in sp.coordinate_names])))
-    return min(sp.plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS),
-                                            sp.plant.world_frame())[2, 0] - s.radius
-               for s in skeleton.contact.spheres)
+    return {side: np.array([sp.plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS),
+                                                         sp.plant.world_frame())[2, 0] - s.radius
+                            for s in skeleton.contact.spheres if s.body.endswith(f"_{side}")])
+            for side in "rl"}
+
+
+def _lowest_sphere(skeleton, coordinates: dict) -> float:
+    return min(heights.min() for heights in _soles(skeleton, coordinates).values())
 
 
 def test_a_static_trial_on_the_floor_puts_the_models_feet_there(generic):
@@ -102,17 +108,6 @@ def test_a_static_trial_on_the_floor_puts_the_models_feet_there(generic):
     np.testing.assert_allclose(p, raised[0, static.index("r_calc")], atol=1e-9)
 
 
-def _soles(skeleton, coordinates):
-    """Per foot, the lowest points' heights (m) of its contact spheres in the pose `coordinates`."""
-    sp = build_plant(skeleton)
-    context = sp.plant.CreateDefaultContext()
-    sp.plant.SetPositions(context, sp.q_from_coordinates(np.array([coordinates[n] for n in sp.coordinate_names])))
-    return {side: np.array([sp.plant.CalcPointsPositions(context, sp.body_frame(s.body), np.array(s.p_BS),
-                                                         sp.plant.world_frame())[2, 0] - s.radius
-                            for s in skeleton.contact.spheres if s.body.endswith(f"_{side}")])
-            for side in "rl"}
-
-
 def test_a_static_trial_on_the_floor_stands_the_model_on_flat_soles(generic):
     """The video's rest pose stands on flat feet: told so, scaling levels each foot's spheres
     on the floor with its ankle and subtalar joints; the markers as seen, every other
@@ -129,8 +124,8 @@ def test_a_static_trial_on_the_floor_stands_the_model_on_flat_soles(generic):
         # Six spheres on two bodies are not coplanar: level to a millimetre or two.
         assert np.ptp(levelled[side]) < min(0.002, 0.2 * np.ptp(as_seen[side])), side
         assert levelled[side].min() == pytest.approx(0.0, abs=5e-4)      # both feet down
-    assert min(heights.min() for heights in levelled.values()) == pytest.approx(0.0, abs=1e-9)
-    levellers = {f"{name}_{side}" for name in ("ankle_angle", "subtalar_angle") for side in "rl"}
+    assert _lowest_sphere(on_floor, report_on_floor.static_coordinates) == pytest.approx(0.0, abs=1e-9)
+    levellers = {f"{name}_{side}" for name in FOOT_LEVELLERS for side in "rl"}
     for name, value in report.static_coordinates.items():
         if name not in levellers and name != "pelvis_ty":
             assert report_on_floor.static_coordinates[name] == pytest.approx(value, abs=1e-9), name
