@@ -26,6 +26,10 @@ from drakecap.models.plant import SkeletonPlant
 from drakecap.models.skeleton import ContactModel
 from drakecap.solvers.contact import sphere_force
 
+# A sphere this far clear of the floor (m) is skipped: its smoothed force is under 1e-8 N
+# (the Hertz term's tanh switch at 300/m), and a swing foot's spheres are all clear.
+CLEAR_OF_FLOOR_M = 0.05
+
 
 @dataclass
 class KnotOutput:
@@ -111,13 +115,17 @@ class KnotDynamics:
         for sphere in self.contact.spheres:
             body = plant.GetBodyByName(sphere.body)
             X_WB = body.EvalPoseInWorld(context)
-            V_WB = body.EvalSpatialVelocityInWorld(context)
             p_BS_W = X_WB.rotation().multiply(np.array(sphere.p_BS, dtype=float))
             p_WS = X_WB.translation() + p_BS_W
+            if _value(p_WS[2]) > sphere.radius + CLEAR_OF_FLOOR_M:
+                f_all.append(0.0 * p_WS)                    # zero, of p_WS's scalar type
+                p_all.append(p_WS)
+                continue
+            V_WB = body.EvalSpatialVelocityInWorld(context)
             # The body's point at the contact (below the centre, midway into the floor) slides
             # on the floor, not the centre: a foot rolling on its heel does not slip.
             p_SC = np.array([0.0 * p_WS[2], 0.0 * p_WS[2], -0.5 * (sphere.radius + p_WS[2])])
-            v_WC = V_WB.translational() + np.cross(V_WB.rotational(), p_BS_W + p_SC)
+            v_WC = V_WB.translational() + _cross(V_WB.rotational(), p_BS_W + p_SC)
             f_W, p_WC = sphere_force(p_WS, v_WC, sphere.radius, self.contact)
             no_torque = 0.0 * f_W                      # of f_W's scalar type
             body.AddInForce(context, p_WC - X_WB.translation(), spatial_force(no_torque, f_W),
@@ -125,3 +133,12 @@ class KnotDynamics:
             f_all.append(f_W)
             p_all.append(p_WC)
         return np.array(f_all).reshape(-1, 3), np.array(p_all).reshape(-1, 3)
+
+
+def _cross(a, b):
+    """a x b of two (3,) arrays of floats or AutoDiffXd (numpy's cross costs 30x as much on them)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _value(x) -> float:
+    return x.value() if hasattr(x, "value") else float(x)

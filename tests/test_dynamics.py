@@ -13,7 +13,7 @@ from drakecap.solvers.dynamics import (
     SolverOptions, TrackingProblem, TrackingWeights, Transcription, mathematical_program, settle_on_floor,
     solve)
 from drakecap.models.plant import R_WG_matrix
-from drakecap.solvers.knot_dynamics import KnotDynamics
+from drakecap.solvers.knot_dynamics import CLEAR_OF_FLOOR_M, KnotDynamics
 from test_inverse_dynamics import G, _box_model
 
 
@@ -172,6 +172,17 @@ def test_sphere_force_is_hertzian_and_vanishes_off_the_floor(generic):
     sliding, _ = sphere_force(np.array([0, 0, 0.028]), np.array([1.0, 0, 0]), 0.032, contact)
     assert sliding[0] < 0 and abs(sliding[0]) == pytest.approx(
         sliding[2] * (contact.dynamic_friction + contact.viscous_friction), rel=0.05)
+
+
+def test_a_sphere_the_knots_skip_exerts_nothing_worth_computing(generic):
+    """The knots skip spheres CLEAR_OF_FLOOR_M above the floor: there, even three times as
+    stiff (jumps) and falling at 5 m/s, the smoothed force is under 1e-8 N."""
+    contact = dataclasses.replace(generic.contact, stiffness=3 * generic.contact.stiffness)
+    r = 0.032
+    f, _ = sphere_force(np.array([0, 0, r + CLEAR_OF_FLOOR_M]), np.array([2.0, 0.0, -5.0]), r, contact)
+    assert np.abs(f).max() < 1e-8
+    nearer, _ = sphere_force(np.array([0, 0, r + 0.01]), np.array([2.0, 0.0, -5.0]), r, contact)
+    assert np.abs(nearer).max() > 1e-3                             # the skip is not a centimetre from the floor
 
 
 def test_uneven_knots_are_rejected(box_on_spheres):
