@@ -86,7 +86,9 @@ class MusclesResult:
 @dataclasses.dataclass
 class MuscleInputs:
     """What a dynamics or id folder gives the muscles: the model (and where it came from), the
-    moments' times (T,) s, the coordinates and speeds there (T, N) and the moments."""
+    moments' times (T,) s, the coordinates and speeds there (T, N), the moments, and how far
+    past its range each coordinate went (N,) rad or m (0: inside), before a simulation's were
+    brought back to the range."""
 
     skeleton: Skeleton
     model: str
@@ -94,13 +96,15 @@ class MuscleInputs:
     coordinates: np.ndarray
     speeds: np.ndarray
     moments: Kinetics
+    beyond_range: np.ndarray
 
 
 def muscle_inputs(folder: str | Path, model: str | None = None) -> MuscleInputs:
     """The inputs of a dynamics or id folder (with another `model` if given), the kinematics
     resampled onto the moments' times."""
     folder = Path(folder)
-    if (folder / DYNAMICS_REPORT).is_file():
+    simulated = (folder / DYNAMICS_REPORT).is_file()
+    if simulated:
         report = json.loads((folder / DYNAMICS_REPORT).read_text())
         kinematics, cutoff = folder / SIMULATED_KINEMATICS_FILE, None
     elif (folder / ID_REPORT).is_file():
@@ -124,14 +128,22 @@ def muscle_inputs(folder: str | Path, model: str | None = None) -> MuscleInputs:
     if moments.time[0] < time_s[0] - slack or moments.time[-1] > time_s[-1] + slack or len(moments.time) < 2:
         raise DrakecapError(f"{folder / MOMENTS_FILE} ({moments.time[0]:g}-{moments.time[-1]:g} s) does not "
                             f"match its kinematics {kinematics} ({time_s[0]:g}-{time_s[-1]:g} s)")
-    # A simulated knee a degree past straight, or toes bent 20 deg past their range, are the
-    # simulation's (it has no joint limits) and the paths are defined there: reported, not
-    # refused. Far outside, the file is not this model's motion (degrees read as radians, say).
-    check_ranges(skeleton, time_s, values, slack_deg=_RANGE_SLACK_DEG, slack_m=_RANGE_SLACK_M)
+    low, high = np.array([c.range for c in skeleton.coordinates]).T
+    beyond = np.maximum(np.maximum(low - values, values - high).max(axis=0), 0.0)
+    if simulated:
+        # The simulation has no joint limits: a knee a degree past straight, or toes that
+        # unload by bending up 40-70 deg past their range (their tracking is nearly free),
+        # are its own motion in its own units. The paths are taken at the range's edge there,
+        # and the report says how far past it went.
+        values = np.clip(values, low, high)
+    else:
+        # Measured kinematics a little past a range are reported, not refused; far outside,
+        # the file is not this model's motion (degrees read as radians, say).
+        check_ranges(skeleton, time_s, values, slack_deg=_RANGE_SLACK_DEG, slack_m=_RANGE_SLACK_M)
     values, speeds, _ = smooth_derivatives(time_s, values, cutoff)
     resample = lambda x: np.column_stack([np.interp(moments.time, time_s, x[:, i])  # noqa: E731
                                           for i in range(x.shape[1])])
-    return MuscleInputs(skeleton, str(model), moments.time, resample(values), resample(speeds), moments)
+    return MuscleInputs(skeleton, str(model), moments.time, resample(values), resample(speeds), moments, beyond)
 
 
 def run_muscles(folder: str | Path, out_dir: str | Path, *, model: str | None = None,
@@ -189,7 +201,7 @@ def run_muscles(folder: str | Path, out_dir: str | Path, *, model: str | None = 
     if compliant:
         tendons["peak_stretch_mm"] = {muscle_names[j]: float(1e3 * stretch[:, j].max()) for j in compliant}
     actuated_names = [names[i] for i in actuated]
-    report = _report(skeleton, folder, inputs.model, time_s, coordinates, moments.forces[:, actuated], actuated_names,
+    report = _report(skeleton, folder, inputs, moments.forces[:, actuated], actuated_names,
                      muscle_names, fibers, solution, config)
     report["tendons"] = tendons
     report["wall_time_s"] = time.perf_counter() - begin
@@ -224,8 +236,9 @@ def _compliant_columns(muscle_names: list[str], compliant: list[str]) -> list[in
     return [j for j, name in enumerate(muscle_names) if name.rsplit("_", 1)[0] in compliant]
 
 
-def _report(skeleton, folder, model, time_s, coordinates, moments, actuated, muscle_names, fibers, solution,
+def _report(skeleton, folder, inputs: MuscleInputs, moments, actuated, muscle_names, fibers, solution,
             config) -> dict:
+    model, time_s = inputs.model, inputs.time
     weight = skeleton.mass * GRAVITY
     peak_moment = np.abs(moments).max(axis=0)
     peak_reserve = np.abs(solution.reserves).max(axis=0)
@@ -234,8 +247,7 @@ def _report(skeleton, folder, model, time_s, coordinates, moments, actuated, mus
     flags = [{"flag": "reserves", "coordinate": name, "peak_reserve_Nm": float(peak_reserve[c]),
               "peak_moment_Nm": float(peak_moment[c]), "share": float(share[c])}
              for c, name in enumerate(actuated) if share[c] > config.reserve_flag and peak_reserve[c] > 1.0]
-    low, high = np.array([c.range for c in skeleton.coordinates]).T
-    beyond = np.maximum(low - coordinates, coordinates - high).max(axis=0)
+    beyond = inputs.beyond_range
     flags += [{"flag": "coordinate outside the model's range", "coordinate": c.name,
                "beyond": float(np.degrees(beyond[i]) if c.kind == "rotational" else beyond[i]),
                "unit": "deg" if c.kind == "rotational" else "m"}

@@ -10,7 +10,7 @@ import pytest
 from helpers import needs_shared
 from drakecap.errors import DrakecapError
 from drakecap.io.kinematics_file import write_kinematics
-from drakecap.io.layout import MOMENTS_FILE
+from drakecap.io.layout import DYNAMICS_REPORT, MOMENTS_FILE, SIMULATED_KINEMATICS_FILE
 from drakecap.io.moments_file import Kinetics
 from drakecap.models.muscle_model import (
     active_force_length, fiber_state, force_velocity, passive_force_length, tendon_force_length, tendon_stretch)
@@ -127,6 +127,29 @@ def test_a_moment_beyond_the_muscles_is_met_by_the_reserves_and_flagged(tmp_path
     assert reserves[late].max() > 0.3 * 1000.0 * r.min()
     assert [f["coordinate"] for f in report["flags"] if f["flag"] == "reserves"] == ["elbow_flex"]
     assert report["reserves"]["elbow_flex"]["share_of_peak_moment"] > 0.05
+
+
+def test_a_simulation_past_a_range_is_taken_at_its_edge_and_flagged(tmp_path):
+    """A simulation has no joint limits (the toes bend up to 70 deg past theirs off the floor):
+    its kinematics past a range are the model's motion, taken at the range's edge and
+    reported, where measured kinematics that far out are refused (the bad-input test)."""
+    skeleton = _arm(tmp_path)
+    skeleton.save(tmp_path / "model")
+    time_s = np.linspace(0.0, 0.5, 51)
+    theta = np.linspace(1.0, 2.2, 51)                             # the range ends at 1.5 rad
+    folder = tmp_path / "dynamics"
+    folder.mkdir()
+    write_kinematics(folder / SIMULATED_KINEMATICS_FILE, skeleton, time_s, theta[:, None])
+    Kinetics(skeleton, time_s, np.full((51, 1), 5.0)).save(folder / MOMENTS_FILE, skeleton.height)
+    (folder / DYNAMICS_REPORT).write_text(json.dumps({"inputs": {"model": str(tmp_path / "model")}}))
+    result = run_muscles(folder, tmp_path / "muscles", quiet=True)
+    flag = next(f for f in result.report["flags"] if f["flag"] == "coordinate outside the model's range")
+    assert flag["coordinate"] == "elbow_flex" and flag["beyond"] == pytest.approx(np.degrees(0.7), abs=0.1)
+    past = theta > 1.8                                             # past the speeds' settling at the edge
+    np.testing.assert_allclose(result.forces[past, 0], result.forces[past, 0].mean(), rtol=5e-3)
+    # The 5 Nm met through the edge's moment arm, with the reserve.
+    edge_arm = A * B * np.cos(1.5) / _length(1.5)
+    np.testing.assert_allclose(result.forces[past, 0] * edge_arm + result.reserves[past, 0], 5.0, rtol=1e-3)
 
 
 def test_activation_rises_no_faster_than_its_dynamics_allow(tmp_path):
