@@ -15,6 +15,7 @@ from drakecap.filters import true_runs
 from drakecap.io.layout import ProcessFolder
 from drakecap.io.opensim_files import read_storage
 from drakecap.models.muscle_model import MUSCLE_GROUPS
+from drakecap.triangulation import OUTLIER_PX
 
 # Quality flags: a result past one of these should not be trusted as it is.
 MAX_REPROJECTION_PX = 15.0
@@ -41,6 +42,10 @@ MEANINGS = {
     "(cut off, too small, occluded): the kinematics between them are interpolated",
     "person not seen in part of the clip": "no landmarks in these stretches: the joint angles there are "
     "held or interpolated, not measured (shaded on the report's plots)",
+    "a view disagrees with the others": "this camera's keypoints sit, at the median, this far from where "
+    "two other cameras put them (BlazePose scatters by a few pixels), most often by the steady offset "
+    "shown: its calibration (extrinsics, the image size it was made for) or its synchronisation is off, "
+    "and the 3D is no better than the cameras agree; with three cameras a fault in one shows in all",
     "detector turned the person round: left and right put back": "BlazePose named the limbs after the "
     "wrong side in these frames and the refinement swapped them back: check the overlay video",
     "no foot contact found: feet unseen or always moving": "no frame has a foot at rest on the floor, so "
@@ -149,7 +154,8 @@ def camera_views(out: ProcessFolder) -> dict | None:
         return None
     errors = report["final"].get("reprojection_px_by_view", [])
     return {"views": [{"camera": view["camera"], "reprojection_px": error["mean"],
-                       "keypoints_dropped_as_outliers": view["outlier_keypoints"]}
+                       "keypoints_dropped_as_outliers": view["outlier_keypoints"],
+                       "against_the_others_px": (view.get("against_the_others") or {}).get("median_px")}
                       for view, error in zip(report["views"], errors)],
             "offsets_s": report["sync"]["offsets_s"], "synchronised": report["sync"]["how"],
             "limb_in_fewer_than_two_views_s": report["frames_with_a_limb_in_fewer_than_two_views"]}
@@ -184,6 +190,12 @@ def quality_flags(out: ProcessFolder, current: set[str], mass: float, activity: 
             flags.append(flag("person not seen in part of the clip", spans_s=[[round(a, 2), round(b, 2)]
                                                                              for a, b in spans],
                               limit_s=MIN_UNSEEN_S))
+    for view in refine.get("views", []):
+        agreement = view.get("against_the_others")
+        if agreement and agreement["median_px"] > OUTLIER_PX:
+            flags.append(flag("a view disagrees with the others", camera=view["camera"],
+                              median_px=agreement["median_px"], offset_px=agreement["offset_px"],
+                              limit_px=OUTLIER_PX))
     # Put back by the refinement, which takes the labelling of most frames as right: worth a
     # look at the overlay, where the detector's own labels are drawn.
     swapped = refine.get("sides_swapped_frames", {})

@@ -54,7 +54,7 @@ from drakecap.io.keypoints_file import LANDMARK_NAMES
 from drakecap.solvers.least_squares import LeastSquares, Linearized, solve
 from drakecap.sync import parse_offsets, synchronise
 from drakecap.threads import set_threads
-from drakecap.triangulation import MIN_CONFIDENCE, triangulate
+from drakecap.triangulation import MIN_CONFIDENCE, triangulate, view_agreement
 
 MIN_HEIGHT, MAX_HEIGHT = 0.5, 2.5
 MIN_USABLE_FRAMES = 10
@@ -288,8 +288,9 @@ def _initial_from_views(body: BodyModel, views: list[Observations], cameras: lis
     state = _placed(body, views, log_scale, posed, R, p, (np.eye(3), np.zeros(3)) if extrinsics else None,
                     settings)
     fewer = (triangulation.views[:, LIMBS] < 2).any(1)
-    report = {"views": [{"camera": c.source, "outlier_keypoints": int(outlier[v].sum())}
-                        for v, c in enumerate(cameras)],
+    agreement = view_agreement(uv, seen, np.stack([v.K for v in views]), R, p)
+    report = {"views": [{"camera": c.source, "outlier_keypoints": int(outlier[v].sum()),
+                         "against_the_others": agreement[v]} for v, c in enumerate(cameras)],
               "frames_with_a_limb_in_fewer_than_two_views": _spans(fewer, views[0].times)}
     return state, report
 

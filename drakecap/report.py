@@ -71,6 +71,8 @@ def write_report(out_dir, summary: dict) -> Path:
         sections.append(_table(f"Cameras ({len(cameras['views'])}, refined together)", {
             **{f"view {k}: {view['camera']}": f"reprojection {view['reprojection_px']:.1f} px, offset "
                f"{offset:+.3f} s, {view['keypoints_dropped_as_outliers']} keypoints dropped as outliers"
+               + (f", {view['against_the_others_px']:.1f} px from the other views (median)"
+                  if view.get("against_the_others_px") is not None else "")
                for k, (view, offset) in enumerate(zip(cameras["views"], cameras["offsets_s"]), 1)},
             "synchronised": cameras["synchronised"],
             "a limb seen by fewer than two views (s)": _plain(cameras["limb_in_fewer_than_two_views_s"]) or "never"}))

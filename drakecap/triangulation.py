@@ -9,6 +9,7 @@ are undistorted before they arrive. Shapes: V views, T frames, K keypoints.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,6 +75,43 @@ def triangulate(uv: np.ndarray, confidence: np.ndarray, K: np.ndarray, R_CW: np.
     used[:, n < 2] = False
     error[:, n < 2] = np.nan
     return Triangulation(points, used, error)
+
+
+def view_agreement(uv: np.ndarray, confidence: np.ndarray, K: np.ndarray, R_CW: np.ndarray,
+                   p_CW: np.ndarray) -> list[dict | None]:
+    """How well each view agrees with the others (arguments as `triangulate`'s): its keypoints
+    against the projection of the points that two other views triangulate, over the keypoints
+    all three see, for the pair of others it agrees with best: the median distance (px), the
+    mean offset (x, y) px and how many points. A view whose calibration or clock is off sits far
+    from every pair, most often by a steady offset; a view that agrees with some pair is not the
+    one at fault (the pairs with the faulty view are off for everyone). With three views each has
+    one pair, so a fault shows in all three. A few pixels is BlazePose's own scatter. None for a
+    view with fewer than two others, or none that see its keypoints."""
+    V = len(uv)
+    P = np.concatenate([R_CW, p_CW[:, :, None]], axis=2)
+    f = np.stack([K[:, 0, 0], K[:, 1, 1]], -1)[:, None, None]
+    x = (uv - K[:, :2, 2][:, None, None]) / f
+    seen = (confidence > MIN_CONFIDENCE) & np.isfinite(x).all(-1)
+    weight = np.where(seen, confidence, 0.0)
+    agreement = []
+    for v in range(V):
+        best = None
+        for a, b in itertools.combinations([w for w in range(V) if w != v], 2):
+            here = seen[v] & seen[a] & seen[b]
+            if not here.any():
+                continue
+            pair = np.zeros_like(weight)
+            pair[[a, b]] = weight[[a, b]]
+            p_C = _solve(x, pair, P) @ R_CW[v].T + p_CW[v]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                offset = ((x[v] - p_C[..., :2] / p_C[..., 2:]) * f[v, 0, 0])[here]  # keypoint - projection
+            offset = offset[np.isfinite(offset).all(-1)]
+            if len(offset) and (best is None or np.median(np.linalg.norm(offset, axis=-1)) < best[0]):
+                best = (float(np.median(np.linalg.norm(offset, axis=-1))), offset)
+        agreement.append(None if best is None else {
+            "median_px": round(best[0], 1), "offset_px": np.round(best[1].mean(0), 1).tolist(),
+            "points": int(len(best[1]))})
+    return agreement
 
 
 def _solve(x: np.ndarray, weight: np.ndarray, P: np.ndarray) -> np.ndarray:

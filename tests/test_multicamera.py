@@ -12,12 +12,13 @@ from drakecap.body.model import BodyModel
 from drakecap.camera import Camera, match_cameras
 from drakecap.io.keypoints_file import Keypoints
 from drakecap.sync import estimate_offsets, synchronise
-from drakecap.triangulation import triangulate
+from drakecap.triangulation import triangulate, view_agreement
 from helpers import RATE, synthetic_phone, synthetic_walk
 
 PEOPLE = ("520,800", "510,820")       # a pixel on the man in cam02 and in cam01 of the 4-camera clip
-# Three phones round a walk along x (4 m away, 1.3 m high): at +45 deg, -45 deg and side-on.
-EYES = [(2.83, 2.83 + 0.2, 1.3), (2.83, -2.83 + 0.2, 1.3), (0.0, 4.2, 1.1)]
+# Phones round a walk along x (4 m away, 1.3 m high): at +45 deg, -45 deg and side-on (the
+# three the tests use), and from behind at 45 deg.
+EYES = [(2.83, 2.83 + 0.2, 1.3), (2.83, -2.83 + 0.2, 1.3), (0.0, 4.2, 1.1), (-2.83, 2.83 + 0.2, 1.2)]
 
 
 def _cameras(count=3, f=1400.0):
@@ -75,6 +76,31 @@ def test_triangulation_is_exact_then_noisy_then_drops_an_outlier_view():
     assert np.isfinite(two.points[5:]).all()
 
 
+def test_a_view_whose_calibration_is_off_disagrees_with_the_others():
+    """Each view against the points two others triangulate: exact views agree to a
+    millipixel. One of four phones panned 1 deg from its calibration sits about f x 1 deg
+    (24 px) from where every pair of the others puts the points, by a steady offset, and the
+    others agree with the pair it is not in; of three, the fault is in every view's one pair,
+    so three views tell that the rig disagrees, not which camera."""
+    rng = np.random.default_rng(1)
+    points = rng.uniform([-0.5, -0.3, 0.0], [0.5, 0.7, 1.8], (20, 33, 3))
+    cameras = _cameras(4)
+    K, R, p = (np.stack(c) for c in zip(*cameras))
+    confidence = np.full((4, 20, 33), 0.9)
+    exact = view_agreement(_seen(points, cameras), confidence, K, R, p)
+    assert all(view["median_px"] < 1e-3 and view["points"] == 20 * 33 for view in exact)
+    angle = np.radians(1.0)
+    pan = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
+    filmed = cameras[:2] + [(cameras[2][0], pan @ cameras[2][1], pan @ cameras[2][2])] + cameras[3:]
+    off = view_agreement(_seen(points, filmed), confidence, K, R, p)      # against the calibration
+    medians = [view["median_px"] for view in off]
+    assert 15.0 < medians[2] < 35.0 and max(medians[:2] + medians[3:]) < 1e-3
+    assert np.linalg.norm(off[2]["offset_px"]) > 0.8 * medians[2]     # steady, not scatter
+    three = view_agreement(_seen(points, filmed[:3]), confidence[:3], K[:3], R[:3], p[:3])
+    assert min(view["median_px"] for view in three) > 15.0
+    assert view_agreement(_seen(points, cameras[:2]), confidence[:2], K[:2], R[:2], p[:2]) == [None, None]
+
+
 @pytest.fixture(scope="module")
 def views(tmp_path_factory):
     """Three phones' keypoints and calibrated camera files of one synthetic walk."""
@@ -83,7 +109,7 @@ def views(tmp_path_factory):
     _, joints, points = synthetic_walk(body, 75, 1.75)
     rng = np.random.default_rng(1)
     paths = []
-    for k, eye in enumerate(EYES):
+    for k, eye in enumerate(EYES[:3]):
         keypoints, camera = synthetic_phone(body, points, rng, eye=eye)
         keypoints.save(folder / f"k{k}.npz")
         camera.save(folder / f"c{k}.yaml")

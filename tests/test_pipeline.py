@@ -159,7 +159,10 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
         (tmp_path / stage).mkdir()
     write_json(tmp_path / "refine" / "refine_report.json",
                {"final": {"reprojection_px": {"mean": 22.0}}, "usable_frames": 50, "frames": 100,
-                "sides_swapped_frames": {"upper_body": 0, "legs": 12}})
+                "sides_swapped_frames": {"upper_body": 0, "legs": 12},
+                "views": [{"camera": "a", "against_the_others": {"median_px": 4.0, "offset_px": [1, 0]}},
+                          {"camera": "b", "against_the_others": {"median_px": 25.0, "offset_px": [-19, -3]}},
+                          {"camera": "c", "against_the_others": None}]})
     (tmp_path / "refine" / "contacts.csv").write_text("h\n" + "0,0,0,0,0,0,0,0,0\n" * 3)
     write_json(tmp_path / "ik" / "ik_report.json", {"marker_rms_m": {"mean": 0.05}})
     kam = {"r": {"first_peak": 2.9, "second_peak": 5.4}, "l": {"first_peak": -0.4, "second_peak": 2.0}}
@@ -181,13 +184,14 @@ def test_quality_flags_name_what_should_not_be_trusted(tmp_path):
     flags = quality_flags(ProcessFolder(tmp_path), every, 60.0, ACTIVITIES["walking"])
     assert {f["flag"] for f in flags} == {
         "large reprojection error", "person unusable in many of the frames they are in view",
-        "detector turned the person round: left and right put back",
+        "detector turned the person round: left and right put back", "a view disagrees with the others",
         "no foot contact found: feet unseen or always moving", "IK marker error large",
         "pelvis residual force large", "implausible ground reaction force", "simulated body in flight",
         "knee adduction moment outside the physiological range", "joint moment in swing implausible"}
     found = {f["flag"]: f for f in flags}
     assert all(f["meaning"] == MEANINGS[f["flag"]] for f in flags)
     assert found["simulated body in flight"]["longest_s"] == pytest.approx(0.2)
+    assert [f["camera"] for f in flags if f["flag"] == "a view disagrees with the others"] == ["b"]
     assert found["knee adduction moment outside the physiological range"]["peaks_pct_bw_ht"] == {
         "r second": 5.4, "l first": -0.4}
     assert found["joint moment in swing implausible"]["peak_nm_per_kg"] == {"knee_angle_r": 1.5}
