@@ -27,6 +27,7 @@ extension moment 5.8 Nm.
 
 from __future__ import annotations
 
+import importlib.util
 import tempfile
 import time
 import zlib
@@ -41,15 +42,20 @@ from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.filters import smooth_derivatives, true_runs
 from drakecap.io.kinematics_file import read_kinematics, write_kinematics
-from drakecap.io.layout import ProcessFolder
+from drakecap.io.layout import MOMENTS_FILE, ProcessFolder
+from drakecap.io.moments_file import Kinetics
 from drakecap.io.opensim_files import read_storage
 from drakecap.kinetics import run_id
 from drakecap.models.library import load_model
+from drakecap.models.muscle_model import group_forces
 from drakecap.models.plant import build_plant
+from drakecap.muscles import run_muscles
 from drakecap.refine import RefineResult
 from drakecap.activities.measures import knee_adduction_moment, rising_phase, stance_peaks
 from drakecap.simulation import run_dynamics
 from dynamics_labvalidation import LAB_MASS, LAB_PLATES, Plates, _simulated_foot
+from muscles_vs_opensim import CUTOFF_HZ, _loads_xml, _opensim_so
+from muscle_paths import _opensim_model
 from synthetic_monocular import CONDITIONS, monocular_ik, reference_ik
 
 ACTIVITY = {"walking": "walking", "squats": "squats", "STS": "sts"}
@@ -78,6 +84,7 @@ def main() -> int:
         print(f"no lab-validation data at {subject}: nothing to benchmark")
         return 1
     scores = {}                                           # route -> list of per-window figures
+    osim_model = args.data / "models/LaiUhlrich2022.osim" if importlib.util.find_spec("opensim") else None
     with tempfile.TemporaryDirectory(prefix="kinetics_from_video_") as work:
         work = Path(work)
         for trial in args.trials:
@@ -86,7 +93,7 @@ def main() -> int:
             (work / trial).mkdir()
             reference = reference_ik(subject, trial, work / trial)
             mocap = work / trial / "mocap_ik"
-            truth = Truth(plates, mocap)
+            truth = Truth(plates, mocap, work / trial / "truth", osim_model)
             for condition in args.conditions:
                 out = work / trial / condition.replace(" ", "_")
                 out.mkdir(parents=True)
@@ -118,11 +125,38 @@ def main() -> int:
                             figures = {"converged": False, "error": str(error).split(";")[0]}
                         scores.setdefault((route, activity), []).append(figures)
                         print(f"{trial:10s} {condition:10s} {route:28s} {window[0]:.2f}-{window[1]:.2f} s: "
-                              + ", ".join(f"{name} {value}" for name, value in figures.items()), flush=True)
+                              + ", ".join(f"{name} {value}" for name, value in figures.items()
+                                          if not name.startswith("muscles vs")), flush=True)
+                        for name, groups in figures.items():
+                            if name.startswith("muscles vs"):
+                                print(f"  {name}, peak BW, its difference %, r: " + ", ".join(
+                                    f"{group} {peak:.2f} {difference:+.0f} {r:.2f}"
+                                    for group, (peak, difference, r) in groups.items()))
     print()
     for (route, activity), rows in scores.items():
         print(summary_line(route, activity, rows))
+    for (route, activity), rows in scores.items():
+        for line in muscle_summary(route, activity, rows):
+            print(line)
     return 0
+
+
+def muscle_summary(route: str, activity: str, rows: list[dict]) -> list[str]:
+    """Per reference, each group's mean peak (BW), the mean and mean absolute difference of the
+    peaks (%) and the median correlation over the route's windows."""
+    lines = []
+    for name in sorted({k for row in rows for k in row if k.startswith("muscles vs")}):
+        groups = {}
+        for row in rows:
+            for group, figures in row.get(name, {}).items():
+                groups.setdefault(group, []).append(figures)
+        lines.append(f"{activity}, {name}, from the {route}'s kinematics; per group its peak (BW), peak "
+                     "difference mean (mean abs) %, median r:")
+        for group, values in groups.items():
+            peak, difference, r = np.array(values, dtype=float).T
+            lines.append(f"  {group:20s} {peak.mean():5.2f} BW {difference.mean():+5.0f} ({np.abs(difference).mean():3.0f}) % "
+                         f"r {np.nanmedian(r):.2f}")
+    return lines
 
 
 def summary_line(route: str, key: str, rows: list[dict]) -> str:
@@ -193,12 +227,24 @@ def _calcaneus_angles(ik: Path, time_s: np.ndarray) -> dict:
 
 
 class Truth:
-    """What the plates say of a trial: each foot's load, and the knee moments with the plates
-    on the mocap's own kinematics (`mocap`: its ik folder) by `id`."""
+    """What the plates say of a trial: each foot's load, and, per window, `id` with the plates on
+    the mocap's own kinematics (`mocap`: its ik folder; filtered once, at 6 Hz, as
+    StaticOptimization is given it), its knee moments and its muscles; worked in `work`;
+    `osim_model`: LaiUhlrich2022's .osim for OpenSim's StaticOptimization (None: not run)."""
 
-    def __init__(self, plates: Plates, mocap: Path):
-        self.plates, self.mocap = plates, mocap
+    def __init__(self, plates: Plates, mocap: Path, work: Path, osim_model: Path | None):
+        self.plates, self.mocap, self.work, self.osim_model = plates, mocap, work, osim_model
+        self._muscles = {}
         self.skeleton = load_model(str(mocap / "model"))
+        time_s, values = read_kinematics(mocap / "kinematics.mot", self.skeleton)
+        work.mkdir(parents=True)
+        write_kinematics(work / "filtered.mot", self.skeleton, time_s,
+                         smooth_derivatives(time_s, values, CUTOFF_HZ)[0])
+        _loads_xml(work / "loads.xml", plates.grf)
+        if osim_model is not None:
+            import opensim
+
+            opensim.Logger.setLevelString("error")
 
     def knee_adduction(self, time_s: np.ndarray, side: str, stance_s) -> dict:
         """The KAM's peaks (%BW*ht) of one foot's stance that reaches into `stance_s` (s), from the
@@ -211,10 +257,38 @@ class Truth:
         return stance_peaks(knee_adduction_moment(sp, x, force, cop, free, side), force[:, 2], time_s,
                             tuple(stance_s))
 
-    def knee_moments(self, out: Path, window) -> object:
-        return run_id(kinematics_path=self.mocap / "kinematics.mot", model=str(self.mocap / "model"),
-                      grf_path=self.plates.grf, external_forces_path=self.plates.loads, out_dir=out,
-                      start=window[0], end=window[1], quiet=True, bodies=self.plates.bodies)
+    def _folder(self, window) -> Path:
+        return self.work / f"{window[0]:.2f}-{window[1]:.2f}"
+
+    def knee_moments(self, window):
+        """`id` with the plates over `window` (s), once per window."""
+        folder = self._folder(window) / "id"
+        if not folder.is_dir():
+            run_id(kinematics_path=self.work / "filtered.mot", model=str(self.mocap / "model"),
+                   grf_path=self.plates.grf, external_forces_path=self.plates.loads, out_dir=folder,
+                   cutoff_hz=None, start=window[0], end=window[1], quiet=True, bodies=self.plates.bodies)
+        return Kinetics.load(folder / MOMENTS_FILE, self.skeleton)
+
+    def muscles(self, window, activity: str) -> dict:
+        """The main groups' forces over `window` (s), {reference: {'<group>_<side>': (time (K,) s,
+        force (K,) N)}}: drakecap `muscles` of `id` with the plates ("plates"), and OpenSim's
+        StaticOptimization of the same kinematics and plates ("SO") where `osim_model` was given;
+        solved once per window."""
+        key = tuple(window)
+        if key not in self._muscles:
+            folder = self._folder(window)
+            self.knee_moments(window)
+            ours = run_muscles(folder / "id", folder / "muscles", activity=activity, quiet=True)
+            self._muscles[key] = {"plates": {k: (ours.time, v) for k, v in
+                                             group_forces(ours.muscles, ours.forces).items()}}
+            if self.osim_model is not None:
+                (folder / "so").mkdir()
+                model, state = _opensim_model(self.osim_model, self.skeleton)
+                theirs, _ = _opensim_so(model, state, ours.report["actuated_coordinates"], self.work / "filtered.mot",
+                                        self.work / "loads.xml", folder / "so", *window, de_groote=True)
+                self._muscles[key]["SO"] = {k: (theirs.time, v) for k, v in
+                                            group_forces(theirs.labels, theirs.values).items()}
+        return self._muscles[key]
 
 
 def swapped(video: Path, mocap: Path, names: list[str] | None, out: Path) -> Path:
@@ -258,14 +332,37 @@ def score(truth: Truth, kinematics: Path, model: Path, activity: str, out: Path,
                 for peak in ("first_peak", "second_peak"):
                     figures[f"KAM_{peak.split('_')[0]}_{side}"] = round(simulated[peak] - measured[peak], 2)
     if activity == "sts":
-        reference = truth.knee_moments(out / "id", window)
+        reference = truth.knee_moments(window)
         pelvis = read_storage(out / "dynamics" / "kinematics_sim.mot")
         rise = rising_phase(np.gradient(np.interp(reference.time, pelvis.time, pelvis.column("pelvis_ty")),
                                         reference.time))
         for side in "rl":
             measured = float(-reference.column(f"knee_angle_{side}")[rise].mean())
             figures[f"KEM_{side}"] = round(report["outcomes"]["knee_extension_moment_mean_Nm"][side] - measured, 1)
+    # Before seat-off the chair, on no plate, carries the body: the plates' muscles hold from the rise on.
+    span_s = (reference.time[rise][0], reference.time[rise][-1]) if activity == "sts" else window
+    try:
+        muscles = run_muscles(out / "dynamics", out / "muscles", activity=activity, quiet=True)
+    except DrakecapError as error:
+        figures["muscles_error"] = str(error)
+        return figures
+    simulated = group_forces(muscles.muscles, muscles.forces)
+    for name, groups in truth.muscles(window, activity).items():
+        figures[f"muscles vs {name}"] = {group: muscle_figures(muscles.time, simulated[group], *theirs, span_s)
+                                         for group, theirs in groups.items() if group in simulated}
     return figures
+
+
+def muscle_figures(time_s: np.ndarray, force: np.ndarray, time_ref: np.ndarray, force_ref: np.ndarray,
+                   span_s) -> tuple:
+    """A group's force (K,) N at `time_s` against a reference's (at `time_ref`) over `span_s`
+    (s, as far as both reach): the reference's peak (BW), the difference of the peaks (% of the
+    reference's) and the correlation over time."""
+    span = ((time_s >= max(time_ref[0], span_s[0]) - 1e-9) & (time_s <= min(time_ref[-1], span_s[1]) + 1e-9))
+    ours, theirs = force[span], np.interp(time_s[span], time_ref, force_ref)
+    r = float(np.corrcoef(ours, theirs)[0, 1]) if ours.std() > 1e-9 and theirs.std() > 1e-9 else float("nan")
+    return (round(theirs.max() / (LAB_MASS * GRAVITY), 2),
+            round(100 * (ours.max() - theirs.max()) / max(theirs.max(), 1e-9)), round(r, 2))
 
 
 def summary(rows: list[dict]) -> str:
