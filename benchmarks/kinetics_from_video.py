@@ -13,9 +13,13 @@ left stance and the right ones cut), no plates. The same windows are simulated f
 Scored against the plates (plate 1 under the right foot, plate 2 under the left): vertical,
 anteroposterior and mediolateral GRF MAE over each stance (%BW); the first and second peaks of
 the knee adduction moment of each stance the window holds whole, against the plates' on the
-mocap's kinematics (%BW*ht); and, per rise of sit-to-stand, the mean knee extension moment
-over the rise against `id` with the plates on the mocap's kinematics (Nm). Then the means per
-route. `--attribution`: where the loss enters; for the first condition, each of PIECES of the
+mocap's kinematics (%BW*ht); per rise of sit-to-stand, the mean knee extension moment over
+the rise against `id` with the plates on the mocap's kinematics (Nm); and the muscles: `muscles`
+of each window's simulation, each main group's peak (% off) and its correlation over time
+(rises: from the rise's start), against `muscles` of `id` with the plates on the mocap's
+kinematics (the same solver: what the chain loses) and, where opensim is installed, OpenSim's
+StaticOptimization of those kinematics and plates (De Groote muscles, as
+benchmarks/muscles_vs_opensim.py sets it up). Then the means per route. `--attribution`: where the loss enters; for the first condition, each of PIECES of the
 video's kinematics swapped for the mocap's in turn (the video's model kept), simulated and scored
 the same way. `--feet-only`: no dynamics; per trial and condition, the refinement's foot contacts
 against the plates' (each heel strike's and toe-off's time error, ms) and the video's feet in
