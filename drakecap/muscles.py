@@ -132,7 +132,7 @@ def muscle_inputs(folder: str | Path, model: str | None = None) -> MuscleInputs:
     beyond = np.maximum(np.maximum(low - values, values - high).max(axis=0), 0.0)
     if simulated:
         # The simulation has no joint limits: a knee a degree past straight, or toes that
-        # unload by bending up 40-70 deg past their range (their tracking is nearly free),
+        # unload by bending up 30-55 deg past their range (their tracking is nearly free),
         # are its own motion in its own units. The paths are taken at the range's edge there,
         # and the report says how far past it went.
         values = np.clip(values, low, high)

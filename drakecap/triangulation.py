@@ -106,9 +106,10 @@ def view_agreement(uv: np.ndarray, confidence: np.ndarray, K: np.ndarray, R_CW: 
             with np.errstate(divide="ignore", invalid="ignore"):
                 offset = ((x[v] - p_C[..., :2] / p_C[..., 2:]) * f[v, 0, 0])[here]  # keypoint - projection
             offset = offset[np.isfinite(offset).all(-1)]
-            if len(offset) and (best is None or np.median(np.linalg.norm(offset, axis=-1)) < best[0]):
-                best = (float(np.median(np.linalg.norm(offset, axis=-1))), offset)
-        agreement.append(None if best is None else {
+            median = float(np.median(np.linalg.norm(offset, axis=-1))) if len(offset) else np.inf
+            if best is None or median < best[0]:
+                best = (median, offset)
+        agreement.append(None if best is None or not np.isfinite(best[0]) else {
             "median_px": round(best[0], 1), "offset_px": np.round(best[1].mean(0), 1).tolist(),
             "points": int(len(best[1]))})
     return agreement

@@ -130,7 +130,7 @@ def test_a_moment_beyond_the_muscles_is_met_by_the_reserves_and_flagged(tmp_path
 
 
 def test_a_simulation_past_a_range_is_taken_at_its_edge_and_flagged(tmp_path):
-    """A simulation has no joint limits (the toes bend up to 70 deg past theirs off the floor):
+    """A simulation has no joint limits (the toes bend up to 55 deg past theirs off the floor):
     its kinematics past a range are the model's motion, taken at the range's edge and
     reported, where measured kinematics that far out are refused (the bad-input test)."""
     skeleton = _arm(tmp_path)
