@@ -19,12 +19,12 @@ of each window's simulation, each main group's peak (% off) and its correlation 
 (rises: from the rise's start), against `muscles` of `id` with the plates on the mocap's
 kinematics (the same solver: what the chain loses) and, where opensim is installed, OpenSim's
 StaticOptimization of those kinematics and plates (De Groote muscles, as
-benchmarks/muscles_vs_opensim.py sets it up). Then the means per route. `--attribution`: where the loss enters; for the first condition, each of PIECES of the
-video's kinematics swapped for the mocap's in turn (the video's model kept), simulated and scored
-the same way. `--feet-only`: no dynamics; per trial and condition, the refinement's foot contacts
-against the plates' (each heel strike's and toe-off's time error, ms) and the video's feet in
-stance against the mocap's (heading and pitch of the calcaneus, deg), the inputs of the contact
-forces; seconds a trial. A walk's window takes 20-40 s on one core: `--trials` and `--conditions` pick.
+benchmarks/muscles_vs_opensim.py sets it up). Then the means per route. `--attribution`: where
+the loss enters; for the first condition, each of PIECES of the video's kinematics swapped for
+the mocap's in turn (the video's model kept), simulated and scored the same way. `--feet-only`:
+no dynamics; per trial and condition, the refinement's foot contacts against the plates' (each
+heel strike's and toe-off's time error, ms) and the video's feet in stance against the mocap's
+(heading and pitch of the calcaneus, deg), the inputs of the contact forces; seconds a trial. A walk's window takes 20-40 s on one core: `--trials` and `--conditions` pick.
 Paper's figures from video: walking vertical GRF 9.7 %BW, KAM first peak 0.36 %BW*ht, STS knee
 extension moment 5.8 Nm.
 """
@@ -58,7 +58,7 @@ from drakecap.refine import RefineResult
 from drakecap.activities.measures import knee_adduction_moment, rising_phase, stance_peaks
 from drakecap.simulation import run_dynamics
 from dynamics_labvalidation import LAB_MASS, LAB_PLATES, Plates, _simulated_foot
-from muscles_vs_opensim import CUTOFF_HZ, _loads_xml, _opensim_so
+from muscles_vs_opensim import CUTOFF_HZ, _correlation, _loads_xml, _opensim_so
 from muscle_paths import _opensim_model
 from synthetic_monocular import CONDITIONS, monocular_ik, reference_ik
 
@@ -158,8 +158,8 @@ def muscle_summary(route: str, activity: str, rows: list[dict]) -> list[str]:
                      "difference mean (mean abs) %, median r:")
         for group, values in groups.items():
             peak, difference, r = np.array(values, dtype=float).T
-            lines.append(f"  {group:20s} {peak.mean():5.2f} BW {difference.mean():+5.0f} ({np.abs(difference).mean():3.0f}) % "
-                         f"r {np.nanmedian(r):.2f}")
+            lines.append(f"  {group:20s} {peak.mean():5.2f} BW {difference.mean():+5.0f} "
+                         f"({np.abs(difference).mean():3.0f}) % r {np.nanmedian(r):.2f}")
     return lines
 
 
@@ -364,9 +364,8 @@ def muscle_figures(time_s: np.ndarray, force: np.ndarray, time_ref: np.ndarray, 
     reference's) and the correlation over time."""
     span = ((time_s >= max(time_ref[0], span_s[0]) - 1e-9) & (time_s <= min(time_ref[-1], span_s[1]) + 1e-9))
     ours, theirs = force[span], np.interp(time_s[span], time_ref, force_ref)
-    r = float(np.corrcoef(ours, theirs)[0, 1]) if ours.std() > 1e-9 and theirs.std() > 1e-9 else float("nan")
     return (round(theirs.max() / (LAB_MASS * GRAVITY), 2),
-            round(100 * (ours.max() - theirs.max()) / max(theirs.max(), 1e-9)), round(r, 2))
+            round(100 * (ours.max() - theirs.max()) / max(theirs.max(), 1e-9)), round(_correlation(ours, theirs), 2))
 
 
 def summary(rows: list[dict]) -> str:

@@ -43,13 +43,7 @@ def triangulate(uv: np.ndarray, confidence: np.ndarray, K: np.ndarray, R_CW: np.
     """uv (V, T, K, 2) undistorted pixels, confidence (V, T, K) in [0, 1], K (V, 3, 3),
     R_CW (V, 3, 3), p_CW (V, 3) m -> Triangulation."""
     V = len(uv)
-    P = np.concatenate([R_CW, p_CW[:, :, None]], axis=2)              # (V, 3, 4)
-    # Normalised image coordinates: a pixel's error is the same size in every view's rows.
-    f = np.stack([K[:, 0, 0], K[:, 1, 1]], -1)[:, None, None]          # (V, 1, 1, 2)
-    c = K[:, :2, 2][:, None, None]
-    x = (uv - c) / f
-    used = (confidence > MIN_CONFIDENCE) & np.isfinite(x).all(-1)
-    weight = np.where(used, confidence, 0.0)
+    P, f, x, used, weight = _views(uv, confidence, K, R_CW, p_CW)
     unresolved = np.zeros(used.shape[1:], bool)
     while True:
         points = _solve(x, weight, P)
@@ -88,11 +82,7 @@ def view_agreement(uv: np.ndarray, confidence: np.ndarray, K: np.ndarray, R_CW: 
     one pair, so a fault shows in all three. A few pixels is BlazePose's own scatter. None for a
     view with fewer than two others, or none that see its keypoints."""
     V = len(uv)
-    P = np.concatenate([R_CW, p_CW[:, :, None]], axis=2)
-    f = np.stack([K[:, 0, 0], K[:, 1, 1]], -1)[:, None, None]
-    x = (uv - K[:, :2, 2][:, None, None]) / f
-    seen = (confidence > MIN_CONFIDENCE) & np.isfinite(x).all(-1)
-    weight = np.where(seen, confidence, 0.0)
+    P, f, x, seen, weight = _views(uv, confidence, K, R_CW, p_CW)
     agreement = []
     for v in range(V):
         best = None
@@ -113,6 +103,17 @@ def view_agreement(uv: np.ndarray, confidence: np.ndarray, K: np.ndarray, R_CW: 
             "median_px": round(best[0], 1), "offset_px": np.round(best[1].mean(0), 1).tolist(),
             "points": int(len(best[1]))})
     return agreement
+
+
+def _views(uv, confidence, K, R_CW, p_CW):
+    """The views' projection matrices P (V, 3, 4), focal lengths f (V, 1, 1, 2), normalised image
+    coordinates x (V, T, K, 2) (a pixel's error the same size in every view's rows), which
+    keypoints take part (V, T, K) and their weights."""
+    P = np.concatenate([R_CW, p_CW[:, :, None]], axis=2)
+    f = np.stack([K[:, 0, 0], K[:, 1, 1]], -1)[:, None, None]
+    x = (uv - K[:, :2, 2][:, None, None]) / f
+    seen = (confidence > MIN_CONFIDENCE) & np.isfinite(x).all(-1)
+    return P, f, x, seen, np.where(seen, confidence, 0.0)
 
 
 def _solve(x: np.ndarray, weight: np.ndarray, P: np.ndarray) -> np.ndarray:

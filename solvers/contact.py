@@ -47,7 +47,7 @@ def sphere_force(p_WS: np.ndarray, v_WC: np.ndarray, radius: float,
     slip = np.sqrt(v_WC[0] * v_WC[0] + v_WC[1] * v_WC[1] + _SLIP_EPSILON)
     ratio = slip / parameters.transition_velocity
     # min(ratio, 1), branching on the value so AutoDiff keeps the active branch.
-    saturated = ratio if _value(ratio) < 1.0 else ratio * 0.0 + 1.0
+    saturated = ratio if value_of(ratio) < 1.0 else ratio * 0.0 + 1.0
     mu = (saturated * (parameters.dynamic_friction + 2.0 * (parameters.static_friction
                                                             - parameters.dynamic_friction)
                        / (1.0 + ratio * ratio))
@@ -58,5 +58,6 @@ def sphere_force(p_WS: np.ndarray, v_WC: np.ndarray, radius: float,
     return f_W, p_WC
 
 
-def _value(x):
+def value_of(x) -> float:
+    """The value of a float or of a Drake AutoDiffXd (branches are taken on values)."""
     return x.value() if hasattr(x, "value") else float(x)

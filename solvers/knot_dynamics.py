@@ -24,7 +24,7 @@ from pydrake.multibody.tree import MultibodyForces, MultibodyForces_
 
 from drakecap.models.plant import SkeletonPlant
 from drakecap.models.skeleton import ContactModel
-from drakecap.solvers.contact import sphere_force
+from drakecap.solvers.contact import sphere_force, value_of
 
 # A sphere this far clear of the floor (m) is skipped: its smoothed force is under 1e-8 N
 # (the Hertz term's tanh switch at 300/m), and a swing foot's spheres are all clear.
@@ -117,7 +117,7 @@ class KnotDynamics:
             X_WB = body.EvalPoseInWorld(context)
             p_BS_W = X_WB.rotation().multiply(np.array(sphere.p_BS, dtype=float))
             p_WS = X_WB.translation() + p_BS_W
-            if _value(p_WS[2]) > sphere.radius + CLEAR_OF_FLOOR_M:
+            if value_of(p_WS[2]) > sphere.radius + CLEAR_OF_FLOOR_M:
                 f_all.append(0.0 * p_WS)                    # zero, of p_WS's scalar type
                 p_all.append(p_WS)
                 continue
@@ -139,6 +139,3 @@ def _cross(a, b):
     """a x b of two (3,) arrays of floats or AutoDiffXd (numpy's cross costs 30x as much on them)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
-
-def _value(x) -> float:
-    return x.value() if hasattr(x, "value") else float(x)
