@@ -24,7 +24,8 @@ the loss enters; for the first condition, each of PIECES of the video's kinemati
 the mocap's in turn (the video's model kept), simulated and scored the same way. `--feet-only`:
 no dynamics; per trial and condition, the refinement's foot contacts against the plates' (each
 heel strike's and toe-off's time error, ms) and the video's feet in stance against the mocap's
-(heading and pitch of the calcaneus, deg), the inputs of the contact forces; seconds a trial. A walk's window takes 20-40 s on one core: `--trials` and `--conditions` pick.
+(heading and pitch of the calcaneus, deg), the inputs of the contact forces; seconds a trial.
+A walk's window takes 20-40 s on one core: `--trials` and `--conditions` pick.
 Paper's figures from video: walking vertical GRF 9.7 %BW, KAM first peak 0.36 %BW*ht, STS knee
 extension moment 5.8 Nm.
 """
