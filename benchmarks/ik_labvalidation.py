@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from common import lab_validation_arguments
+from opensim_ik import MASS, run_opensim
 from drakecap.io.opensim_files import read_storage
 from drakecap.kinematics import run_ik
 from drakecap.models.library import load_model
@@ -31,7 +32,6 @@ COORDINATES = ["pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pe
 TRANSLATIONS = {"pelvis_tx", "pelvis_ty", "pelvis_tz"}
 LOWER_LIMB_AND_PELVIS = [c for c in COORDINATES if not c.startswith("lumbar")
                          and c not in TRANSLATIONS]
-MASS = 60.0
 
 
 def _table(path, rotational):
@@ -44,63 +44,6 @@ def _mae(ours_t, ours, ref_t, ref, name):
     a = np.interp(ref_t, ours_t, ours[name])
     factor = 100.0 if name in TRANSLATIONS else np.rad2deg(1.0)
     return float(np.mean(np.abs(a - ref[name]))) * factor
-
-
-def run_opensim(data: Path, trial: str, work: Path):
-    """OpenSim 4.6 Scale (static1) and IK with OpenCap's set-up files.
-    -> (motion path, IK wall time s, frames, per-frame marker RMS m), or None
-    without opensim."""
-    try:
-        import opensim as osim
-    except ImportError:
-        return None
-    osim.Logger.setLevelString("error")
-    models, markers = data / "models", data / "mocap/labvalidation_subject4/MarkerData"
-    scaled = work / "opensim_scaled.osim"
-    if not scaled.exists():
-        static = osim.MarkerData(str(markers / "static1.trc"))
-        t0, t1 = static.getStartFrameTime(), static.getLastFrameTime()
-        tool = osim.ScaleTool(str(models / "Setup_scaling_LaiUhlrich2022_Mocap.xml"))
-        tool.setPathToSubject("")       # our paths are absolute, not relative to the set-up
-        # OpenCap's set-up has tasks for coordinates the model lacks (knee_adduction_r),
-        # which OpenSim's assembler rejects: drop them, as drakecap's scaling does.
-        generic = osim.Model(str(models / "LaiUhlrich2022.osim"))
-        names = {generic.getCoordinateSet().get(i).getName()
-                 for i in range(generic.getCoordinateSet().getSize())}
-        tasks = tool.getMarkerPlacer().getIKTaskSet()
-        for i in reversed(range(tasks.getSize())):
-            task = tasks.get(i)
-            if task.getConcreteClassName() == "IKCoordinateTask" and task.getName() not in names:
-                tasks.remove(i)
-        tool.setSubjectMass(MASS)
-        tool.getGenericModelMaker().setModelFileName(str(models / "LaiUhlrich2022.osim"))
-        tool.getGenericModelMaker().setMarkerSetFileName(str(models / "LaiUhlrich2022_markers_mocap.xml"))
-        times = osim.ArrayDouble()
-        times.append(t0)
-        times.append(t1)
-        for step in (tool.getModelScaler(), tool.getMarkerPlacer()):
-            step.setMarkerFileName(str(markers / "static1.trc"))
-            step.setTimeRange(times)
-            step.setOutputModelFileName(str(scaled))
-        tool.getModelScaler().setOutputModelFileName(str(work / "opensim_scaled_only.osim"))
-        tool.run()
-    ik = osim.InverseKinematicsTool(str(models / "Setup_IK_Mocap.xml"))
-    ik.setName(f"opensim_{trial}")
-    model = osim.Model(str(scaled))
-    ik.setModel(model)
-    trc = markers / f"{trial}.trc"
-    data_trc = osim.MarkerData(str(trc))
-    ik.setMarkerDataFileName(str(trc))
-    ik.setStartTime(data_trc.getStartFrameTime())
-    ik.setEndTime(data_trc.getLastFrameTime())
-    motion = work / f"opensim_{trial}.mot"
-    ik.setOutputMotionFileName(str(motion))
-    ik.setResultsDir(str(work))
-    start = time.perf_counter()
-    ik.run()
-    wall = time.perf_counter() - start
-    errors = read_storage(work / f"opensim_{trial}_ik_marker_errors.sto").column("marker_error_RMS")
-    return motion, wall, data_trc.getNumFrames(), errors
 
 
 def main() -> int:
@@ -125,7 +68,8 @@ def main() -> int:
               f"frames/s ({total:.1f} s with scaling and I/O)")
         peer = run_opensim(args.data, trial, work)
         if peer is not None:
-            motion, wall, frames, errors = peer
+            motion, wall, frames, errors_file = peer
+            errors = read_storage(errors_file).column("marker_error_RMS")
             os_t, os_ = _table(motion, rotational)
             os_fps = frames / wall
             print(f"opensim : marker RMS mean {100 * errors.mean():.2f} cm, max {100 * errors.max():.2f} cm; "

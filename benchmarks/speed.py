@@ -18,12 +18,14 @@ machine), each against its peer in the same load:
   MediaPipe takes to see as many frames (its loop's frame rate on cam01, a 1080x1920 clip, decoding
   included and its start-up not: the stricter peer);
 - `drakecap ik` of the mocap trials (scaling included), frames per second, against OpenSim 4.6's
-  Scale and IK tools with OpenCap's set-ups (benchmarks/ik_labvalidation.py), IK's frames per second.
+  Scale and IK tools with OpenCap's set-ups as a whole command of its own (benchmarks/opensim_ik.py:
+  import, Scale, IK, files), and against its IK tool's loop alone (the stricter peer).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import re
 import shutil
@@ -42,6 +44,7 @@ from drakecap.io.opensim_files import read_trc
 
 DRAKECAP = [sys.executable, "-m", "drakecap.app.cli"]
 MEDIAPIPE = Path(__file__).with_name("mediapipe_reference.py")
+OPENSIM_IK = Path(__file__).with_name("opensim_ik.py")
 TRIALS = ("walking1", "squats1", "STS1")
 ACTIVITY = {"walking1": "walking", "squats1": "squats", "STS1": "sts"}
 
@@ -115,8 +118,11 @@ def _measure(args, subject: Path, inputs: dict, work: Path) -> dict:
                 f"IK alone {report['frames_per_second']:.0f}")
         peer = _opensim_ik(args.data, trial, work)
         if peer is not None:
-            line += (f"; OpenSim's IK {peer:.0f} frames/s: {report['frames'] / wall / peer:.2f}x whole, "
-                     f"{report['frames_per_second'] / peer:.2f}x IK alone")
+            whole, alone = peer
+            line += (f"; OpenSim's whole command {whole:.0f} frames/s, its IK alone {alone:.0f}: "
+                     f"{report['frames'] / wall / whole:.2f}x whole against whole, "
+                     f"{report['frames'] / wall / alone:.2f}x our whole against its IK alone, "
+                     f"{report['frames_per_second'] / alone:.2f}x IK alone")
         print(line, flush=True)
     return seconds
 
@@ -149,16 +155,22 @@ def _synthetic_keypoints(subject: Path, tmp: Path) -> dict:
     return inputs
 
 
-def _opensim_ik(data: Path, trial: str, work: Path) -> float | None:
-    """OpenSim's IK frames per second on the trial (its Scale first, not timed), or None."""
-    from ik_labvalidation import run_opensim
-
-    (work / "opensim").mkdir(exist_ok=True)
-    result = run_opensim(data, trial, work / "opensim")
-    if result is None:
+def _opensim_ik(data: Path, trial: str, work: Path) -> tuple[float, float] | None:
+    """OpenSim's frames per second on the trial: its whole command (benchmarks/opensim_ik.py as a
+    process: import, Scale, IK, files) and its IK tool alone; None without opensim."""
+    if importlib.util.find_spec("opensim") is None:
         return None
-    _, wall, frames, _ = result
-    return frames / wall
+    folder = work / f"opensim_{trial}"
+    folder.mkdir()
+    command = [sys.executable, str(OPENSIM_IK), str(data), trial, str(folder)]
+    start = time.perf_counter()
+    result = subprocess.run(command, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    found = re.search(r"frames (\d+) ik_wall_s ([\d.]+)", result.stdout)
+    if result.returncode != 0 or not found:
+        raise SystemExit(f"{' '.join(command)} failed: {result.stderr.strip().splitlines()[-1:]}")
+    frames = int(found[1])
+    return frames / wall, frames / float(found[2])
 
 
 def _timed(command: list[str], check: bool = True) -> float:

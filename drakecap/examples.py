@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drakecap.io.pypi import cache_dir, fetch
+from drakecap.io.cache import cache_dir
+from drakecap.io.pypi import fetch
 
 WHEEL = "sports2d==0.8.34"
 DEMO = ("Sports2D/Demo/demo.mp4", "d9a66417185647b112304b57093f0c180f37a768e6a14daca75ca541f3b78039")

@@ -20,13 +20,17 @@
 from __future__ import annotations
 
 import copy
+import pickle
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from drakecap.errors import DrakecapError
+from drakecap.io.cache import kept_array
+from drakecap.models import muscle_paths as paths_module, plant as plant_module, skeleton as skeleton_module
 from drakecap.models.muscle_paths import MusclePaths
 from drakecap.models.plant import R_WG_matrix, build_plant
 from drakecap.models.skeleton import Skeleton
@@ -148,7 +152,7 @@ def _scale_muscles(skeleton: Skeleton, scaled: Skeleton, s: dict[str, np.ndarray
         stretch = np.linalg.norm(R_BC * f[:, None], axis=0)
         cylinder.radius = float(cylinder.radius * 0.5 * (stretch[0] + stretch[1]))
         cylinder.length = float(cylinder.length * stretch[2])
-    before = _default_path_lengths(skeleton)
+    before = _generic_path_lengths(skeleton)
     after = _default_path_lengths(scaled)
     for muscle, ratio in zip(scaled.muscles, after / before):
         muscle.optimal_fiber_length *= float(ratio)
@@ -158,6 +162,15 @@ def _scale_muscles(skeleton: Skeleton, scaled: Skeleton, s: dict[str, np.ndarray
 def _default_path_lengths(skeleton: Skeleton) -> np.ndarray:
     sp = build_plant(skeleton)
     return MusclePaths(sp).evaluate(sp.default_coordinates()[None], moment_arms=False).lengths[0]
+
+
+def _generic_path_lengths(skeleton: Skeleton) -> np.ndarray:
+    """_default_path_lengths of the skeleton scaled from, the same for every subject: kept in
+    the cache, keyed by the skeleton and the code that computes them (0.3-0.4 s to compute
+    again, a sixth of a short trial's whole `ik` command)."""
+    code = [Path(module.__file__).read_bytes() for module in (paths_module, plant_module, skeleton_module)]
+    return kept_array("default_path_lengths", [pickle.dumps(skeleton, protocol=4), *code],
+                      lambda: _default_path_lengths(skeleton))
 
 
 def _stretch_coupled_translations(joint, f_parent: np.ndarray) -> None:

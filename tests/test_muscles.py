@@ -217,6 +217,24 @@ def test_muscle_paths_scale_with_their_bodies(tmp_path):
     assert ratio != pytest.approx(1.0)
 
 
+def test_scaling_takes_each_models_own_kept_path_lengths(tmp_path, monkeypatch):
+    # The generic model's lengths are kept in the cache: another model, scaled after it, must
+    # not be given them (here the same arm with its insertion twice as far out).
+    monkeypatch.setenv("DRAKECAP_CACHE", str(tmp_path / "cache"))
+    factors = {"forearm": [1.2, 1.2, 1.2]}
+    first = scale_skeleton(_arm(tmp_path), factors, mass=1.0)
+    other = _arm(tmp_path)
+    other.muscles[0].points[1].p_BP = [2 * B, 0.0, 0.0]
+    moved = scale_skeleton(other, factors, mass=1.0)
+    again = scale_skeleton(_arm(tmp_path), factors, mass=1.0)
+    moved_before = MusclePaths(build_plant(other)).evaluate(np.zeros((1, 1))).lengths[0, 0]
+    moved_after = MusclePaths(build_plant(moved)).evaluate(np.zeros((1, 1))).lengths[0, 0]
+    assert moved.muscles[0].tendon_slack_length == pytest.approx(0.1 * moved_after / moved_before, rel=1e-12)
+    assert moved.muscles[0].tendon_slack_length != pytest.approx(first.muscles[0].tendon_slack_length, rel=1e-3)
+    assert again.muscles[0].tendon_slack_length == first.muscles[0].tendon_slack_length
+    assert len(list((tmp_path / "cache" / "computed").glob("default_path_lengths-*.npy"))) == 2
+
+
 def test_muscles_bad_input_is_one_line_and_writes_nothing(tmp_path):
     skeleton = _arm(tmp_path)
     skeleton.save(tmp_path / "model")

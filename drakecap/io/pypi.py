@@ -1,10 +1,9 @@
-"""The cache folder, and files taken out of PyPI wheels: the only downloads drakecap makes,
+"""Files taken out of PyPI wheels: the only downloads drakecap makes,
 and only in its set-up step (`drakecap setup`)."""
 
 from __future__ import annotations
 
 import hashlib
-import os
 import subprocess
 import sys
 import tempfile
@@ -12,14 +11,6 @@ import zipfile
 from pathlib import Path
 
 from drakecap.errors import DrakecapError
-
-
-def cache_dir() -> Path:
-    """$DRAKECAP_CACHE, else $XDG_CACHE_HOME/drakecap, else ~/.cache/drakecap."""
-    if os.environ.get("DRAKECAP_CACHE"):
-        return Path(os.environ["DRAKECAP_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "drakecap"
 
 
 def download_wheel(requirement: str, folder: Path, why: str) -> Path:

@@ -11,13 +11,13 @@ result, so that nothing is downloaded at run time and mediapipe is never importe
 from __future__ import annotations
 
 import dataclasses
-import os
 import sys
 from pathlib import Path
 
 import torch
 
-from drakecap.io.pypi import cache_dir, fetch
+from drakecap.io.cache import cache_dir, write_whole
+from drakecap.io.pypi import fetch
 from drakecap.pose.tflite_file import read_tflite
 
 WHEEL = "mediapipe==0.10.21"
@@ -61,17 +61,9 @@ def save_traced(name: str, key: str, module: torch.jit.ScriptModule) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         for stale in path.parent.glob(f"{name}-*.pt"):
             stale.unlink()
-        _write_whole(path, lambda partial: torch.jit.save(module, str(partial)))
+        write_whole(path, lambda partial: torch.jit.save(module, str(partial)))
     except OSError:
         pass
-
-
-def _write_whole(path: Path, write) -> None:
-    """`write(partial)`, then the partial file renamed to `path`: a reader never sees half a file.
-    The partial's name is this process's, so that two processes never write into one."""
-    partial = path.with_suffix(f".{os.getpid()}.part")
-    write(partial)
-    partial.replace(path)
 
 
 def graph_stamp(name: str) -> str:
@@ -96,7 +88,7 @@ def setup(wheel: Path | None = None, log=print) -> Path:
     for name in MODELS:
         graph = dataclasses.asdict(read_tflite(tflite_path(name)))
         graph["constants"] = {k: torch.from_numpy(v.copy()) for k, v in graph["constants"].items()}
-        _write_whole(_converted_path(name), lambda partial: torch.save(graph, partial))
+        write_whole(_converted_path(name), lambda partial: torch.save(graph, partial))
     log(f"BlazePose networks cached in {folder}")
     return folder
 
