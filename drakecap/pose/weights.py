@@ -18,7 +18,6 @@ import torch
 
 from drakecap.io.cache import cache_dir, write_whole
 from drakecap.io.pypi import fetch
-from drakecap.pose.tflite_file import read_tflite
 
 WHEEL = "mediapipe==0.10.21"
 MODELS = {
@@ -85,6 +84,10 @@ def setup(wheel: Path | None = None, log=print) -> Path:
     if wheel is not None or not all(tflite_path(name).exists() for name in MODELS):
         fetch(WHEEL, {str(tflite_path(name)): MODELS[name] for name in MODELS},
               "the BlazePose weights (36 MB)", wheel, log)
+    # Imported here: the TFLite reader (and its flatbuffers package) is the set-up step's alone,
+    # 0.05 s that every run would pay before its first frame.
+    from drakecap.pose.tflite_file import read_tflite
+
     for name in MODELS:
         graph = dataclasses.asdict(read_tflite(tflite_path(name)))
         graph["constants"] = {k: torch.from_numpy(v.copy()) for k, v in graph["constants"].items()}
