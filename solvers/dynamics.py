@@ -400,29 +400,37 @@ def _kkt_matrix(t: Transcription, knots, hessian, regularisation):
     size = K * block - 2 * n
     rows, cols, vals = [], [], []
 
+    # The blocks go in as index arrays: a scipy.sparse matrix made for each (26 000 in a walk's
+    # solve) cost about 1 s of its 25 s.
     def add(r0, c0, matrix):
-        matrix = sparse.coo_matrix(matrix)
-        rows.append(matrix.row + r0)
-        cols.append(matrix.col + c0)
-        vals.append(matrix.data)
+        r, c = np.nonzero(matrix)
+        rows.append(r + r0)
+        cols.append(c + c0)
+        vals.append(matrix[r, c])
+
+    def add_diagonal(r0, values):
+        i = np.arange(len(values))
+        rows.append(i + r0)
+        cols.append(i + r0)
+        vals.append(values)
 
     A_this, A_next = _link_jacobians(t)
     for k in range(K):
         base = k * block
-        add(base, base, sparse.diags(hessian[k * m:(k + 1) * m] + regularisation))
+        add_diagonal(base, hessian[k * m:(k + 1) * m] + regularisation)
         if t.com_rows is not None:
             add(base + 2 * n, base + 2 * n, np.outer(t.com_rows[k], t.com_rows[k]))
         D = knots[k].jacobian * t.dynamics_scale
         add(base + m, base, D)
         add(base, base + m, D.T)
-        add(base + m, base + m, sparse.diags(np.full(n, -1e-12)))
+        add_diagonal(base + m, np.full(n, -1e-12))
         if k < K - 1:
             link_row = base + m + n
             add(link_row, base, A_this)
             add(base, link_row, A_this.T)
             add(link_row, base + block, A_next)
             add(base + block, link_row, A_next.T)
-            add(link_row, link_row, sparse.diags(np.full(2 * n, -1e-12)))
+            add_diagonal(link_row, np.full(2 * n, -1e-12))
     kkt = sparse.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                             shape=(size, size))
     return kkt, block
