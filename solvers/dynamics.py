@@ -21,8 +21,9 @@ knot's variables (links: two neighbours') only.
 Solvers (`SolverOptions.solver`):
 - "gauss-newton" (default): an SQP whose Hessian is the cost's, which is
   exact (the cost is a sum of squares of linear terms), with the
-  constraints' curvature dropped; each step solves the sparse KKT system,
-  unknowns ordered knot by knot, by LU with natural ordering; an l1 merit
+  constraints' curvature dropped; each step solves the KKT system by
+  eliminating the unknowns (the cost's Hessian is block diagonal in the
+  knots), the multipliers' block-tridiagonal system by block Cholesky; an l1 merit
   line search (residuals only, in double) and a proximal term that grows
   when the step is cut. Measured by benchmarks/dynamics_labvalidation.py on
   2 cores: one squat (2 s, 0.1 s padding) 11 iterations, 13 s; one rise
@@ -43,13 +44,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sparse
-from scipy.sparse.linalg import splu
 
 from drakecap.constants import GRAVITY
 from drakecap.errors import DrakecapError
 from drakecap.models.plant import SkeletonPlant
 from drakecap.models.skeleton import ContactModel
+from drakecap.solvers.block_tridiagonal import BlockTridiagonalCholesky
 from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.knot_dynamics import KnotDynamics
 
@@ -187,7 +187,7 @@ class Transcription:
 
     def cost_gradient_hessian(self, z):
         """The gradient (K m,) and the Hessian's diagonal (K m,); the centre-of-mass rows add
-        a rank-one block per knot on its accelerations (`_kkt_matrix` puts them in)."""
+        a rank-one block per knot on its accelerations (`_StepSystem` puts them in)."""
         H = self.h * np.tile(self.w, self.K) ** 2
         g = H * (z - self.z_ref)
         if self.com_rows is not None:
@@ -392,74 +392,74 @@ def _link_jacobians(t: Transcription) -> tuple[np.ndarray, np.ndarray]:
     return A_this, A_next
 
 
-def _kkt_matrix(t: Transcription, knots, hessian, regularisation):
-    """Sparse KKT [[H, A^T], [A, 0]] with unknowns ordered per knot:
-    z_k, then its dynamics multipliers, then its links' multipliers."""
-    n, m, K = t.n, t.m, t.K
-    block = m + n + 2 * n
-    size = K * block - 2 * n
-    rows, cols, vals = [], [], []
+class _StepSystem:
+    """The step's KKT system [[H, A^T], [A, -e I]] [dz; y] = [-g; -c], with H the cost's
+    Hessian and A the constraints' Jacobian, solved by eliminating dz. H is block diagonal in
+    the knots (a diagonal, plus the centre-of-mass term's rank-one block on the accelerations),
+    so S = A H^-1 A^T + e I is block tridiagonal in the knots' constraint rows (knot k's
+    dynamics, then its links to knot k+1), factored once by block Cholesky and used for the
+    step and its second-order correction. A sparse LU of the whole KKT matrix in its knot order
+    (the same elimination, H's pivots first) took 3-4x as long. e = 1e-12 keeps S definite."""
 
-    # The blocks go in as index arrays: a scipy.sparse matrix made for each (26 000 in a walk's
-    # solve) cost about 1 s of its 25 s.
-    def add(r0, c0, matrix):
-        r, c = np.nonzero(matrix)
-        rows.append(r + r0)
-        cols.append(c + c0)
-        vals.append(matrix[r, c])
-
-    def add_diagonal(r0, values):
-        i = np.arange(len(values))
-        rows.append(i + r0)
-        cols.append(i + r0)
-        vals.append(values)
-
-    A_this, A_next = _link_jacobians(t)
-    for k in range(K):
-        base = k * block
-        add_diagonal(base, hessian[k * m:(k + 1) * m] + regularisation)
+    def __init__(self, t: Transcription, knots, hessian: np.ndarray, regularisation: float):
+        n, m, K = t.n, t.m, t.K
+        self.t = t
+        self.d_inv = 1.0 / (hessian.reshape(K, m) + regularisation)                    # (K, m)
+        self.u = None
         if t.com_rows is not None:
-            add(base + 2 * n, base + 2 * n, np.outer(t.com_rows[k], t.com_rows[k]))
-        D = knots[k].jacobian * t.dynamics_scale
-        add(base + m, base, D)
-        add(base, base + m, D.T)
-        add_diagonal(base + m, np.full(n, -1e-12))
-        if k < K - 1:
-            link_row = base + m + n
-            add(link_row, base, A_this)
-            add(base, link_row, A_this.T)
-            add(link_row, base + block, A_next)
-            add(base + block, link_row, A_next.T)
-            add_diagonal(link_row, np.full(2 * n, -1e-12))
-    kkt = sparse.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                            shape=(size, size))
-    return kkt, block
+            # H_k^-1 = D^-1 - (D^-1 u)(D^-1 u)^T / (1 + u^T D^-1 u) (Sherman-Morrison).
+            u = np.zeros((K, m))
+            u[:, 2 * n:3 * n] = t.com_rows
+            self.u = u * self.d_inv
+            self.u_scale = 1.0 / (1.0 + np.einsum("km,km->k", u, self.u))
+        A_this, A_next = _link_jacobians(t)
+        # Knot k's rows: P_k on z_k, Q on z_{k+1}; the last knot has no links, and its link rows
+        # are zero with S's diagonal 1 there (their multipliers are 0).
+        self.P = np.zeros((K, 3 * n, m))
+        for k, knot in enumerate(knots):
+            self.P[k, :n] = knot.jacobian * t.dynamics_scale
+        self.P[:-1, n:] = A_this
+        self.Q = np.zeros((3 * n, m))
+        self.Q[n:] = A_next
+        HP = self._h_inv(self.P.transpose(0, 2, 1))                                   # (K, m, 3n)
+        HQ = self._h_inv(np.broadcast_to(self.Q.T, (K, m, 3 * n)))
+        D = self.P @ HP + 1e-12 * np.eye(3 * n)
+        D[:-1] += self.Q @ HQ[1:]
+        D[-1, n:, n:] = np.eye(2 * n)
+        self.factor = BlockTridiagonalCholesky(D, (self.Q @ HP[1:]))
 
+    def _h_inv(self, X: np.ndarray) -> np.ndarray:
+        """H_k^-1 X_k for X (K, m, ...)."""
+        shape = (len(X), -1) + (1,) * (X.ndim - 2)
+        out = self.d_inv.reshape(shape) * X
+        if self.u is not None:
+            along = np.einsum("km,km...->k...", self.u, X) * self.u_scale.reshape((-1,) + (1,) * (X.ndim - 2))
+            out -= self.u.reshape(shape) * along[:, None]
+        return out
 
-def _kkt_rhs(t: Transcription, block: int, cost_rows: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """The KKT right-hand side in `_kkt_matrix`'s per-knot order: `cost_rows`
-    (K m) against the unknowns, -c against the constraints."""
-    n, m, K = t.n, t.m, t.K
-    rhs = np.zeros(K * block - 2 * n)
-    links = c[K * n:].reshape(K - 1, 2 * n)
-    dynamics = c[:K * n].reshape(K, n)
-    for k in range(K):
-        rhs[k * block:k * block + m] = cost_rows[k * m:(k + 1) * m]
-        rhs[k * block + m:k * block + m + n] = -dynamics[k]
-        if k < K - 1:
-            rhs[k * block + m + n:k * block + m + 3 * n] = -links[k]
-    return rhs
-
-
-def _primal(t: Transcription, block: int, solution: np.ndarray) -> np.ndarray:
-    return np.concatenate([solution[k * block:k * block + t.m] for k in range(t.K)])
+    def solve(self, g: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(dz (K m,), the multipliers (K n + (K-1) 2n,)) for the cost's gradient g and the
+        violation c (`Transcription.violation`'s order)."""
+        t = self.t
+        n, m, K = t.n, t.m, t.K
+        Hg = self._h_inv(g.reshape(K, m))
+        rows = np.zeros((K, 3 * n))
+        rows[:, :n] = c[:K * n].reshape(K, n)
+        rows[:-1, n:] = c[K * n:].reshape(K - 1, 2 * n)
+        rhs = rows - np.einsum("krm,km->kr", self.P, Hg)
+        rhs[:-1] -= Hg[1:] @ self.Q.T
+        rhs[-1, n:] = 0.0
+        y = self.factor.solve(rhs)                                                    # (K, 3n)
+        force = g.reshape(K, m) + np.einsum("krm,kr->km", self.P, y)
+        force[1:] += y[:-1] @ self.Q
+        dz = -self._h_inv(force).ravel()
+        return dz, np.concatenate([y[:, :n].ravel(), y[:-1, n:].ravel()])
 
 
 def _gauss_newton_sqp(t: Transcription, z: np.ndarray, options: SolverOptions):
     knots = t.evaluate_knots(z)
     merit_weight = 1.0
     history = []
-    m, K = t.m, t.K
     # A proximal term (Levenberg-Marquardt style) stands in for the dropped
     # constraint curvature: raised when the line search cuts the step,
     # lowered when full steps are taken.
@@ -467,12 +467,8 @@ def _gauss_newton_sqp(t: Transcription, z: np.ndarray, options: SolverOptions):
     for iteration in range(1, options.max_iterations + 1):
         c = t.violation(knots, z)
         g, H = t.cost_gradient_hessian(z)
-        kkt, block = _kkt_matrix(t, knots, H, proximal)
-        lu = splu(kkt, permc_spec="NATURAL", diag_pivot_thresh=0.0)
-        solution = lu.solve(_kkt_rhs(t, block, -g, c))
-        dz = _primal(t, block, solution)
-        multipliers = np.concatenate([solution[k * block + m:(k + 1) * block]
-                                      for k in range(K)])
+        system = _StepSystem(t, knots, H, proximal)
+        dz, multipliers = system.solve(g, c)
         merit_weight = max(merit_weight, 1.1 * np.abs(multipliers).max())
         merit = t.cost(z) + merit_weight * np.abs(c).sum()
         slope = g @ dz - merit_weight * np.abs(c).sum()
@@ -490,7 +486,7 @@ def _gauss_newton_sqp(t: Transcription, z: np.ndarray, options: SolverOptions):
             # merit rejects good full steps near the answer (the Maratos
             # effect: measured, full and 1/16 steps alternating for 40
             # iterations at 5e-4 violation on a video's gait cycle).
-            z_soc = z_try + _primal(t, block, lu.solve(_kkt_rhs(t, block, np.zeros_like(g), c_try)))
+            z_soc = z_try + system.solve(np.zeros_like(g), c_try)[0]
             merit_soc, c_soc = merit_at(z_soc)
             if merit_soc <= merit + 1e-4 * slope:
                 z_try, c_try, merit_try, corrected = z_soc, c_soc, merit_soc, True

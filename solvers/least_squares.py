@@ -31,8 +31,9 @@ from typing import Callable
 
 import numpy as np
 import torch
-from scipy.linalg.lapack import dpotrf, dpotrs
 from torch.func import jvp, vmap
+
+from drakecap.solvers.block_tridiagonal import BlockTridiagonalCholesky
 
 # residuals(X (T, n), g (G,)) -> {name: (r, span)}; r (T - span + 1, ...) for span >= 1, any shape for 0.
 Residuals = Callable[[torch.Tensor, torch.Tensor], dict]
@@ -234,29 +235,8 @@ def _normal_equations(problem, linearize, X, g):
 def _block_tridiagonal_solve(D, U, B):
     """Solves the symmetric positive definite block-tridiagonal system with diagonal
     blocks D (T, n, n) and the blocks above them U (T-1, n, n), for right-hand sides
-    B (T, n, k), by block Cholesky (forward elimination, back substitution). Frame by
-    frame in LAPACK on NumPy's arrays: Torch's per-call cost made the loop take 1.2-1.4x
-    as long at the refinement's sizes (n = 40, 80-800 frames)."""
-    D, U, B = D.numpy(), U.numpy(), B.numpy()
-    T = D.shape[0]
-    factors, Y, W = [], [], []
-    for t in range(T):
-        if t == 0:
-            S, y = D[0], B[0]
-        else:
-            W.append(dpotrs(factors[t - 1], U[t - 1], lower=1)[0])           # S_{t-1}^-1 U_{t-1}
-            S = D[t] - U[t - 1].T @ W[-1]
-            y = B[t] - W[-1].T @ Y[t - 1]
-        factor, info = dpotrf(S, lower=1, clean=0)
-        if info:
-            raise np.linalg.LinAlgError(f"frame {t}'s block is not positive definite")
-        factors.append(factor)
-        Y.append(y)
-    x = [None] * T
-    x[-1] = dpotrs(factors[-1], Y[-1], lower=1)[0]
-    for t in range(T - 2, -1, -1):
-        x[t] = dpotrs(factors[t], Y[t] - U[t] @ x[t + 1], lower=1)[0]
-    return torch.from_numpy(np.stack(x))
+    B (T, n, k)."""
+    return torch.from_numpy(BlockTridiagonalCholesky(D.numpy(), U.numpy()).solve(B.numpy()))
 
 
 def _block_banded_solve(D, U, B):

@@ -1,6 +1,7 @@
 """The tracking problem with compliant contact: cases whose answers are known."""
 
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -10,8 +11,8 @@ from drakecap.activities.measures import stance_peaks
 from drakecap.models.skeleton import ContactModel, ContactSphere
 from drakecap.solvers.contact import sphere_force
 from drakecap.solvers.dynamics import (
-    SolverOptions, TrackingProblem, TrackingWeights, Transcription, mathematical_program, settle_on_floor,
-    solve)
+    SolverOptions, TrackingProblem, TrackingWeights, Transcription, _link_jacobians, _StepSystem,
+    mathematical_program, settle_on_floor, solve)
 from drakecap.models.plant import R_WG_matrix
 from drakecap.solvers.knot_dynamics import CLEAR_OF_FLOOR_M, KnotDynamics
 from test_inverse_dynamics import G, _box_model
@@ -290,3 +291,34 @@ def test_a_small_coordinate_factor_lets_the_contact_set_that_coordinate(box_on_s
     assert tilts[0] > 4.5                                             # held near the reference
     assert tilts[0] - 0.3 > tilts[1] > tilts[2] + 2.0 and tilts[2] < 1.5
     assert torques[0] > torques[1] > torques[2]
+
+
+@pytest.mark.parametrize("centre_of_mass_term", [False, True])
+def test_the_step_system_solves_the_whole_kkt_system(centre_of_mass_term):
+    # The step's system, solved by eliminating the unknowns, against the whole KKT matrix
+    # [[H, A^T], [A, -1e-12 I]] solved densely, on a transcription's shapes.
+    rng = np.random.default_rng(3)
+    n, na, K = 5, 3, 6
+    m = 3 * n + na
+    t = SimpleNamespace(n=n, m=m, K=K, na=na, h=0.02, dynamics_scale=0.7,
+                        com_rows=rng.normal(size=(K, n)) if centre_of_mass_term else None)
+    knots = [SimpleNamespace(jacobian=rng.normal(size=(n, m))) for _ in range(K)]
+    hessian, regularisation = rng.uniform(0.1, 2.0, size=K * m), 1e-3
+    g, c = rng.normal(size=K * m), rng.normal(size=K * n + (K - 1) * 2 * n)
+    H = np.diag(hessian + regularisation)
+    A = np.zeros((len(c), K * m))
+    A_this, A_next = _link_jacobians(t)
+    for k in range(K):
+        z = slice(k * m, (k + 1) * m)
+        if centre_of_mass_term:
+            u = np.zeros(m)
+            u[2 * n:3 * n] = t.com_rows[k]
+            H[z, z] += np.outer(u, u)
+        A[k * n:(k + 1) * n, z] = knots[k].jacobian * t.dynamics_scale
+        if k < K - 1:
+            links = slice(K * n + 2 * n * k, K * n + 2 * n * (k + 1))
+            A[links, z], A[links, k * m + m:k * m + 2 * m] = A_this, A_next
+    whole = np.linalg.solve(np.block([[H, A.T], [A, -1e-12 * np.eye(len(c))]]), -np.concatenate([g, c]))
+    dz, multipliers = _StepSystem(t, knots, hessian, regularisation).solve(g, c)
+    np.testing.assert_allclose(dz, whole[:K * m], atol=1e-11)
+    np.testing.assert_allclose(multipliers, whole[K * m:], atol=1e-11)

@@ -1,8 +1,10 @@
 """The sequence least-squares solver (solvers/least_squares.py) on small problems made here."""
 
+import numpy as np
 import pytest
 import torch
 
+from drakecap.solvers.block_tridiagonal import BlockTridiagonalCholesky
 from drakecap.solvers.least_squares import LeastSquares, Linearized, solve
 
 T = 12
@@ -118,3 +120,24 @@ def test_a_term_over_three_frames_is_solved_exactly():
     answer = torch.linalg.lstsq(torch.stack(rows), torch.stack(values)[:, None]).solution[:, 0]
     torch.testing.assert_close(solution.frames[:, 0], answer[:T], atol=1e-7, rtol=0)
     torch.testing.assert_close(solution.globals, answer[T:], atol=1e-7, rtol=0)
+
+
+def test_the_block_tridiagonal_factor_solves_the_whole_matrix():
+    rng = np.random.default_rng(5)
+    T, n = 7, 4
+    D = np.stack([a @ a.T + n * np.eye(n) for a in rng.normal(size=(T, n, n))])
+    U = rng.normal(size=(T - 1, n, n))
+    whole = np.zeros((T * n, T * n))
+    for t in range(T):
+        whole[t * n:(t + 1) * n, t * n:(t + 1) * n] = D[t]
+        if t < T - 1:
+            whole[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n] = U[t]
+            whole[(t + 1) * n:(t + 2) * n, t * n:(t + 1) * n] = U[t].T
+    factor = BlockTridiagonalCholesky(D, U)
+    for B in (rng.normal(size=(T, n)), rng.normal(size=(T, n, 3))):
+        x = factor.solve(B)
+        assert x.shape == B.shape
+        np.testing.assert_allclose(x.reshape(T * n, -1), np.linalg.solve(whole, B.reshape(T * n, -1)), atol=1e-12)
+    D[3] = -np.eye(n)
+    with pytest.raises(np.linalg.LinAlgError, match="block 3"):
+        BlockTridiagonalCholesky(D, U)
