@@ -17,6 +17,9 @@ machine), each against its peer in the same load:
   (benchmarks/synthetic_monocular.py's default condition, 1080x1920 at 60 fps), against the time
   MediaPipe takes to see as many frames (its loop's frame rate on cam01, a 1080x1920 clip, decoding
   included and its start-up not: the stricter peer);
+- `drakecap dynamics` of walking1's gait cycle and STS1's first rise (the mocap's `ik` above, the
+  windows of benchmarks/dynamics_labvalidation.py), against the time MediaPipe's loop takes for 10 s
+  of 30 fps video (300 frames);
 - `drakecap ik` of the mocap trials (scaling included), frames per second, against OpenSim 4.6's
   Scale and IK tools with OpenCap's set-ups as a whole command of its own (benchmarks/opensim_ik.py:
   import, Scale, IK, files), and against its IK tool's loop alone (the stricter peer).
@@ -46,6 +49,8 @@ DRAKECAP = [sys.executable, "-m", "drakecap.app.cli"]
 MEDIAPIPE = Path(__file__).with_name("mediapipe_reference.py")
 OPENSIM_IK = Path(__file__).with_name("opensim_ik.py")
 TRIALS = ("walking1", "squats1", "STS1")
+# walking1's gait cycle, and STS1's first rise as `process` picks it (dynamics_labvalidation.py).
+DYNAMICS_WINDOWS = {"walking1": ("walking", 0.05, 1.25), "STS1": ("sts", 0.76, 1.43)}
 ACTIVITY = {"walking1": "walking", "squats1": "squats", "STS1": "sts"}
 
 
@@ -124,6 +129,19 @@ def _measure(args, subject: Path, inputs: dict, work: Path) -> dict:
                      f"{report['frames'] / wall / alone:.2f}x our whole against its IK alone, "
                      f"{report['frames_per_second'] / alone:.2f}x IK alone")
         print(line, flush=True)
+        if trial in DYNAMICS_WINDOWS:
+            activity, start, end = DYNAMICS_WINDOWS[trial]
+            wall = _timed(DRAKECAP + ["dynamics", str(out / "kinematics.mot"), "--model", str(out / "model"),
+                                      "--activity", activity, "--start", str(start), "--end", str(end),
+                                      "-o", str(work / f"dynamics_{trial}"), "--quiet"])
+            seconds[f"dynamics {trial}"] = wall
+            report = json.loads((work / f"dynamics_{trial}" / "dynamics_report.json").read_text())
+            line = (f"dynamics {trial} {start:g}-{end:g} s: {wall:.1f} s, {report['solver']['iterations']} "
+                    f"iterations")
+            if mediapipe_rate:
+                line += (f"; MediaPipe sees 10 s of 30 fps video in {300 / mediapipe_rate:.1f} s: "
+                         f"{wall / (300 / mediapipe_rate):.2f}x its time")
+            print(line, flush=True)
     return seconds
 
 
