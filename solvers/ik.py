@@ -275,22 +275,32 @@ def _spline_coupling(spline):
 
 def solve_trial(sp: SkeletonPlant, targets: MarkerTargets, *, solver: str = "gauss-newton",
                 progress=None) -> IKSolution:
-    """Frame-by-frame IK over a whole trial, each frame warm-started from the
-    last. `progress` is an optional callable(frames_done) for a progress bar."""
+    """Frame-by-frame IK over a whole trial, each frame warm-started where the last two
+    solved frames' motion leads (the last frame's pose alone after a gap). Frames with fewer
+    than three markers hold the pose before them. `progress` is an optional
+    callable(frames_done) for a progress bar."""
     ik = MarkerIK(sp, targets.names, targets.weights, solver=solver)
     T = len(targets.time)
     coordinates = np.tile(ik.default, (T, 1))
     errors = np.full((T, len(targets.names)), np.nan)
     iterations = np.zeros(T, dtype=int)
-    previous = None
+    # The last solved frame, and the one before it where the two are neighbours.
+    previous, before, solved = None, None, False
     for k in range(T):
         p_WM = targets.p_WM[k]
-        if previous is None and (~np.isnan(p_WM).any(axis=1)).sum() >= 3:
-            previous = ik.initial_guess(p_WM)
+        last_solved, solved = solved, (~np.isnan(p_WM).any(axis=1)).sum() >= 3
+        if solved:
+            # From the last frame's pose alone, squats1's deepest frames (74 of 1346) stopped
+            # in worse fits (1.3 cm marker RMS there, against 0.97 from the extrapolation), and
+            # the trial took 2.5x the evaluations.
+            guess = (ik.initial_guess(p_WM) if previous is None else
+                     previous if before is None else 2.0 * previous - before)
+            coordinates[k], iterations[k] = ik.solve_frame(p_WM, guess)
+            before, previous = (previous if last_solved else None), coordinates[k]
+        elif previous is not None:
+            coordinates[k], before = previous, None
         if previous is not None:
-            coordinates[k], iterations[k] = ik.solve_frame(p_WM, previous)
             errors[k] = ik.marker_errors(coordinates[k], p_WM)
-            previous = coordinates[k]
         if progress is not None:
             progress(1)
     return IKSolution(targets.time, list(sp.coordinate_names), coordinates,

@@ -109,3 +109,22 @@ def test_a_marker_set_without_arm_markers_still_fits_the_legs(generic, generic_p
 def test_unknown_solver_is_rejected(generic_plant):
     with pytest.raises(DrakecapError, match="unknown IK solver"):
         MarkerIK(generic_plant, ["C7"], np.ones(1), solver="magic")
+
+
+def test_each_frame_starts_where_the_motion_leads_and_a_gap_holds_the_pose(generic, generic_plant):
+    # Every coordinate moving at a constant speed: from the third frame on, the last two
+    # frames' motion leads each fit to its answer, which a start from the last pose alone
+    # (a frame's whole motion away) does not.
+    step = np.array([0.0 if c.locked_for_ik else 0.01 for c in generic.coordinates])
+    motion = synthetic_motion(generic, 2, seed=3)[0] + np.arange(12)[:, None] * step
+    markers = synthetic_markers(generic_plant, motion)
+    markers.p_GM[6:8] = np.nan                        # two frames with no marker at all
+    targets = marker_targets(generic_plant, markers.names, markers.p_GM, markers.time)
+    solution = solve_trial(generic_plant, targets)
+    assert solution.iterations[[2, 3, 4, 5, 10, 11]].max() <= 3
+    assert solution.iterations[[6, 7]].tolist() == [0, 0]
+    np.testing.assert_array_equal(solution.coordinates[6], solution.coordinates[5])
+    np.testing.assert_array_equal(solution.coordinates[7], solution.coordinates[5])
+    # The frame after the gap starts from the held pose, not from an extrapolation across it.
+    assert solution.iterations[8] > solution.iterations[10]
+    assert np.rad2deg(_angle_error(solution.coordinates, motion)[[0, 1, 2, 3, 4, 5, 8, 9, 10, 11]]).max() < 1e-3
