@@ -405,13 +405,13 @@ class _StepSystem:
         n, m, K = t.n, t.m, t.K
         self.t = t
         self.d_inv = 1.0 / (hessian.reshape(K, m) + regularisation)                    # (K, m)
-        self.u = None
+        self.d_inv_u = None
         if t.com_rows is not None:
-            # H_k^-1 = D^-1 - (D^-1 u)(D^-1 u)^T / (1 + u^T D^-1 u) (Sherman-Morrison).
+            # H_k = D + u u^T: H_k^-1 = D^-1 - (D^-1 u)(D^-1 u)^T / (1 + u^T D^-1 u) (Sherman-Morrison).
             u = np.zeros((K, m))
             u[:, 2 * n:3 * n] = t.com_rows
-            self.u = u * self.d_inv
-            self.u_scale = 1.0 / (1.0 + np.einsum("km,km->k", u, self.u))
+            self.d_inv_u = u * self.d_inv
+            self.u_scale = 1.0 / (1.0 + np.einsum("km,km->k", u, self.d_inv_u))
         A_this, A_next = _link_jacobians(t)
         # Knot k's rows: P_k on z_k, Q on z_{k+1}; the last knot has no links, and its link rows
         # are zero with S's diagonal 1 there (their multipliers are 0).
@@ -432,9 +432,9 @@ class _StepSystem:
         """H_k^-1 X_k for X (K, m, ...)."""
         shape = (len(X), -1) + (1,) * (X.ndim - 2)
         out = self.d_inv.reshape(shape) * X
-        if self.u is not None:
-            along = np.einsum("km,km...->k...", self.u, X) * self.u_scale.reshape((-1,) + (1,) * (X.ndim - 2))
-            out -= self.u.reshape(shape) * along[:, None]
+        if self.d_inv_u is not None:
+            along = np.einsum("km,km...->k...", self.d_inv_u, X) * self.u_scale.reshape((-1,) + (1,) * (X.ndim - 2))
+            out -= self.d_inv_u.reshape(shape) * along[:, None]
         return out
 
     def solve(self, g: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
