@@ -448,7 +448,6 @@ class _StepSystem:
         rows[:-1, n:] = c[K * n:].reshape(K - 1, 2 * n)
         rhs = rows - np.einsum("krm,km->kr", self.P, Hg)
         rhs[:-1] -= Hg[1:] @ self.Q.T
-        rhs[-1, n:] = 0.0
         y = self.factor.solve(rhs)                                                    # (K, 3n)
         force = g.reshape(K, m) + np.einsum("krm,kr->km", self.P, y)
         force[1:] += y[:-1] @ self.Q
